@@ -1,0 +1,162 @@
+"""Folders of mocap files as tables of clips, and leave-one-actor-out splits.
+
+File names tell class and actor:
+
+* HDM05 cut: ``HDM_<actor>_<class>_<NNN>_<fps>.amc`` (``HDM_bd_kickLFront1Reps_001_120.amc``);
+* HDM05 uncut: ``HDM_<actor>_<take>_<fps>.amc`` (no class);
+* CMU: ``<subject>_<trial>[-<description>].amc|bvh`` (``07_05-walk.amc``); the
+  class comes from the description, or from a CMU index CSV when given.
+"""
+from __future__ import annotations
+
+import csv
+import re
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+from physaug.errors import FormatError
+
+_HDM_CUT = re.compile(r"^HDM_(?P<actor>[a-z]{2})_(?P<label>[A-Za-z][A-Za-z0-9]*)_(?P<num>\d{3})_(?P<fps>\d+)$")
+_HDM_TAKE = re.compile(r"^HDM_(?P<actor>[a-z]{2})_(?P<take>\d{2}-\d{2}_\d{2})_(?P<fps>\d+)$")
+_CMU = re.compile(r"^(?P<subject>\d+)_(?P<trial>\d+)(?:-(?P<desc>[A-Za-z][\w]*))?$")
+
+MOTION_SUFFIXES = (".amc", ".bvh", ".npz")
+
+
+def parse_name(path: str | Path) -> dict[str, object]:
+    """``{"dataset", "actor", "label", "fps"?, "take"?}`` from a file name (values may be None)."""
+    stem = Path(path).stem
+    m = _HDM_CUT.match(stem)
+    if m:
+        return {"dataset": "hdm05", "actor": m["actor"], "label": m["label"], "fps": float(m["fps"]),
+                "take": m["num"]}
+    m = _HDM_TAKE.match(stem)
+    if m:
+        return {"dataset": "hdm05", "actor": m["actor"], "label": None, "fps": float(m["fps"]), "take": m["take"]}
+    m = _CMU.match(stem)
+    if m:
+        return {"dataset": "cmu", "actor": m["subject"].zfill(2), "label": m["desc"], "take": m["trial"]}
+    return {"dataset": None, "actor": None, "label": None}
+
+
+@dataclass(frozen=True)
+class Clip:
+    """One row of a dataset table."""
+
+    path: str
+    skeleton_file: str | None
+    label: str | None
+    actor: str | None
+    frames: int
+    fps: float
+    format: str
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def count_frames(path: str | Path) -> tuple[int, float | None]:
+    """``(frames, fps or None)`` read cheaply from a file's text, without parsing the motion."""
+    p = Path(path)
+    suf = p.suffix.lower()
+    if suf == ".amc":
+        n = 0
+        with open(p, "rb") as f:
+            for line in f:
+                if line[:1].isdigit() and line.strip().isdigit():
+                    n += 1
+        return n, None
+    if suf == ".bvh":
+        frames = fps = None
+        with open(p, "r", encoding="latin-1") as f:
+            for line in f:
+                s = line.strip()
+                if s.lower().startswith("frames:"):
+                    frames = int(s.split(":", 1)[1])
+                elif s.lower().startswith("frame time:"):
+                    fps = 1.0 / float(s.split(":", 1)[1])
+                    break
+        if frames is None:
+            raise FormatError(p, "no 'Frames:' line")
+        return frames, fps
+    if suf == ".npz":
+        import numpy as np
+
+        with np.load(p) as z:
+            return int(z["root_pos"].shape[0]), float(z["fps"])
+    raise FormatError(p, f"unknown motion file type {suf!r}")
+
+
+def load_cmu_index(csv_path: str | Path) -> dict[tuple[str, str], str]:
+    """``{(subject, trial): description}`` from the CMU trial index CSV (``cmu_motion_index.csv``)."""
+    out = {}
+    with open(csv_path, newline="", encoding="latin-1") as f:
+        for row in csv.DictReader(f):
+            try:
+                s = str(int(row.get("Subject", "").strip())).zfill(2)
+                t = str(int(row.get("Trial #", row.get("Trial", "")).strip())).zfill(2)
+            except (ValueError, AttributeError):
+                continue
+            out[(s, t)] = (row.get("Motion Description") or "").strip()
+    return out
+
+
+def scan(folder: str | Path, *, classes: Sequence[str] | None = None, cmu_index: str | Path | None = None,
+         recursive: bool = True) -> list[Clip]:
+    """Table of the motion files below ``folder``, sorted by path.
+
+    Args:
+        classes: keep only these labels.
+        cmu_index: a CMU index CSV to label CMU files whose names carry no description.
+    """
+    from physaug.io.asfamc import find_asf
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FormatError(folder, "not a folder")
+    idx = load_cmu_index(cmu_index) if cmu_index else {}
+    files: Iterable[Path] = folder.rglob("*") if recursive else folder.glob("*")
+    clips = []
+    for p in sorted(files):
+        if p.suffix.lower() not in MOTION_SUFFIXES or not p.is_file():
+            continue
+        info = parse_name(p)
+        label = info.get("label")
+        if label is None and info.get("dataset") == "cmu" and idx:
+            label = idx.get((str(info["actor"]), str(info.get("take", "")).zfill(2))) or None
+        if classes is not None and label not in classes:
+            continue
+        frames, fps = count_frames(p)
+        fps = fps or info.get("fps") or 120.0
+        sk = None
+        if p.suffix.lower() == ".amc":
+            try:
+                sk = str(find_asf(p))
+            except FormatError:
+                sk = None
+        clips.append(Clip(str(p), sk, label, info.get("actor"), frames, float(fps), p.suffix.lower()[1:]))
+    return clips
+
+
+def leave_one_actor_out(clips: Sequence[Clip], actor: str) -> tuple[list[Clip], list[Clip]]:
+    """``(train, test)``: the test set is every clip of ``actor``."""
+    actors = {c.actor for c in clips}
+    if actor not in actors:
+        raise ValueError(f"actor {actor!r} not in the clips (actors: {sorted(a for a in actors if a)})")
+    return [c for c in clips if c.actor != actor], [c for c in clips if c.actor == actor]
+
+
+def actor_folds(clips: Sequence[Clip]) -> list[tuple[str, list[Clip], list[Clip]]]:
+    """Every leave-one-actor-out fold: ``[(actor, train, test), ...]`` sorted by actor."""
+    return [(a, *leave_one_actor_out(clips, a)) for a in sorted({c.actor for c in clips if c.actor})]
+
+
+def write_table(clips: Sequence[Clip], path: str | Path) -> None:
+    """Write the clip table as TSV (atomically)."""
+    from physaug.io.atomic import atomic_write_text
+
+    cols = ["path", "skeleton_file", "label", "actor", "frames", "fps", "format"]
+    rows = ["\t".join(cols)] + ["\t".join("" if getattr(c, k) is None else str(getattr(c, k)) for k in cols)
+                                for c in clips]
+    atomic_write_text(path, "\n".join(rows) + "\n")
