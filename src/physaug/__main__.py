@@ -1,0 +1,5 @@
+import sys
+
+from physaug.cli import main
+
+sys.exit(main())

@@ -1,0 +1,73 @@
+"""The ``physaug`` command line.
+
+Each subcommand lives in its own module under :mod:`physaug.commands` and
+exposes ``NAME``, ``HELP``, ``add_arguments(parser)`` and ``run(args) -> int``.
+Modules are discovered automatically; they must import nothing heavy at module
+level (numpy, torch, mujoco are imported inside ``run``) so that
+``physaug --help`` stays instant.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import pkgutil
+import sys
+
+from physaug import __version__
+
+
+def _command_modules():
+    import physaug.commands as pkg
+
+    mods = []
+    for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
+        if info.name.startswith("_"):
+            continue
+        mod = importlib.import_module(f"physaug.commands.{info.name}")
+        if hasattr(mod, "NAME") and hasattr(mod, "run"):
+            mods.append(mod)
+    return sorted(mods, key=lambda m: getattr(m, "ORDER", 100))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="physaug",
+        description="Grow a small motion-capture dataset into a large, class-true, physically plausible one "
+                    "(IK and CVAE augmentation, MuJoCo physics correction, motion-prediction benchmark).",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Run 'physaug COMMAND --help' for the options of a command.",
+    )
+    p.add_argument("--version", action="version", version=f"physaug {__version__}")
+    p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    for mod in _command_modules():
+        sp = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
+                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+        mod.add_arguments(sp)
+        sp.set_defaults(_run=mod.run)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "_run", None):
+        parser.print_help()
+        return 2
+    from physaug.errors import PhysaugError
+
+    try:
+        return int(args._run(args) or 0)
+    except PhysaugError as e:
+        print(f"physaug {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"physaug {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

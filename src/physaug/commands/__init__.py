@@ -1,0 +1,1 @@
+"""One module per ``physaug`` subcommand (see :mod:`physaug.cli`)."""
