@@ -341,7 +341,7 @@ def load_amc(path: str | Path, skeleton: Skeleton | str | Path | None = None, *,
     if skeleton is None:
         skeleton = find_asf(path)
     if not isinstance(skeleton, Skeleton):
-        skeleton = load_asf(skeleton)
+        skeleton = _load_asf_cached(skeleton)
     sk = skeleton
     text = read_text(path)
     to_rad = np.pi / 180.0 if sk.meta.get("asf_angle", "deg") == "deg" else 1.0
@@ -451,6 +451,25 @@ def load_amc(path: str | Path, skeleton: Skeleton | str | Path | None = None, *,
                       source=str(path), meta={"format": "amc", "first_frame": int(fn[0])})
     except ValidationError as e:
         raise FormatError(path, str(e)) from None
+
+
+_ASF_CACHE: dict[tuple[str, int, int], Skeleton] = {}
+
+
+def _load_asf_cached(path: str | Path) -> Skeleton:
+    """load_asf with a small cache keyed on (path, mtime, size): Skeletons are immutable."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except OSError:
+        return load_asf(p)
+    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    sk = _ASF_CACHE.get(key)
+    if sk is None:
+        if len(_ASF_CACHE) > 64:
+            _ASF_CACHE.clear()
+        sk = _ASF_CACHE[key] = load_asf(p)
+    return sk
 
 
 def _conjugate_by(c: np.ndarray, m: np.ndarray) -> np.ndarray:

@@ -14,14 +14,30 @@ from physaug.types import Motion, Skeleton
 _CHUNK = 4096  # frames per block: keeps every temporary in cache
 
 
+def _kernel():
+    """The compiled kernel, or None (numba missing, or PHYSAUG_NO_NUMBA=1)."""
+    import os
+
+    if os.environ.get("PHYSAUG_NO_NUMBA"):
+        return None
+    try:
+        from physaug.kinematics._fk_kernel import fk_kernel
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return None
+    return fk_kernel
+
+
 def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = None,
-       *, chunk: int = _CHUNK) -> tuple[np.ndarray, np.ndarray]:
+       *, chunk: int = _CHUNK, backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
     """Global joint positions and rotations.
 
     Args:
         skeleton: the skeleton (``J`` joints).
         rotations: ``[..., J, 4]`` local rotations (wxyz).
         root_pos: ``[..., 3]`` root positions in metres; default: the root's rest offset.
+
+        backend: ``"auto"`` (compiled kernel when numba is there), ``"numba"`` or
+            ``"numpy"`` (a loop over joints only, vectorised over frames).
 
     Returns:
         ``(positions [..., J, 3], global_rotations [..., J, 4])``.
@@ -36,9 +52,21 @@ def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = 
     root_pos = np.asarray(root_pos, dtype=np.float64)
     if root_pos.shape != lead + (3,):
         raise ValueError(f"fk: root_pos shape {root_pos.shape}, expected {lead + (3,)}")
-    q = rotations.reshape(-1, J, 4)
-    rp = root_pos.reshape(-1, 3)
+    q = np.ascontiguousarray(rotations.reshape(-1, J, 4))
+    rp = np.ascontiguousarray(root_pos.reshape(-1, 3))
     N = q.shape[0]
+    kern = _kernel() if backend in ("auto", "numba") else None
+    if backend == "numba" and kern is None:
+        raise RuntimeError("fk: backend='numba' but numba is not available")
+    if kern is not None:
+        moving = np.array([bool(o) for o in skeleton.rot_orders])
+        moving[0] = True
+        nonzero = np.linalg.norm(skeleton.offsets, axis=-1) > 0
+        pos_n = np.empty((N, J, 3))
+        glob_n = np.empty((N, J, 4))
+        kern(q, rp, np.asarray(skeleton.parents, dtype=np.int64), np.ascontiguousarray(skeleton.offsets),
+             moving, nonzero, pos_n, glob_n)
+        return pos_n.reshape(lead + (J, 3)), glob_n.reshape(lead + (J, 4))
     pos = np.empty((J, 3, N))
     glob = np.empty((J, 4, N))
     parents = skeleton.parents
