@@ -175,7 +175,7 @@ def to_euler(q: np.ndarray, order: str) -> np.ndarray:
     sb = np.clip(sign * m[..., i, k], -1.0, 1.0)
     b = np.arcsin(sb)
     cb = np.sqrt(np.maximum(1.0 - sb * sb, 0.0))
-    lock = cb < 1e-9
+    lock = cb < 1e-7  # near gimbal lock a and c are ill-conditioned: take c = 0 (error < 1e-7 rad)
     a = np.arctan2(-sign * m[..., j, k], m[..., k, k])
     c = np.arctan2(-sign * m[..., i, j], m[..., i, i])
     # gimbal lock: choose c = 0, a from the remaining block

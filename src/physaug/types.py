@@ -229,7 +229,9 @@ class Motion:
                                   f"is not a unit quaternion (norm {norms[t, j]:.6g})")
         object.__setattr__(self, "fps", fps)
         object.__setattr__(self, "root_pos", _readonly(root))
-        object.__setattr__(self, "rotations", _readonly(rot / norms[..., None]))
+        if np.any(np.abs(norms - 1.0) > 1e-12):
+            rot = rot / norms[..., None]
+        object.__setattr__(self, "rotations", _readonly(rot))
         object.__setattr__(self, "meta", _freeze(self.meta))
 
     @property

@@ -610,7 +610,7 @@ def save_amc(motion: Motion, path: str | Path, *, asf_path: str | Path | None = 
     per_joint = [(sk.joint_names[j], dofs[j][:, ::-1] * deg) for j in range(1, sk.n_joints) if j in dofs]
     first = int(motion.meta.get("first_frame", 1)) if motion.meta.get("format") == "amc" else 1
     out = ["#!OML:ASF " + asf.name, ":FULLY-SPECIFIED", ":DEGREES"]
-    root_name = sk.joint_names[0]
+    root_name = "root"  # Acclaim names the root "root" whatever the source called it
     for t in range(T):
         out.append(str(first + t))
         out.append(root_name + " " + " ".join(f"{v:.10g}" for v in root_block[t]))

@@ -59,8 +59,7 @@ def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = 
     if backend == "numba" and kern is None:
         raise RuntimeError("fk: backend='numba' but numba is not available")
     if kern is not None:
-        moving = np.array([bool(o) for o in skeleton.rot_orders])
-        moving[0] = True
+        moving = np.ones(J, dtype=bool)  # every joint's rotation is applied, fixed joints too
         nonzero = np.linalg.norm(skeleton.offsets, axis=-1) > 0
         pos_n = np.empty((N, J, 3))
         glob_n = np.empty((N, J, 4))
@@ -72,8 +71,7 @@ def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = 
     parents = skeleton.parents
     off2 = 2.0 * skeleton.offsets
     off = skeleton.offsets
-    moving = [bool(o) for o in skeleton.rot_orders]
-    moving[0] = True
+    moving = [True] * J  # apply every rotation (a fixed joint's is the identity when read from a file)
     nonzero = np.linalg.norm(off, axis=-1) > 0
     for s in range(0, N, chunk):
         e = min(N, s + chunk)
