@@ -147,6 +147,8 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
             channels[stack[-1]] = chs
             chan_lines[stack[-1]] = ln
             k += 2 + n
+        elif t.lower() in _ROT or t.lower() in _POS:
+            raise FormatError(path, f"channel name {t!r} after the CHANNELS list: wrong channel count?", ln)
         else:
             raise FormatError(path, f"unexpected token {t!r} in HIERARCHY", ln)
     if stack or pending is not None:
