@@ -50,3 +50,10 @@ def test_convert_all_directions(tmp_path, sample_dir):
 def test_convert_error_exit_code(tmp_path, capsys):
     assert main(["convert", str(tmp_path / "missing.amc"), str(tmp_path / "o.bvh")]) == 1
     assert "missing.amc" in capsys.readouterr().err
+
+
+def test_scan_command(sample_dir, tmp_path, capsys):
+    assert main(["scan", str(sample_dir), "--heldout", "tr", "--out", str(tmp_path / "t.tsv")]) == 0
+    out = capsys.readouterr().out
+    assert "5 clips" in out and "train 4, test 1" in out
+    assert (tmp_path / "t.tsv").read_text().count("\n") == 6

@@ -1,0 +1,42 @@
+"""``physaug scan DIR``: a folder of mocap files as a table of clips."""
+from __future__ import annotations
+
+import argparse
+
+NAME = "scan"
+HELP = "list the motion files of a folder as a table (path, skeleton, class, actor, frames, fps)"
+ORDER = 15
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("folder", metavar="DIR", help="folder of HDM05 cut files or CMU files (searched recursively)")
+    p.add_argument("--classes", help="comma-separated class labels to keep")
+    p.add_argument("--cmu-index", help="CMU trial index CSV to label CMU files (cmu_motion_index.csv)")
+    p.add_argument("--heldout", help="actor to hold out: print the train/test sizes of that split")
+    p.add_argument("--out", help="write the table as TSV here (default: print it)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from collections import Counter
+
+    from physaug.io.datasets import leave_one_actor_out, scan, write_table
+
+    classes = [c.strip() for c in args.classes.split(",")] if args.classes else None
+    clips = scan(args.folder, classes=classes, cmu_index=args.cmu_index)
+    if args.out:
+        write_table(clips, args.out)
+        print(f"wrote {len(clips)} clips to {args.out}")
+    else:
+        for c in clips:
+            print(f"{c.path}\t{c.label or '-'}\t{c.actor or '-'}\t{c.frames}\t{c.fps:g}")
+    by = Counter((c.label or "-", c.actor or "-") for c in clips)
+    labels = sorted({k[0] for k in by})
+    actors = sorted({k[1] for k in by})
+    print(f"{len(clips)} clips, {len(labels)} classes, {len(actors)} actors")
+    print("class".ljust(28) + "".join(a.rjust(5) for a in actors))
+    for lab in labels:
+        print(lab[:27].ljust(28) + "".join(str(by.get((lab, a), 0)).rjust(5) for a in actors))
+    if args.heldout:
+        train, test = leave_one_actor_out(clips, args.heldout)
+        print(f"leave-one-actor-out ({args.heldout}): train {len(train)}, test {len(test)}")
+    return 0
