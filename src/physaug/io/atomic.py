@@ -11,6 +11,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 
+def _umask() -> int:
+    m = os.umask(0)
+    os.umask(m)
+    return m
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp_path)`` then move ``tmp_path`` onto ``path``."""
     path = Path(path)
@@ -20,6 +26,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     tmp_p = Path(tmp)
     try:
         write(tmp_p)
+        os.chmod(tmp_p, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
         os.replace(tmp_p, path)
     except BaseException:
         tmp_p.unlink(missing_ok=True)
