@@ -24,7 +24,11 @@ def _command_modules():
     for info in sorted(pkgutil.iter_modules(pkg.__path__), key=lambda i: i.name):
         if info.name.startswith("_"):
             continue
-        mod = importlib.import_module(f"physaug.commands.{info.name}")
+        try:
+            mod = importlib.import_module(f"physaug.commands.{info.name}")
+        except Exception as e:  # one broken command must not take the others down
+            logging.getLogger("physaug.cli").warning("command module %s failed to import: %s", info.name, e)
+            continue
         if hasattr(mod, "NAME") and hasattr(mod, "run"):
             mods.append(mod)
     return sorted(mods, key=lambda m: getattr(m, "ORDER", 100))
