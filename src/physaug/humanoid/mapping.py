@@ -1,0 +1,353 @@
+"""Retargeting both ways between a source skeleton and the humanoid.
+
+* :func:`detect_convention` / :data:`CONVENTIONS`: the name tables (ASF of HDM05
+  and CMU; the cgspeed BVH conversion of CMU). A skeleton that fits none raises
+  :class:`~physaug.errors.PhysaugError` naming the joints it lacks.
+* :class:`Retargeter` binds a humanoid to a source skeleton.
+  :meth:`Retargeter.to_reference` maps a :class:`~physaug.types.Motion` to a
+  :class:`ReferenceTrajectory` (qpos/qvel per frame, feet on the floor);
+  :meth:`Retargeter.to_motion` maps humanoid qpos back to a Motion on the source
+  skeleton.
+
+Forward map, per humanoid body: the rotation of the source segment is the
+weighted least-squares (Kabsch) rotation taking the segment's rest keypoints
+(relative to its joint) to their current positions, plus three "frame" points
+that carry the twist of the source joint just above the distal keypoint. For a
+single-bone segment (thigh, shin, arm...) that is exactly the source joint's
+global rotation; for the multi-bone torso segments (abdomen = lowerback +
+upperback, chest = thorax + clavicles, head = neck bones + head) it is the best
+rigid fit. Backward map: each body's rotation goes to its *primary* source joint
+(the one at the body's joint); other joints inside the segment get the identity
+local rotation; joints beyond the humanoid (toes, fingers, thumbs) too.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from physaug import rotations as R
+from physaug.errors import PhysaugError, ValidationError
+from physaug.humanoid.mjcf import (BODIES, BODY_NAMES, BODY_PARENTS, KEYPOINTS, NQ, NV, HumanoidModel, from_mj_quat,
+                                   from_mj_vec, to_mj_quat, to_mj_vec)
+from physaug.kinematics.fk import fk, rest_positions
+from physaug.types import Motion, Skeleton
+
+
+class MappingError(PhysaugError, ValueError):
+    """A skeleton cannot be mapped onto the humanoid."""
+
+
+@dataclass(frozen=True)
+class Convention:
+    name: str
+    keypoints: Mapping[str, str]  #: humanoid keypoint -> source joint name
+
+
+def _sided(table_l: dict[str, str], left: str, right: str) -> dict[str, str]:
+    out = {}
+    for k, v in table_l.items():
+        out[f"{k}_l"] = v.format(s=left)
+        out[f"{k}_r"] = v.format(s=right)
+    return out
+
+
+ASF = Convention("asf", {
+    "pelvis": "root", "abdomen": "lowerback", "chest": "thorax", "neck": "lowerneck", "head_top": "head_end",
+    **_sided({"hip": "{s}femur", "knee": "{s}tibia", "ankle": "{s}foot", "toe": "{s}toes", "toe_end": "{s}toes_end",
+              "shoulder": "{s}humerus", "elbow": "{s}radius", "wrist": "{s}hand", "hand_end": "{s}fingers_end"},
+             "l", "r"),
+})
+CGSPEED = Convention("cgspeed_bvh", {
+    "pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine", "neck": "Neck", "head_top": "Head_end",
+    **_sided({"hip": "{s}UpLeg", "knee": "{s}Leg", "ankle": "{s}Foot", "toe": "{s}ToeBase",
+              "toe_end": "{s}ToeBase_end", "shoulder": "{s}Arm", "elbow": "{s}ForeArm", "wrist": "{s}Hand",
+              "hand_end": "{s}HandIndex1_end"}, "Left", "Right"),
+})
+CONVENTIONS: tuple[Convention, ...] = (ASF, CGSPEED)
+
+#: source keypoints whose positions the humanoid reproduces (the "mapped joints" of the round trip)
+MAPPED_KEYPOINTS = ("pelvis", "abdomen", "chest", "neck", "hip_l", "knee_l", "ankle_l", "toe_l", "hip_r", "knee_r",
+                    "ankle_r", "toe_r", "shoulder_l", "elbow_l", "wrist_l", "shoulder_r", "elbow_r", "wrist_r")
+#: segment tips reported beside them: the head top also depends on the folded neck bones
+END_KEYPOINTS = ("head_top",)
+
+# extra keypoints used in the fit of each body (besides the distal one)
+_FIT_EXTRA = {"pelvis": ("hip_l", "hip_r"), "chest": ("shoulder_l", "shoulder_r")}
+_FRAME_WEIGHT = 0.05
+
+
+def detect_convention(skeleton: Skeleton) -> Convention:
+    """The naming convention a skeleton follows; raises :class:`MappingError` naming missing joints."""
+    names = set(skeleton.joint_names)
+    best, best_missing = None, None
+    for c in CONVENTIONS:
+        missing = [v for v in c.keypoints.values() if v not in names]
+        if not missing:
+            return c
+        if best_missing is None or len(missing) < len(best_missing):
+            best, best_missing = c, missing
+    raise MappingError(
+        f"skeleton {skeleton.name!r} cannot be mapped onto the humanoid: closest convention {best.name!r} "
+        f"lacks joints {best_missing} (supported: " + ", ".join(c.name for c in CONVENTIONS) + ")")
+
+
+def skeleton_keypoints(skeleton: Skeleton) -> dict[str, np.ndarray]:
+    """Rest keypoints (physaug frame) of a mappable skeleton."""
+    c = detect_convention(skeleton)
+    p = rest_positions(skeleton)
+    return {k: p[skeleton.index(v)].copy() for k, v in c.keypoints.items()}
+
+
+def _kabsch(v: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Rotations ``[..., 4]`` minimising sum_k w_k |R v_k - u_k|^2; v, u ``[..., K, 3]``, w ``[K]``."""
+    H = np.einsum("...ki,...kj,k->...ij", u, v, w)
+    U, _, Vt = np.linalg.svd(H)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.ones(H.shape[:-2] + (3,))
+    D[..., 2] = np.where(d == 0, 1.0, d)
+    Rm = (U * D[..., None, :]) @ Vt
+    return R.from_matrix(Rm)
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceTrajectory:
+    """A motion as the humanoid's reference: per control frame, MuJoCo frame (Z up).
+
+    ``qpos [T, 67]``, ``qvel [T, 51]`` (free joint: world linear, body-frame angular
+    velocity; ball joints: joint-frame angular velocity, as MuJoCo), ``com [T, 3]``,
+    ``xpos [T, 16, 3]`` and ``xquat [T, 16, 4]`` body poses. ``scale`` and
+    ``offset`` take source root positions to the humanoid:
+    ``pelvis = M (scale * root) + offset``.
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    fps: float
+    com: np.ndarray
+    xpos: np.ndarray
+    xquat: np.ndarray
+    scale: float
+    offset: np.ndarray
+    label: str | None = None
+    source: str | None = None
+    meta: Mapping[str, object] = field(default_factory=dict)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.qpos.shape[0])
+
+    def save(self, path) -> None:
+        from physaug.io.atomic import atomic_write
+
+        arrays = dict(qpos=self.qpos, qvel=self.qvel, com=self.com, xpos=self.xpos, xquat=self.xquat,
+                      fps=np.array(self.fps), scale=np.array(self.scale), offset=self.offset,
+                      label=np.array(self.label or ""), source=np.array(self.source or ""))
+        def write(p):
+            with open(p, "wb") as f:
+                np.savez(f, **arrays)
+
+        atomic_write(path, write)
+
+    @classmethod
+    def load(cls, path) -> "ReferenceTrajectory":
+        z = np.load(path)
+        return cls(qpos=z["qpos"], qvel=z["qvel"], fps=float(z["fps"]), com=z["com"], xpos=z["xpos"],
+                   xquat=z["xquat"], scale=float(z["scale"]), offset=z["offset"], label=str(z["label"]) or None,
+                   source=str(z["source"]) or None)
+
+
+def qvel_from_qpos(qpos: np.ndarray, fps: float) -> np.ndarray:
+    """``[T, 51]`` velocities of a qpos trajectory ``[T, 67]`` by central differences (one-sided at the ends)."""
+    qpos = np.asarray(qpos, dtype=float)
+    T = qpos.shape[0]
+    qvel = np.zeros((T, NV))
+    if T < 2:
+        return qvel
+    i0 = np.r_[0, np.arange(T - 2), T - 2]
+    i1 = np.r_[1, np.arange(2, T), T - 1]
+    dt = (i1 - i0) / fps
+    qvel[:, 0:3] = (qpos[i1, 0:3] - qpos[i0, 0:3]) / dt[:, None]
+    quats = np.concatenate([qpos[:, 3:7][:, None], qpos[:, 7:].reshape(T, 15, 4)], axis=1)  # [T, 16, 4]
+    d = R.mul(R.conj(quats[i0]), quats[i1])  # body/joint frame
+    w = R.to_rotvec(d) / dt[:, None, None]
+    qvel[:, 3:6] = w[:, 0]
+    qvel[:, 6:] = w[:, 1:].reshape(T, 45)
+    return qvel
+
+
+class Retargeter:
+    """Maps motions between a source skeleton and a humanoid (either proportions)."""
+
+    def __init__(self, model: HumanoidModel, skeleton: Skeleton):
+        self.model = model
+        self.skeleton = skeleton
+        self.convention = detect_convention(skeleton)
+        cmap = self.convention.keypoints
+        self.kp_index = {k: skeleton.index(v) for k, v in cmap.items()}
+        self.rest = rest_positions(skeleton)
+        src_kp = {k: self.rest[i] for k, i in self.kp_index.items()}
+        hum_kp = model.keypoints
+        # uniform scale source -> humanoid: ratio of leg lengths (hip to ankle)
+        def leg(kp):
+            return sum(np.linalg.norm(kp[f"knee_{s}"] - kp[f"hip_{s}"]) + np.linalg.norm(kp[f"ankle_{s}"] - kp[f"knee_{s}"])
+                       for s in "lr")
+        self.scale = float(leg(hum_kp) / leg(src_kp))
+        #: the humanoid was built from this skeleton (uniformly scaled): fit positions, else directions
+        self.same_proportions = all(
+            np.linalg.norm((hum_kp[k] - hum_kp["pelvis"]) - self.scale * (src_kp[k] - src_kp["pelvis"])) < 1e-3
+            for k in KEYPOINTS)
+        # per body: origin index, fit points, frame joint, primary joint, rest correction C
+        self.bodies = []
+        for b, par, k, dist in BODIES:
+            origin = self.kp_index[k]
+            pts = []
+            if dist is not None and b not in ("l_hand", "r_hand"):
+                pts.append(dist)
+            pts += list(_FIT_EXTRA.get(b, ()))
+            if b == "pelvis" or dist is None or b.endswith("_hand"):
+                frame = origin
+            else:
+                frame = skeleton.parents[self.kp_index[dist]]
+            # rest correction: humanoid rest segment -> source rest segment
+            if len(pts) >= 2:
+                v_h = np.stack([hum_kp[p] - hum_kp[k] for p in pts])
+                v_s = np.stack([src_kp[p] - src_kp[k] for p in pts])
+                C = _kabsch(v_h / self.scale, v_s, np.ones(len(pts)))
+            elif len(pts) == 1:
+                C = R.between_vectors(hum_kp[pts[0]] - hum_kp[k], src_kp[pts[0]] - src_kp[k])
+            else:
+                C = R.identity()
+            pidx = [self.kp_index[p] for p in pts]
+            v_rest = np.stack([self.rest[i] - self.rest[origin] for i in pidx]) if pidx else np.zeros((0, 3))
+            L = max(float(np.max(np.linalg.norm(v_rest, axis=-1))) if pidx else 0.0, 0.05)
+            self.bodies.append(dict(name=b, origin=origin, pts=pidx, pt_names=pts, frame=frame, C=C, L=L, v_rest=v_rest))
+        # primary source joint of each body, and the body each source joint belongs to
+        self.primary = {self.kp_index[k]: i for i, (b, par, k, dist) in enumerate(BODIES)}
+        # mapped joints (for the round trip)
+        self.mapped = {k: self.kp_index[k] for k in MAPPED_KEYPOINTS + END_KEYPOINTS}
+
+    # ------------------------------------------------------------------
+    def body_rotations(self, motion: Motion) -> np.ndarray:
+        """``[T, 16, 4]`` humanoid body world rotations (physaug frame) for ``motion``.
+
+        Bodies are fitted root to leaves: each body's joint sits where its parent
+        put it, and the body turns (weighted Kabsch) so that its rest keypoints
+        point at the scaled source keypoints (when the humanoid has the source's
+        proportions; otherwise along the source's segment directions), with the
+        twist taken from the source frame joint (three axis points of small weight)."""
+        if motion.skeleton is not self.skeleton and not motion.skeleton.allclose(self.skeleton, atol=1e-6):
+            raise ValidationError("Retargeter: the motion's skeleton differs from the bound skeleton "
+                                  f"({motion.skeleton.name!r} vs {self.skeleton.name!r})")
+        pos, grot = fk(self.skeleton, motion.rotations, motion.root_pos)
+        pos = pos * self.scale
+        T = motion.n_frames
+        hum = self.model.keypoints
+        G = np.empty((T, 16, 4))
+        O = np.empty((T, 16, 3))
+        eye = np.eye(3)
+        for i, ((b, par, k, dist), bd) in enumerate(zip(BODIES, self.bodies)):
+            if i == 0:
+                O[:, 0] = pos[:, bd["origin"]]
+            else:
+                p = BODY_PARENTS[i]
+                O[:, i] = O[:, p] + R.apply(G[:, p], hum[k] - hum[BODIES[p][2]])
+            L = bd["L"]
+            Gf = R.mul(grot[:, bd["frame"]], bd["C"])
+            v_f = np.broadcast_to(eye * L, (T, 3, 3))
+            u_f = R.apply(Gf[:, None, :], v_f)
+            if len(bd["pts"]) == 1:
+                # one keypoint: the frame's twist, then the smallest turn that points at it
+                base = O[:, i] if self.same_proportions else pos[:, bd["origin"]]
+                u = pos[:, bd["pts"][0]] - base
+                v = R.apply(Gf, hum[bd["pt_names"][0]] - hum[k])
+                G[:, i] = R.mul(R.between_vectors(v, u), Gf)
+            elif bd["pts"]:
+                v_h = np.stack([hum[q] - hum[k] for q in bd["pt_names"]])
+                v = np.concatenate([np.broadcast_to(v_h, (T,) + v_h.shape), v_f], axis=1)
+                base = O[:, i] if self.same_proportions else pos[:, bd["origin"]]
+                u = np.concatenate([pos[:, bd["pts"]] - base[:, None], u_f], axis=1)
+                w = np.r_[np.ones(len(bd["pts"])), np.full(3, _FRAME_WEIGHT)]
+                G[:, i] = _kabsch(v, u, w)
+            else:
+                G[:, i] = Gf
+        return G
+
+    def to_reference(self, motion: Motion, *, fps: float | None = None, floor_percentile: float = 1.0,
+                     floor: str = "feet") -> ReferenceTrajectory:
+        """The humanoid's reference trajectory for ``motion``.
+
+        Args:
+            fps: resample first (e.g. the control rate); default: keep the motion's rate.
+            floor_percentile: the clip is shifted vertically so that this percentile of the
+                per-frame lowest foot-box corner lies on the floor (z = 0).
+        """
+        from physaug.kinematics.fk import resample
+
+        if fps is not None and abs(fps - motion.fps) > 1e-9:
+            motion = resample(motion, fps)
+        G = self.body_rotations(motion)
+        T = motion.n_frames
+        Gmj = to_mj_quat(G)
+        qpos = np.zeros((T, NQ))
+        qpos[:, 0:3] = to_mj_vec(motion.root_pos * self.scale)
+        qpos[:, 3:7] = Gmj[:, 0]
+        for b in range(1, 16):
+            p = BODY_PARENTS[b]
+            qpos[:, 7 + 4 * (b - 1): 11 + 4 * (b - 1)] = R.mul(R.conj(Gmj[:, p]), Gmj[:, b])
+        # canonical sign (w >= 0) for determinism of downstream differences
+        quats = qpos[:, 3:].reshape(T, 16, 4)
+        quats = np.where(quats[..., :1] < 0, -quats, quats)
+        qpos[:, 3:] = quats.reshape(T, 64)
+        low = self.model.foot_corners(qpos)[..., 2].min(axis=-1)
+        dz = -float(np.percentile(low, floor_percentile))
+        offset = np.array([0.0, 0.0, dz])
+        qpos[:, 0:3] += offset
+        qvel = qvel_from_qpos(qpos, motion.fps)
+        xpos, xquat = self.model.fk(qpos)
+        com = self.model.com(qpos, xpos, xquat)
+        return ReferenceTrajectory(qpos=qpos, qvel=qvel, fps=motion.fps, com=com, xpos=xpos, xquat=xquat,
+                                   scale=self.scale, offset=offset, label=motion.label, source=motion.source,
+                                   meta={"convention": self.convention.name, "skeleton": self.skeleton.name})
+
+    def to_motion(self, qpos: np.ndarray, fps: float, *, offset: np.ndarray | None = None,
+                  label: str | None = None, source: str | None = None) -> Motion:
+        """A humanoid trajectory ``[T, 67]`` as a Motion on the source skeleton.
+
+        ``offset`` (default: none) is the translation :meth:`to_reference` added; the
+        root position is ``M^T (pelvis - offset) / scale``.
+        """
+        qpos = np.asarray(qpos, dtype=float)
+        if qpos.ndim != 2 or qpos.shape[1] != NQ:
+            raise ValidationError(f"to_motion: qpos shape {qpos.shape}, expected (T, {NQ})")
+        T = qpos.shape[0]
+        _, xquat = self.model.fk(qpos)
+        G = from_mj_quat(xquat)  # [T, 16, 4] physaug frame
+        Rseg = R.mul(G, R.conj(np.stack([bd["C"] for bd in self.bodies]))[None])
+        sk = self.skeleton
+        J = sk.n_joints
+        glob = np.empty((T, J, 4))
+        for j in range(J):
+            if j in self.primary:
+                glob[:, j] = Rseg[:, self.primary[j]]
+            else:
+                glob[:, j] = glob[:, sk.parents[j]]
+        local = np.empty((T, J, 4))
+        local[:, 0] = glob[:, 0]
+        par = np.array(sk.parents[1:])
+        local[:, 1:] = R.mul(R.conj(glob[:, par]), glob[:, 1:])
+        local = np.where(local[..., :1] < 0, -local, local)
+        off = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
+        root = from_mj_vec(qpos[:, 0:3] - off) / self.scale
+        return Motion(sk, fps, root, R.normalize(local), label=label, source=source,
+                      meta={"from": "humanoid", "convention": self.convention.name})
+
+    def mapped_positions(self, motion: Motion, keys=MAPPED_KEYPOINTS) -> np.ndarray:
+        """``[T, K, 3]`` positions of ``keys`` (default :data:`MAPPED_KEYPOINTS`) in a motion on the source skeleton."""
+        return motion.positions()[:, [self.mapped[k] for k in keys]]
+
+
+def retarget(motion: Motion, model: HumanoidModel, **kw) -> ReferenceTrajectory:
+    """Shortcut: ``Retargeter(model, motion.skeleton).to_reference(motion, **kw)``."""
+    return Retargeter(model, motion.skeleton).to_reference(motion, **kw)

@@ -1,0 +1,120 @@
+"""The MuJoCo humanoid: sizes, mass, height, PD standing, MJCF file."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+from physaug import rotations as R
+from physaug.humanoid import build_humanoid
+from physaug.humanoid.mjcf import BODY_NAMES, JOINT_BODIES
+
+
+def _geom_height(m, d):
+    top, bot = -np.inf, np.inf
+    for g in range(m.ngeom):
+        if m.geom_bodyid[g] == 0:
+            continue
+        c, Rm, size = d.geom_xpos[g], d.geom_xmat[g].reshape(3, 3), m.geom_size[g]
+        t = m.geom_type[g]
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            top, bot = max(top, c[2] + size[0]), min(bot, c[2] - size[0])
+        elif t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+            ends = c + np.outer([-1, 1], Rm[:, 2] * size[1])
+            top, bot = max(top, ends[:, 2].max() + size[0]), min(bot, ends[:, 2].min() - size[0])
+        elif t == mujoco.mjtGeom.mjGEOM_BOX:
+            s = np.array([[a, b, e] for a in (-1, 1) for b in (-1, 1) for e in (-1, 1)]) * size
+            z = (c + s @ Rm.T)[:, 2]
+            top, bot = max(top, z.max()), min(bot, z.min())
+    return top - bot
+
+
+@pytest.fixture(scope="module", params=["default", "hdm05"])
+def humanoid(request, hdm_kick):
+    return build_humanoid() if request.param == "default" else build_humanoid(hdm_kick.skeleton, mass=62.0)
+
+
+def test_sizes_mass_height(humanoid):
+    m = humanoid.compile()
+    assert (m.nq, m.nv, m.nu) == (67, 51, 45)
+    assert m.nbody == 17 and m.njnt == 16
+    assert sum(m.jnt_type == mujoco.mjtJoint.mjJNT_BALL) == 15 and m.jnt_type[0] == mujoco.mjtJoint.mjJNT_FREE
+    assert [m.body(i + 1).name for i in range(16)] == list(BODY_NAMES)
+    assert abs(m.body_mass.sum() - humanoid.mass) / humanoid.mass < 0.01
+    d = mujoco.MjData(m)
+    d.qpos[:] = humanoid.standing_qpos()
+    mujoco.mj_forward(m, d)
+    assert abs(_geom_height(m, d) - 1.70) < 0.01
+    assert abs(humanoid.height - 1.70) < 1e-9
+
+
+def test_numpy_kinematics_match_mujoco(humanoid):
+    m = humanoid.compile()
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    q = humanoid.standing_qpos()
+    q[3:] = R.normalize(q[3:].reshape(16, 4) + 0.3 * rng.normal(size=(16, 4))).reshape(-1)
+    q[:3] += rng.normal(size=3)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    xpos, xquat = humanoid.fk(q)
+    assert np.abs(xpos - d.xpos[1:]).max() < 1e-6
+    assert np.all(R.angle_between(xquat, d.xquat[1:]) < 1e-6)
+    assert np.abs(humanoid.com(q) - d.subtree_com[1]).max() < 1e-6
+
+
+def test_actuators_are_rotvec_servos(humanoid):
+    m = humanoid.compile()
+    assert [m.actuator(i).name for i in range(3)] == [f"{JOINT_BODIES[0]}_{a}" for a in "xyz"]
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    q = humanoid.standing_qpos()
+    q[7:] = R.normalize(q[7:].reshape(15, 4) + 0.2 * rng.normal(size=(15, 4))).reshape(-1)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    # actuator length = rotation vector of the joint quaternion
+    assert np.allclose(d.actuator_length.reshape(15, 3), R.to_rotvec(q[7:].reshape(15, 4)), atol=1e-9)
+    assert np.allclose(m.actuator_gainprm[:, 0].reshape(15, 3), humanoid.kp[:, None])
+    assert np.allclose(m.actuator_forcerange[:, 1].reshape(15, 3), humanoid.torque_limit[:, None])
+
+
+def test_pd_standing_5s(humanoid):
+    m = humanoid.compile()
+    d = mujoco.MjData(m)
+    q0 = humanoid.standing_qpos()
+    d.qpos[:] = q0
+    d.ctrl[:] = R.to_rotvec(q0[7:].reshape(15, 4)).reshape(-1)
+    head = m.body("head").id
+    h0 = None
+    for _ in range(5):
+        mujoco.mj_step(m, d, int(round(1.0 / m.opt.timestep)))
+        if h0 is None:
+            h0 = d.xpos[head, 2]
+        assert d.xpos[head, 2] > 0.95 * h0
+    assert abs(d.qpos[2] - q0[2]) < 0.05
+    assert np.linalg.norm(d.qpos[:2] - q0[:2]) < 0.1
+
+
+def test_save_and_reload(tmp_path, humanoid):
+    p = humanoid.save(tmp_path / "h.xml")
+    m = mujoco.MjModel.from_xml_path(str(p))
+    assert m.nv == 51
+
+
+def test_bad_arguments():
+    from physaug.errors import PhysaugError
+
+    with pytest.raises(PhysaugError):
+        build_humanoid(mass=-1)
+    with pytest.raises(PhysaugError):
+        build_humanoid(height=12.0)
+
+
+def test_unmappable_skeleton():
+    from physaug.errors import PhysaugError
+    from physaug.types import make_skeleton
+
+    sk = make_skeleton(["root", "lfemur", "ltibia"], [-1, 0, 1], [[0, 1, 0], [0.1, -0.1, 0], [0, -0.4, 0]], name="tiny")
+    with pytest.raises(PhysaugError, match="lacks joints.*lhumerus"):
+        build_humanoid(sk)

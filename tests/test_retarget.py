@@ -1,0 +1,101 @@
+"""Retargeting both ways: round trips, floor placement, velocities, name tables."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from physaug.humanoid import END_KEYPOINTS, MAPPED_KEYPOINTS, Retargeter, build_humanoid, detect_convention
+
+
+def _round_trip_error(motion, humanoid):
+    rt = Retargeter(humanoid, motion.skeleton)
+    ref = rt.to_reference(motion)
+    back = rt.to_motion(ref.qpos, motion.fps, offset=ref.offset)
+    err = np.linalg.norm(rt.mapped_positions(back) - rt.mapped_positions(motion), axis=-1)
+    # the head top folds three neck bones into one segment: within 2 cm
+    tip = np.linalg.norm(rt.mapped_positions(back, END_KEYPOINTS) - rt.mapped_positions(motion, END_KEYPOINTS), axis=-1)
+    assert tip.max() < 0.02
+    return err, rt, ref
+
+
+@pytest.mark.parametrize("clip", ["hdm_kick", "cmu_walk", "cmu_kick"])
+@pytest.mark.parametrize("height", [1.70, None])
+def test_round_trip_within_1cm(clip, height, request):
+    motion = request.getfixturevalue(clip)
+    hum = build_humanoid(motion.skeleton, height=height)
+    err, rt, _ = _round_trip_error(motion, hum)
+    assert rt.same_proportions
+    assert err.max() < 0.01, {k: float(err[:, i].max()) for i, k in enumerate(MAPPED_KEYPOINTS)}
+    # documented scaling: leg-length ratio, = height ratio for a model built from the skeleton
+    if height is None:
+        assert rt.scale == pytest.approx(1.0)
+
+
+def test_round_trip_default_body(hdm_kick):
+    err, rt, _ = _round_trip_error(hdm_kick, build_humanoid())
+    assert not rt.same_proportions
+    assert err.max() < 0.01
+
+
+def test_feet_on_floor_and_reference_fields(hdm_kick):
+    mujoco = pytest.importorskip("mujoco")
+    hum = build_humanoid(hdm_kick.skeleton)
+    rt = Retargeter(hum, hdm_kick.skeleton)
+    ref = rt.to_reference(hdm_kick, fps=30.0)
+    assert ref.fps == 30.0 and ref.qpos.shape == (hdm_kick.slice(0, None, 4).n_frames, 67)
+    low = hum.foot_corners(ref.qpos)[..., 2].min(axis=-1)
+    assert abs(np.percentile(low, 1.0)) < 1e-9
+    assert low.min() > -0.01  # the stance foot is on the floor, not deep in it
+    # CoM and body poses agree with MuJoCo
+    m = hum.compile()
+    d = mujoco.MjData(m)
+    for t in (0, ref.n_frames // 2):
+        d.qpos[:] = ref.qpos[t]
+        mujoco.mj_forward(m, d)
+        assert np.abs(d.subtree_com[1] - ref.com[t]).max() < 1e-6
+        assert np.abs(d.xpos[1:] - ref.xpos[t]).max() < 1e-6
+    # velocities: integrating qvel over half a frame from both sides meets in the middle
+    dt = 1.0 / ref.fps
+    t = ref.n_frames // 2
+    a = ref.qpos[t - 1].copy()
+    mujoco.mj_integratePos(m, a, ref.qvel[t], dt)
+    b = ref.qpos[t + 1].copy()
+    mujoco.mj_integratePos(m, b, ref.qvel[t], -dt)
+    v = np.zeros(51)
+    mujoco.mj_differentiatePos(m, v, dt, b, a)
+    assert np.abs(v).max() < 0.5 * np.abs(ref.qvel[t]).max() + 1e-6
+
+
+def test_conventions(hdm_kick, shared_data):
+    from physaug.io import load_motion
+
+    assert detect_convention(hdm_kick.skeleton).name == "asf"
+    bvh = load_motion(shared_data / "cmu" / "bvh_cgspeed" / "02_05.bvh").slice(0, 240)
+    assert detect_convention(bvh.skeleton).name == "cgspeed_bvh"
+    err, rt, _ = _round_trip_error(bvh, build_humanoid(bvh.skeleton))
+    # cgspeed folds LeftShoulder/RightShoulder (clavicles) into the chest: shoulders move up to ~1.5 cm
+    assert err.max() < 0.02
+    legs = [MAPPED_KEYPOINTS.index(k) for k in ("ankle_l", "ankle_r", "knee_l", "knee_r", "toe_l", "toe_r")]
+    assert err[:, legs].max() < 1e-3
+
+
+@pytest.mark.shared
+def test_round_trip_shared_clips(shared_data):
+    from physaug.io import load_motion
+
+    clips = [("hdm05/cut/kickLFront1Reps/HDM_mm_kickLFront1Reps_019_120.amc", "hdm05/asf/HDM_mm.asf"),
+             ("hdm05/cut/squat1Reps/" + sorted((shared_data / "hdm05/cut/squat1Reps").iterdir())[0].name,
+              None),
+             ("cmu/amc/09_06-run.amc", "cmu/asf/09-run.asf")]
+    for path, asf in clips:
+        p = shared_data / path
+        if asf is None:
+            actor = p.name.split("_")[1]
+            asf = f"hdm05/asf/HDM_{actor}.asf"
+        m = load_motion(p, skeleton=shared_data / asf).slice(0, 480)
+        err, _, _ = _round_trip_error(m, build_humanoid(m.skeleton))
+        legs = [MAPPED_KEYPOINTS.index(k) for k in MAPPED_KEYPOINTS if k[:3] in ("hip", "kne", "ank", "toe", "pel")]
+        assert err[:, legs].max() < 1e-3, path
+        # torso joints: the folded spine bones (lowerback+upperback) and clavicles move them up to ~1.3 cm
+        assert err.max() < 0.015, (path, float(err.max()))
+        assert np.median(err.max(axis=0)) < 0.01, path
