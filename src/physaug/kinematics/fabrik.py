@@ -122,29 +122,47 @@ def fabrik(positions: np.ndarray, target: np.ndarray, *, lengths: np.ndarray | N
         cum = np.concatenate([np.zeros((idx.size, 1)), np.cumsum(L[idx], axis=1)], axis=1)
         P[idx] = root[idx, None] + u[:, None] * cum[:, :, None]
     active = todo & ~far
-    for it in range(max_iter):
-        idx = np.nonzero(active)[0]
-        if idx.size == 0:
-            break
-        X = P[idx]
-        Lr = L[idx]
-        tt = t[idx]
-        # backward: effector to target, then each pivot towards its neighbour
-        X[:, -1] = tt
-        for k in range(K - 2, -1, -1):
-            d = X[:, k] - X[:, k + 1]
-            n = _norm(d)
-            X[:, k] = X[:, k + 1] + d * (Lr[:, k] / np.maximum(n, _EPS))[:, None]
-        # forward: root back to its place
-        X[:, 0] = root[idx]
-        for k in range(K - 1):
-            d = X[:, k + 1] - X[:, k]
-            n = _norm(d)
-            X[:, k + 1] = X[:, k] + d * (Lr[:, k] / np.maximum(n, _EPS))[:, None]
-        P[idx] = X
-        iters[idx] += 1
-        e = _norm(X[:, -1] - tt)
-        active[idx] = e > tol
+    idx = np.nonzero(active)[0]
+    if idx.size:
+        # the frames still iterating, laid out [K, 3, n] so every update is on contiguous rows;
+        # finished frames are dropped whenever a quarter of them is done
+        X = np.ascontiguousarray(P[idx].transpose(1, 2, 0))
+        Lr = np.ascontiguousarray(L[idx].T)  # [K-1, n]
+        tt = np.ascontiguousarray(t[idx].T)  # [3, n]
+        r0 = np.ascontiguousarray(root[idx].T)
+        alive = np.ones(idx.size, dtype=bool)
+        for it in range(max_iter):
+            # backward: effector to target, then each pivot towards its neighbour
+            X[K - 1] = tt
+            for k in range(K - 2, -1, -1):
+                d = X[k] - X[k + 1]
+                s_ = Lr[k] / np.maximum(np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), _EPS)
+                np.multiply(d, s_, out=d)
+                np.add(X[k + 1], d, out=X[k])
+            # forward: root back to its place, each pivot towards the next
+            X[0] = r0
+            for k in range(K - 1):
+                d = X[k + 1] - X[k]
+                s_ = Lr[k] / np.maximum(np.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), _EPS)
+                np.multiply(d, s_, out=d)
+                np.add(X[k], d, out=X[k + 1])
+            iters[idx[alive]] += 1
+            d = X[K - 1] - tt
+            going = alive & ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) > tol * tol)
+            done = alive & ~going
+            if done.any():  # written back the moment they converge: a frame's result never
+                P[idx[done]] = X[:, :, done].transpose(2, 0, 1)  # depends on the others in its batch
+            alive = going
+            if it == max_iter - 1:
+                P[idx[alive]] = X[:, :, alive].transpose(2, 0, 1)
+                break
+            n_alive = int(alive.sum())
+            if n_alive == 0:
+                break
+            if n_alive <= 0.75 * alive.size:
+                idx, X, Lr, tt, r0 = (idx[alive], np.ascontiguousarray(X[:, :, alive]), Lr[:, alive],
+                                      tt[:, alive], r0[:, alive])
+                alive = np.ones(idx.size, dtype=bool)
 
     if init is not None:
         _restore_bend_side(P, init, root, todo & reachable)
@@ -213,25 +231,76 @@ def pivots_to_rotations(skeleton: Skeleton, rotations: np.ndarray, positions: np
             (see :func:`chain_indices`).
         new_pivot_pos: solved positions; segment lengths must match the source's.
 
-    Only the local rotations of pivots ``0 .. K-2`` change: pivot ``k`` gets
-    ``S_k``, the smallest rotation from where its parent's change carries
-    segment ``k`` to where it must point (``D_k = S_k D_{k-1}``, ``D_{-1} = 1``).
+    Only the local rotations of pivots ``0 .. K-2`` change (see :func:`pivot_swings`).
     """
+    piv = list(pivots)
+    par = [skeleton.parents[a] for a in piv[:-1]]
     out = np.array(rotations, dtype=np.float64, copy=True)
-    N = out.shape[0]
-    parents = skeleton.parents
-    D = R.identity((N,))
-    for k in range(len(pivots) - 1):
-        a, b = pivots[k], pivots[k + 1]
-        v_src = positions[:, b] - positions[:, a]
-        v_cand = R.apply(D, v_src)
-        v_new = new_pivot_pos[:, k + 1] - new_pivot_pos[:, k]
+    out[:, piv[:-1]] = pivot_swings(positions[:, piv], global_rot[:, piv[:-1]], global_rot[:, par], new_pivot_pos)
+    return out
+
+
+def _frame_map(u0: np.ndarray, n0: np.ndarray, u1: np.ndarray, n1: np.ndarray) -> np.ndarray:
+    """Rotations ``[..., 4]`` taking the orthonormal pair ``(u0, n0)`` onto ``(u1, n1)``."""
+    A = np.stack([u0, n0, np.cross(u0, n0)], axis=-1)
+    B = np.stack([u1, n1, np.cross(u1, n1)], axis=-1)
+    return R.from_matrix(B @ np.swapaxes(A, -1, -2))
+
+
+def _plane_normal(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(u, n, ok)``: unit ``b - a``, unit normal of the plane ``a b c`` (perpendicular to ``u``) and
+    whether the three points are far enough from collinear to define it."""
+    u = b - a
+    u = u / np.maximum(_norm(u), _EPS)[..., None]
+    w = np.cross(u, c - b)
+    nw = _norm(w)
+    ok = nw > 1e-6 * np.maximum(_norm(c - b), _EPS)
+    return u, w / np.maximum(nw, _EPS)[..., None], ok
+
+
+def pivot_swings(src_pivot_pos: np.ndarray, g_pivot: np.ndarray, g_parent: np.ndarray,
+                 new_pivot_pos: np.ndarray, rule: str = "swing") -> np.ndarray:
+    """The new local rotations ``[..., K-1, 4]`` of pivots ``0 .. K-2``.
+
+    Args:
+        src_pivot_pos: ``[..., K, 3]`` source pivot positions.
+        g_pivot: ``[..., K-1, 4]`` source global rotations of those pivots.
+        g_parent: ``[..., K-1, 4]`` source global rotations of their parents.
+        new_pivot_pos: ``[..., K, 3]`` solved pivot positions.
+
+    Pivot ``k`` gets ``S_k``, the smallest rotation from where its parent's
+    change carries segment ``k`` to where it must point: with the world-space
+    change ``D_k = S_k D_{k-1}`` (``D_{-1} = 1``) of segment ``k`` and every
+    joint on it, the new local rotation is
+    ``conj(D_{k-1} G_parent) * D_k G_pivot``. Joints between pivots keep their
+    local rotations, so they ride along with ``D_k``.
+
+    ``rule="plane"`` changes only the chain root's rotation: instead of the
+    smallest swing it is the rotation that takes both its segment and the
+    bending plane (of pivots 0, 1, 2) onto their new places, so the next pivot
+    bends about the same axis of its parent as before (a hinge knee stays a
+    hinge for a two-segment chain). Frames whose chain is straight fall back
+    to the swing.
+    """
+    if rule not in ("swing", "plane"):
+        raise ValueError(f"pivot_swings: rule must be 'swing' or 'plane', got {rule!r}")
+    lead = np.broadcast_shapes(src_pivot_pos.shape[:-2], new_pivot_pos.shape[:-2], g_pivot.shape[:-2],
+                               g_parent.shape[:-2])
+    K = src_pivot_pos.shape[-2]
+    D = R.identity(lead)
+    out = np.empty(lead + (K - 1, 4))
+    for k in range(K - 1):
+        v_cand = R.apply(D, src_pivot_pos[..., k + 1, :] - src_pivot_pos[..., k, :])
+        v_new = new_pivot_pos[..., k + 1, :] - new_pivot_pos[..., k, :]
         S = R.between_vectors(v_cand, v_new)
-        p = parents[a]
-        g_par_new = R.mul(D, global_rot[:, p])  # the parent moved with the previous segment
+        if k == 0 and rule == "plane" and K >= 3:
+            u0, n0, ok0 = _plane_normal(src_pivot_pos[..., 0, :], src_pivot_pos[..., 1, :], src_pivot_pos[..., 2, :])
+            u1, n1, ok1 = _plane_normal(new_pivot_pos[..., 0, :], new_pivot_pos[..., 1, :], new_pivot_pos[..., 2, :])
+            M = _frame_map(np.broadcast_to(u0, u1.shape), np.broadcast_to(n0, n1.shape), u1, n1)
+            S = np.where((ok0 & ok1)[..., None], M, S)
+        g_par_new = R.mul(D, g_parent[..., k, :])  # the parent rode along with the previous segment
         D = R.mul(S, D)
-        g_new = R.mul(D, global_rot[:, a])
-        out[:, a] = R.normalize(R.mul(R.conj(g_par_new), g_new))
+        out[..., k, :] = R.normalize(R.mul(R.conj(g_par_new), R.mul(D, g_pivot[..., k, :])))
     return out
 
 
