@@ -1,6 +1,8 @@
 """Pictures: physaug.viz.render and `physaug show`. Properties checked on the pixels read back."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -281,3 +283,28 @@ def test_cli_help_lists_show(capsys):
         main(["show", "--help"])
     txt = capsys.readouterr().out
     assert "--layout" in txt and "contact sheet" in txt and "(default: None)" not in txt
+
+
+def test_show_targets_from_ik_manifest(tmp_path, sample_dir):
+    """`physaug show --targets manifest.jsonl` draws each IK motion's p_key as a dot (paper's Fig. 9)."""
+    import json
+
+    import imageio.v3 as iio
+
+    from physaug.cli import main
+
+    src = sample_dir / "hdm05/HDM_bd_kickLFront1Reps_001_120.amc"
+    spec = Path(__file__).resolve().parents[1] / "configs/ik/hdm05_kickLFront1Reps.toml"
+    assert main(["augment-ik", "--spec", str(spec), str(src), "--n", "1", "--seed", "3", "--out", str(tmp_path)]) == 0
+    row = json.loads((tmp_path / "manifest.jsonl").read_text().splitlines()[0])
+    ik = tmp_path / row["output"]
+    out = tmp_path / "fig.png"
+    assert main(["show", str(src), str(ik), "--targets", str(tmp_path / "manifest.jsonl"),
+                 "--colors", "original,generated", "--frames", "1", "--out", str(out)]) == 0
+    with_dot = iio.imread(out)
+    assert main(["show", str(src), str(ik), "--colors", "original,generated", "--frames", "1",
+                 "--out", str(tmp_path / "nodot.png")]) == 0
+    without = iio.imread(tmp_path / "nodot.png")
+    assert with_dot.shape == without.shape and np.any(with_dot != without)
+    with pytest.raises(SystemExit):
+        main(["show", str(src), "--targets"])

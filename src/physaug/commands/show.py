@@ -57,6 +57,31 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="camera azimuth about the up axis, 0 = looking from +Z (default: chosen per motion)%(default).0s")
     p.add_argument("--elev", type=float, default=15.0, metavar="DEG", help="camera elevation above the ground")
     p.add_argument("--no-shadows", action="store_true", help="do not draw floor shadows%(default).0s")
+    p.add_argument("--targets", nargs="+", metavar="MANIFEST",
+                   help="manifest.jsonl files of augment-ik: each FILE named in a row's 'output' gets its "
+                        "target p_key drawn as a dot in its colour (the paper's Fig. 9)%(default).0s")
+
+
+def _targets(files: list[str], manifests: list[str]) -> list:
+    """Per file, the ``p_key`` [3] of the manifest row whose ``output`` names it, else None."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from physaug.errors import ValidationError
+    from physaug.io.manifest import read_manifest
+
+    by_name: dict[str, list[float]] = {}
+    for m in manifests:
+        if not Path(m).is_file():
+            raise ValidationError(f"--targets: {m} not found")
+        for row in read_manifest(m):
+            if row.get("output") and row.get("p_key") is not None:
+                by_name[Path(str(row["output"])).name] = row["p_key"]
+    pts = [np.asarray(by_name[Path(f).name], dtype=float) if Path(f).name in by_name else None for f in files]
+    if all(p is None for p in pts):
+        raise ValidationError("--targets: no FILE is named in the manifests' 'output' column")
+    return pts
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
         labels = args.labels
     else:
         labels = [Path(f).stem for f in args.files]
-    kw = dict(colors=args.colors, labels=labels, layout=args.layout, fps=args.fps, title=args.title,
+    points = _targets(args.files, args.targets) if args.targets else None
+    kw = dict(colors=args.colors, labels=labels, layout=args.layout, fps=args.fps, title=args.title, points=points,
               start=args.start, end=args.end, azim=args.azim, elev=args.elev, shadows=not args.no_shadows)
     side = args.layout == "side" and n > 1
     t0 = time.perf_counter()
