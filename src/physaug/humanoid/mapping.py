@@ -306,7 +306,7 @@ class Retargeter:
         qpos[:, 0:3] += offset
         qvel = qvel_from_qpos(qpos, motion.fps)
         xpos, xquat = self.model.fk(qpos)
-        com = self.model.com(qpos, xpos, xquat)
+        com = self.model.com(qpos)
         return ReferenceTrajectory(qpos=qpos, qvel=qvel, fps=motion.fps, com=com, xpos=xpos, xquat=xquat,
                                    scale=self.scale, offset=offset, label=motion.label, source=motion.source,
                                    meta={"convention": self.convention.name, "skeleton": self.skeleton.name})

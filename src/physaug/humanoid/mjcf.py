@@ -162,24 +162,39 @@ class HumanoidModel:
             xquat[..., b, :] = R.mul(xquat[..., p, :], qpos[..., a:a + 4])
         return xpos, xquat
 
-    def com(self, qpos: np.ndarray, xpos=None, xquat=None) -> np.ndarray:
-        """Whole-body centre of mass ``[..., 3]`` (MuJoCo frame)."""
+    def fk_mat(self, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Body world positions ``[..., 16, 3]`` and rotation matrices ``[..., 16, 3, 3]`` (fast path)."""
+        qpos = np.asarray(qpos, dtype=float)
+        lead = qpos.shape[:-1]
+        mats = R.to_matrix(qpos[..., 3:].reshape(lead + (16, 4)))
+        xmat = np.empty_like(mats)
+        xpos = np.empty(lead + (16, 3))
+        xmat[..., 0, :, :] = mats[..., 0, :, :]
+        xpos[..., 0, :] = qpos[..., 0:3]
+        for b in range(1, 16):
+            p = self.body_parents[b]
+            xpos[..., b, :] = xpos[..., p, :] + xmat[..., p, :, :] @ self.body_pos[b]
+            xmat[..., b, :, :] = xmat[..., p, :, :] @ mats[..., b, :, :]
+        return xpos, xmat
+
+    def com(self, qpos: np.ndarray, xpos=None, xmat=None) -> np.ndarray:
+        """Whole-body centre of mass ``[..., 3]`` (MuJoCo frame); ``xpos, xmat`` from :meth:`fk_mat`."""
         if xpos is None:
-            xpos, xquat = self.fk(qpos)
-        ci = xpos + R.apply(xquat, self.body_ipos)
+            xpos, xmat = self.fk_mat(qpos)
+        ci = xpos + np.einsum("...bij,bj->...bi", xmat, self.body_ipos)
         return np.einsum("...bk,b->...k", ci, self.body_mass) / self.body_mass.sum()
 
-    def foot_corners(self, qpos: np.ndarray, xpos=None, xquat=None) -> np.ndarray:
+    def foot_corners(self, qpos: np.ndarray, xpos=None, xmat=None) -> np.ndarray:
         """``[..., 16, 3]`` world corners of the two foot boxes (8 left, then 8 right)."""
         if xpos is None:
-            xpos, xquat = self.fk(qpos)
+            xpos, xmat = self.fk_mat(qpos)
         out = []
         signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
         for name in ("l_foot", "r_foot"):
             b = self.body_names.index(name)
             c, h, q = self.foot_boxes[name]
             local = c + R.apply(q, signs * h)  # [8, 3]
-            out.append(xpos[..., b:b + 1, :] + R.apply(xquat[..., b:b + 1, :], local))
+            out.append(xpos[..., b:b + 1, :] + np.einsum("...ij,kj->...ki", xmat[..., b, :, :], local))
         return np.concatenate(out, axis=-2)
 
     def rest_qpos(self) -> np.ndarray:
@@ -224,8 +239,8 @@ class HumanoidModel:
                 name, par = BODY_NAMES[i], BODY_NAMES[BODY_PARENTS[i]]
                 local = R.mul(R.conj(glob[par]), glob[name])
                 q[7 + 4 * (i - 1): 11 + 4 * (i - 1)] = to_mj_quat(local)
-            xpos, xquat = self.fk(q)
-            com = self.com(q, xpos, xquat)
+            xpos, xmat = self.fk_mat(q)
+            com = self.com(q, xpos, xmat)
             ankles = 0.5 * (xpos[..., BODY_NAMES.index("l_foot"), :] + xpos[..., BODY_NAMES.index("r_foot"), :])
             target = ankles + np.array([0.04 * self.meta.get("unit", 1.0), 0.0, 0.0])  # CoM 4 cm before the ankles
             err = from_mj_vec(com - target)

@@ -1,0 +1,123 @@
+"""A small batched simulator interface over MuJoCo: N copies of one model, stepped together.
+
+Everything above it (the imitation environments, the MPC corrector, PPO) talks
+to :class:`Simulator` only: ``set_state``, ``step(ctrl, nsub)`` and the ``qpos`` /
+``qvel`` arrays. Two backends give bit-identical results:
+
+* ``"serial"``: ``mujoco.mj_step(m, d, nsub)`` on each ``MjData`` in turn;
+* ``"rollout"``: one ``mujoco.rollout`` call on a persistent thread pool
+  (``nthread`` threads, the GIL released) for the whole batch.
+
+Each control interval starts from the physics state alone: the solver
+warm-start is cleared (``rollout`` does not return it), so a rollout from a
+stored state is reproducible bit for bit, whichever backend and batch size.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from physaug.errors import ValidationError
+
+
+class Simulator:
+    """``n`` humanoids (or any MuJoCo model) stepped with held controls.
+
+    Args:
+        model: a :class:`~physaug.humanoid.mjcf.HumanoidModel` or a ``mujoco.MjModel``.
+        n: batch size.
+        nthread: threads for the ``rollout`` backend.
+        backend: ``"serial"``, ``"rollout"`` or ``"auto"`` (rollout when ``nthread > 1``).
+        timestep: override of the physics step (s).
+    """
+
+    def __init__(self, model, n: int = 1, *, nthread: int = 1, backend: str = "auto", timestep: float | None = None):
+        import mujoco
+
+        self._mj = mujoco
+        self.mjmodel = model.compile() if hasattr(model, "compile") else model
+        if timestep is not None:
+            self.mjmodel.opt.timestep = float(timestep)
+        if n < 1:
+            raise ValidationError(f"Simulator: n must be >= 1, got {n}")
+        if backend == "auto":
+            backend = "rollout" if nthread > 1 else "serial"
+        if backend not in ("serial", "rollout"):
+            raise ValidationError(f"Simulator: unknown backend {backend!r} (serial, rollout)")
+        self.backend = backend
+        self.n = int(n)
+        self.nthread = max(1, int(nthread))
+        m = self.mjmodel
+        self.nq, self.nv, self.nu = m.nq, m.nv, m.nu
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(m, self._spec)
+        d0 = mujoco.MjData(m)
+        s0 = np.empty(self.nstate)
+        mujoco.mj_getState(m, d0, s0, self._spec)
+        self.state = np.tile(s0, (self.n, 1))  #: [n, nstate] (time, qpos, qvel, ...)
+        self._q = slice(1, 1 + self.nq)
+        self._v = slice(1 + self.nq, 1 + self.nq + self.nv)
+        if backend == "serial":
+            self._datas = [mujoco.MjData(m) for _ in range(self.n)]
+            self._pool = None
+        else:
+            from mujoco import rollout
+
+            self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
+            self._pool = rollout.Rollout(nthread=self.nthread)
+            self._out = None
+        self._ctrl = np.zeros((self.n, 1, self.nu))
+
+    @property
+    def dt(self) -> float:
+        return float(self.mjmodel.opt.timestep)
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """``[n, nq]`` (a view of the state; do not write)."""
+        return self.state[:, self._q]
+
+    @property
+    def qvel(self) -> np.ndarray:
+        return self.state[:, self._v]
+
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray, idx=None) -> None:
+        """Set ``qpos [k, nq]``, ``qvel [k, nv]`` of environments ``idx`` (default all); time to 0."""
+        idx = np.arange(self.n) if idx is None else np.asarray(idx)
+        self.state[idx, 0] = 0.0
+        self.state[idx, self._q] = qpos
+        self.state[idx, self._v] = qvel
+        if self.nstate > 1 + self.nq + self.nv:
+            self.state[idx, 1 + self.nq + self.nv:] = 0.0
+
+    def step(self, ctrl: np.ndarray, nsub: int) -> None:
+        """Hold ``ctrl [n, nu]`` for ``nsub`` physics steps in every environment."""
+        mj = self._mj
+        m = self.mjmodel
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if ctrl.shape != (self.n, self.nu):
+            raise ValidationError(f"Simulator.step: ctrl shape {ctrl.shape}, expected {(self.n, self.nu)}")
+        if self.backend == "serial":
+            spec = self._spec
+            for i, d in enumerate(self._datas):
+                mj.mj_setState(m, d, self.state[i], spec)
+                d.qacc_warmstart[:] = 0.0
+                d.ctrl[:] = ctrl[i]
+                mj.mj_step(m, d, nsub)
+                mj.mj_getState(m, d, self.state[i], spec)
+            return
+        self._ctrl[:, 0, :] = ctrl
+        if self._out is None or self._out.shape[1] != nsub:
+            self._out = np.empty((self.n, nsub, self.nstate))
+        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl, nstep=nsub, state=self._out)
+        self.state[:] = self._out[:, -1]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __del__(self):  # pragma: no cover
+        try:
+            self.close()
+        except Exception:
+            pass
