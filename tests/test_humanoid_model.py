@@ -118,3 +118,14 @@ def test_unmappable_skeleton():
     sk = make_skeleton(["root", "lfemur", "ltibia"], [-1, 0, 1], [[0, 1, 0], [0.1, -0.1, 0], [0, -0.4, 0]], name="tiny")
     with pytest.raises(PhysaugError, match="lacks joints.*lhumerus"):
         build_humanoid(sk)
+
+
+def test_cli_writes_model(tmp_path, sample_dir):
+    from physaug.cli import main
+
+    out = tmp_path / "model.xml"
+    assert main(["humanoid", "--out", str(out), "--skeleton", str(sample_dir / "cmu" / "07-walk.asf")]) == 0
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.nv == 51 and abs(m.body_mass.sum() - 70.0) < 1e-6
+    assert main(["humanoid", "--out", str(tmp_path / "d.xml"), "--mass", "55"]) == 0
+    assert abs(mujoco.MjModel.from_xml_path(str(tmp_path / "d.xml")).body_mass.sum() - 55.0) < 1e-6

@@ -99,3 +99,31 @@ def test_round_trip_shared_clips(shared_data):
         # torso joints: the folded spine bones (lowerback+upperback) and clavicles move them up to ~1.3 cm
         assert err.max() < 0.015, (path, float(err.max()))
         assert np.median(err.max(axis=0)) < 0.01, path
+
+
+def test_reference_save_load(tmp_path, cmu_walk):
+    hum = build_humanoid(cmu_walk.skeleton)
+    ref = Retargeter(hum, cmu_walk.skeleton).to_reference(cmu_walk, fps=30.0)
+    ref.save(tmp_path / "ref.npz")
+    from physaug.humanoid import ReferenceTrajectory
+
+    back = ReferenceTrajectory.load(tmp_path / "ref.npz")
+    assert np.array_equal(back.qpos, ref.qpos) and np.array_equal(back.qvel, ref.qvel) and back.fps == 30.0
+    assert np.array_equal(back.offset, ref.offset) and back.scale == ref.scale
+
+
+def test_simulated_trajectory_maps_back_to_source_format(tmp_path, hdm_kick):
+    """A (here: reference) humanoid trajectory comes back as an AMC on the HDM05 skeleton."""
+    from physaug.io import load_motion, save_motion
+
+    hum = build_humanoid(hdm_kick.skeleton)
+    rt = Retargeter(hum, hdm_kick.skeleton)
+    ref = rt.to_reference(hdm_kick, fps=30.0)
+    back = rt.to_motion(ref.qpos, ref.fps, offset=ref.offset, label=hdm_kick.label)
+    assert back.skeleton is hdm_kick.skeleton and back.fps == 30.0
+    files = save_motion(back, tmp_path / "corrected.amc")
+    again = load_motion(files[0], skeleton=files[1], fps=30.0)
+    assert again.n_frames == back.n_frames
+    # legs survive the AMC's dof restrictions (knee x only, ankle zx) to within a few mm
+    legs = [again.skeleton.index(n) for n in ("lfemur", "ltibia", "lfoot", "rtibia", "rfoot")]
+    assert np.abs(again.positions()[:, legs] - back.positions()[:, legs]).max() < 0.02

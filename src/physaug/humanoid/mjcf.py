@@ -249,6 +249,24 @@ class HumanoidModel:
         return q
 
 
+def _segment_lengths(kp: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """Body -> length from its joint keypoint to its distal keypoint (m)."""
+    out = {}
+    for b, par, k, dist in BODIES:
+        if dist is not None:
+            out[b] = float(np.linalg.norm(kp[dist] - kp[k]))
+    return out
+
+
+def _reference_lengths() -> dict[str, float]:
+    """Segment lengths of the default (de Leva) body at 1.70 m: the gain table's reference."""
+    kp0 = default_keypoints()
+    u0 = (kp0["head_top"][1] - min(kp0["toe_l"][1], kp0["toe_r"][1])) / REF_HEIGHT
+    soles = {s: kp0[f"ankle_{s}"][1] - (min(kp0[f"toe_{s}"][1], kp0[f"toe_end_{s}"][1]) - 0.02 * u0) for s in "lr"}
+    s = REF_HEIGHT / _scaled_standing_height(kp0, soles)
+    return {b: v * s for b, v in _segment_lengths(kp0).items()}
+
+
 def _scaled_standing_height(kp: Mapping[str, np.ndarray], sole: Mapping[str, float]) -> float:
     """Foot sole to head top with the legs straightened vertically (physaug Y up)."""
     reach = min(np.linalg.norm(kp[f"knee_{s}"] - kp[f"hip_{s}"]) + np.linalg.norm(kp[f"ankle_{s}"] - kp[f"knee_{s}"])
@@ -369,36 +387,23 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         diag = m * (L * np.array([seg.r_sag, seg.r_long, seg.r_trans])) ** 2
         inert.append((qz, diag))
 
-    # ---- gains ----
+    # ---- gains: DeepMimic's table for the 70 kg, 1.70 m default body, scaled per segment by
+    # (mass / 70 kg) * (limb segment length / the default body's), torso joints by stature ----
     kpg, trq, rng = [], [], []
-    gscale = (mass / REF_MASS) * (stature / REF_HEIGHT)
-    # subtree inertia about each joint, for a stability cap on kp
-    sub_I = np.zeros(16)
+    ref_len = _reference_lengths()
+    seg_len = _segment_lengths(kp)
     children = {i: [j for j in range(16) if BODY_PARENTS[j] == i] for i in range(16)}
-
-    def subtree(i):
-        out = [i]
-        for c in children[i]:
-            out += subtree(c)
-        return out
-
     for i, (b, par, k, dist) in enumerate(BODIES):
         if i == 0:
             continue
-        o = kp[k]
-        I = 0.0
-        for j in subtree(i):
-            cj = kp[BODIES[j][2]] + ipos_rest[j]
-            I += body_mass[j] * float(np.sum((cj - o) ** 2)) + float(np.min(inert[j][1]))
-        I += 0.01 * gscale  # armature
-        sub_I[i] = I
         base_kp, base_t, r = JOINT_CLASS[_jclass(b)]
-        k_ = base_kp * gscale
-        # implicit damping keeps the servo stable for any inertia while kv > kp * dt / 2
-        k_ = min(k_, 2.0 * KD_RATIO * k_ / timestep)
-        kpg.append(k_)
-        trq.append(base_t * gscale)
+        # the torso is segmented differently by every skeleton: its joints scale with stature
+        size = stature / REF_HEIGHT if b in ("abdomen", "chest", "head") else seg_len[b] / ref_len[b]
+        g = (mass / REF_MASS) * size
+        kpg.append(base_kp * g)
+        trq.append(base_t * g)
         rng.append(np.deg2rad(r))
+    gscale = (mass / REF_MASS) * (stature / REF_HEIGHT) ** 2  # armature scales like an inertia
     kpg, trq, rng = np.array(kpg), np.array(trq), np.array(rng)
     kdg = KD_RATIO * kpg
 
@@ -505,5 +510,5 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         xml=xml, keypoints={k: v.copy() for k, v in kp.items()}, scale=scale, mass=float(mass), height=stature,
         body_pos=body_pos, body_mass=body_mass, body_ipos=ipos, foot_boxes=foot_boxes, kp=kpg, kd=kdg,
         torque_limit=trq, joint_range=rng, timestep=float(timestep), source=source, convention=convention,
-        meta={"subtree_inertia": sub_I[1:].copy(), "unit": u},
+        meta={"unit": u},
     )
