@@ -66,6 +66,7 @@ def test_feet_on_floor_and_reference_fields(hdm_kick):
     assert np.abs(v).max() < 0.5 * np.abs(ref.qvel[t]).max() + 1e-6
 
 
+@pytest.mark.shared
 def test_conventions(hdm_kick, shared_data):
     from physaug.io import load_motion
 
