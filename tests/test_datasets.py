@@ -8,6 +8,8 @@ def test_parse_name():
     assert parse_name("HDM_bd_kickLFront1Reps_001_120.amc") == {
         "dataset": "hdm05", "actor": "bd", "label": "kickLFront1Reps", "fps": 120.0, "take": "001"}
     assert parse_name("HDM_dg_06-03_03_120.amc")["label"] is None
+    g = parse_name("HDM_bd_kickLFront1Reps_001_120_ik003_mpc.amc")
+    assert g["label"] == "kickLFront1Reps" and g["actor"] == "bd" and g["tag"] == "ik003_mpc"
     assert parse_name("07_05-walk.amc")["label"] == "walk"
     assert parse_name("35_01.amc")["actor"] == "35"
     assert parse_name("whatever.bvh")["actor"] is None
