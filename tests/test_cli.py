@@ -55,5 +55,5 @@ def test_convert_error_exit_code(tmp_path, capsys):
 def test_scan_command(sample_dir, tmp_path, capsys):
     assert main(["scan", str(sample_dir), "--heldout", "tr", "--out", str(tmp_path / "t.tsv")]) == 0
     out = capsys.readouterr().out
-    assert "5 clips" in out and "train 4, test 1" in out
-    assert (tmp_path / "t.tsv").read_text().count("\n") == 6
+    assert "8 clips" in out and "train 6, test 2" in out
+    assert (tmp_path / "t.tsv").read_text().count("\n") == 9

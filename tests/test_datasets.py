@@ -17,12 +17,12 @@ def test_parse_name():
 
 def test_scan_sample(sample_dir, tmp_path):
     clips = scan(sample_dir)
-    assert len(clips) == 5
+    assert len(clips) == 8
     kick = [c for c in clips if c.label == "kickLFront1Reps"]
     assert {c.actor for c in kick} == {"bd", "tr"} and all(c.skeleton_file for c in kick)
     assert {c.frames for c in clips if c.label == "walk"} == {517}
     write_table(clips, tmp_path / "t.tsv")
-    assert len((tmp_path / "t.tsv").read_text().splitlines()) == 6
+    assert len((tmp_path / "t.tsv").read_text().splitlines()) == 9
 
 
 @pytest.mark.shared
