@@ -1,0 +1,204 @@
+"""CVAE networks and loss terms (checked on hand-made inputs), and a tiny training run:
+outputs, determinism, resume after a kill, sampling onto a skeleton."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from physaug.augment.cvae import model as M  # noqa: E402
+
+
+def test_recon_loss_by_hand():
+    x = torch.zeros(2, 3, 4)
+    x_hat = torch.zeros(2, 3, 4)
+    x_hat[0, 0, 0] = 2.0
+    x_hat[1, 2, 3] = -1.0
+    assert float(M.recon_loss(x, x_hat)) == pytest.approx((4.0 + 1.0) / 24)
+
+
+def test_kl_and_prior_loss_by_hand():
+    mu = torch.zeros(2, 5)
+    logvar = torch.zeros(2, 5)
+    assert torch.allclose(M.kl_divergence(mu, logvar), torch.zeros(2))
+    mu[0] = 1.0  # KL = 0.5 * mu^2 per dim
+    logvar[1, 0] = math.log(2.0)  # 0.5 * (2 - 1 - log 2)
+    kl = M.kl_divergence(mu, logvar)
+    assert kl[0].item() == pytest.approx(2.5)
+    assert kl[1].item() == pytest.approx(0.5 * (1 - math.log(2.0)))
+    assert M.prior_loss(mu, logvar, 10).item() == pytest.approx((2.5 + 0.5 * (1 - math.log(2.0))) / 2 / 10)
+    # against the closed form of a Gaussian KL by numerical integration in 1-D
+    m, s = 0.7, 0.6
+    xs = np.linspace(-8, 8, 200001)
+    q = np.exp(-(xs - m) ** 2 / (2 * s * s)) / (s * np.sqrt(2 * np.pi))
+    p = np.exp(-xs ** 2 / 2) / np.sqrt(2 * np.pi)
+    num = np.trapezoid(q * np.log(q / p), xs)
+    assert M.kl_divergence(torch.tensor([[m]]), torch.tensor([[2 * math.log(s)]])).item() == pytest.approx(num, rel=1e-6)
+
+
+def test_gan_terms_by_hand():
+    zero = torch.zeros(4)
+    # D = 1/2 everywhere: value = 2 log(1/2)
+    assert M.gan_value(zero, zero).item() == pytest.approx(2 * math.log(0.5))
+    assert M.discriminator_loss(zero, zero).item() == pytest.approx(-2 * math.log(0.5))
+    assert M.generator_adv_loss(zero, "minimax").item() == pytest.approx(math.log(0.5))
+    assert M.generator_adv_loss(zero, "nonsaturating").item() == pytest.approx(-math.log(0.5))
+    # explicit probabilities: D(real) = 0.9, D(fake) = 0.2
+    lr_, lf = math.log(0.9 / 0.1), math.log(0.2 / 0.8)
+    real, fake = torch.full((3,), lr_), torch.full((5,), lf)
+    assert M.gan_value(real, fake).item() == pytest.approx(math.log(0.9) + math.log(0.8))
+    assert M.generator_adv_loss(fake, "minimax").item() == pytest.approx(math.log(0.8))
+    assert M.generator_adv_loss(fake, "nonsaturating").item() == pytest.approx(-math.log(0.2))
+    # a confident, right discriminator has (nearly) zero loss; stable at large logits
+    assert M.discriminator_loss(torch.full((2,), 50.0), torch.full((2,), -50.0)).item() < 1e-12
+    assert math.isfinite(M.gan_value(torch.full((2,), -200.0), torch.full((2,), 200.0)).item())
+    with pytest.raises(ValueError):
+        M.generator_adv_loss(fake, "wasserstein")
+
+
+def test_minimax_gradient_pushes_fakes_up():
+    """Minimising log(1 - D(fake)) raises the fake logit (the generator fools D)."""
+    logit = torch.tensor([0.3], requires_grad=True)
+    M.generator_adv_loss(logit, "minimax").backward()
+    assert logit.grad.item() < 0
+    assert logit.grad.item() == pytest.approx(-torch.sigmoid(torch.tensor(0.3)).item())
+
+
+def test_shapes():
+    torch.manual_seed(0)
+    B, T, F, C = 3, 10, 22, 4
+    cvae = M.CVAE(F, C, latent=8, hidden=16)
+    disc = M.Discriminators(F, C, hidden=16)
+    x = torch.randn(B, T, F)
+    y = torch.tensor([0, 3, 1])
+    x_hat, mu, logvar = cvae(x, y)
+    assert x_hat.shape == (B, T, F) and mu.shape == (B, 8) and logvar.shape == (B, 8)
+    c = cvae.one_hot(y)
+    assert disc.seq(x, c).shape == (B,) and disc.frame(x, c).shape == (B, T)
+    s = cvae.sample(y, 17, generator=torch.Generator().manual_seed(1))
+    assert s.shape == (B, 17, F)
+    assert torch.equal(s, cvae.sample(y, 17, generator=torch.Generator().manual_seed(1)))
+    # the latent code matters: different z, different output
+    assert not torch.allclose(s, cvae.sample(y, 17, generator=torch.Generator().manual_seed(2)))
+    assert M.time_encoding(5, 4).shape == (5, 4)
+
+
+# ---------------------------------------------------------------------------
+# tiny training runs on the bundled sample (three HDM05 kicks)
+# ---------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def sample_clips(sample_dir):
+    from physaug.io.datasets import scan
+
+    return scan(sample_dir / "hdm05", classes=["kickLFront1Reps"])
+
+
+def _cfg(**kw):
+    from physaug.augment.cvae.train import load_config
+
+    return load_config("tiny", **kw)
+
+
+def test_presets_load():
+    from physaug.augment.cvae.train import load_config
+    from physaug.errors import ValidationError
+
+    paper = load_config("paper")
+    assert (paper.lr, paper.epochs, paper.latent, paper.hidden, paper.adv_form) == (0.01, 6000, 128, 256, "minimax")
+    assert (paper.w_recon, paper.w_prior, paper.w_adv_seq, paper.w_adv_frame) == (1.0, 1.0, 1.0, 1.0)
+    fast = load_config("fast")
+    assert (fast.latent, fast.hidden) == (128, 256)
+    with pytest.raises(ValidationError):
+        load_config("nonexistent")
+    with pytest.raises(ValidationError):
+        load_config("tiny", adv_form="bogus")
+
+
+def test_tiny_training_smoke(sample_clips, tmp_path):
+    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.augment.cvae.train import train
+
+    classes = ["kickLFront1Reps"]
+    path = train(sample_clips, classes, _cfg(), tmp_path / "a", progress=False)
+    for f in ("model.pt", "checkpoint.pt", "config.json", "log.jsonl", "reference_bd.asf"):
+        assert (tmp_path / "a" / f).is_file(), f
+    import json
+
+    info = json.loads((tmp_path / "a" / "config.json").read_text())
+    assert info["versions"]["torch"] == torch.__version__ and info["epochs_done"] == 3
+    rows = [json.loads(r) for r in (tmp_path / "a" / "log.jsonl").read_text().splitlines()]
+    assert [r["epoch"] for r in rows] == [0, 1, 2]
+    assert all(np.isfinite(r[k]) for r in rows for k in ("recon", "prior", "adv_seq", "adv_frame", "d_seq"))
+    b = load_model(path)
+    ms = generate(b, "kickLFront1Reps", 3, seed=5)
+    assert len(ms) == 3 and ms[0].n_frames == b.spec.length and ms[0].skeleton.name == b.reference.name
+    assert ms[0].label == "kickLFront1Reps"
+    again = generate(b, "kickLFront1Reps", 3, seed=5)
+    assert all(np.allclose(a.rotations, c.rotations) for a, c in zip(ms, again))
+    other = generate(b, "kickLFront1Reps", 3, seed=6)
+    assert not np.allclose(ms[0].rotations, other[0].rotations)
+    ms120 = generate(b, "kickLFront1Reps", 1, seed=5, fps=120.0)
+    assert ms120[0].fps == 120.0 and ms120[0].n_frames == (b.spec.length - 1) * 4 + 1
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError):
+        generate(b, "walk", 1, seed=0)
+
+
+def test_same_seed_same_model_and_resume_after_kill(sample_clips, tmp_path):
+    from physaug.augment.cvae.train import train
+
+    classes = ["kickLFront1Reps"]
+    cfg = _cfg(epochs=3, discriminators=True)
+    train(sample_clips, classes, cfg, tmp_path / "full", progress=False)
+    # "killed" after one epoch, then resumed
+    train(sample_clips, classes, cfg, tmp_path / "killed", progress=False, stop_after_epochs=1)
+    assert not (tmp_path / "killed" / "model.pt").exists()
+    assert torch.load(tmp_path / "killed" / "checkpoint.pt", weights_only=False)["epoch"] == 1
+    train(sample_clips, classes, cfg, tmp_path / "killed", progress=False)
+    a = torch.load(tmp_path / "full" / "model.pt", weights_only=False)["cvae"]
+    b = torch.load(tmp_path / "killed" / "model.pt", weights_only=False)["cvae"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # a checkpoint of another config is refused
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError):
+        train(sample_clips, classes, _cfg(epochs=3, lr=0.002), tmp_path / "killed", progress=False)
+
+
+def test_ablation_without_discriminators(sample_clips, tmp_path):
+    from physaug.augment.cvae.train import train
+
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=1, discriminators=False), tmp_path, progress=False)
+    ck = torch.load(tmp_path / "model.pt", weights_only=False)
+    assert ck["disc"] is None
+    import json
+
+    row = json.loads((tmp_path / "log.jsonl").read_text().splitlines()[0])
+    assert "adv_seq" not in row and "recon" in row
+
+
+def test_cli_train_and_augment(sample_dir, tmp_path):
+    from physaug.cli import main
+    from physaug.evaluate.recognition import read_manifest
+    from physaug.io import load_motion
+
+    assert main(["train-cvae", "--data", str(sample_dir / "hdm05"), "--classes", "kickLFront1Reps", "--out",
+                 str(tmp_path / "m"), "--config", "tiny", "--epochs", "1", "--quiet"]) == 0
+    out = tmp_path / "gen"
+    assert main(["augment-cvae", "--model", str(tmp_path / "m" / "model.pt"), "--class", "kickLFront1Reps",
+                 "--n", "2", "--seed", "3", "--out", str(out)]) == 0
+    rows = read_manifest(out)
+    assert len(rows) == 2 and all(l == "kickLFront1Reps" for _, l in rows)
+    assert rows[0][0].suffix == ".amc"
+    m = load_motion(rows[0][0])
+    assert m.fps == 120.0 and m.skeleton.n_joints == 38
+    # another format adds rows; the same call again (a rerun after a kill) adds none
+    for _ in range(2):
+        assert main(["augment-cvae", "--model", str(tmp_path / "m" / "model.pt"), "--class", "kickLFront1Reps",
+                     "--n", "2", "--seed", "3", "--out", str(out), "--format", "npz"]) == 0
+    assert len(read_manifest(out)) == 4
+    assert main(["augment-cvae", "--model", str(tmp_path / "nope.pt"), "--class", "x", "--out", str(out)]) == 1
