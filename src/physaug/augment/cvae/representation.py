@@ -178,22 +178,32 @@ def decode(features: np.ndarray, spec: ReprSpec, skeleton: Skeleton, *, start_xz
 
 
 def project_to_dofs(skeleton: Skeleton, rotations: np.ndarray) -> np.ndarray:
-    """``rotations [T, J, 4]`` projected onto each joint's dofs (what the AMC writer keeps).
+    """``rotations [T, J, 4]`` projected onto each joint's dofs.
 
-    Joints with 3 dofs are unchanged; joints with none become identity."""
-    from physaug.io.asfamc import local_to_dofs
-
+    Joints with 3 dofs are unchanged; joints with none become identity. A joint
+    with 1 or 2 dofs: the rotation (in its ``axes`` frame) is decomposed as Euler
+    angles with the missing axes last, in both Euler branches (``(a, b, c)`` and
+    ``(a + pi, pi - b, c + pi)``); the missing angles are dropped and the branch
+    whose result is closer to the input is kept. (Taking only the principal
+    branch, as ``io.asfamc.local_to_dofs`` does, flips joints whose middle angle
+    exceeds 90 degrees, e.g. HDM05 ``rfoot`` with ``rx`` near -200.)"""
     out = np.array(rotations, dtype=np.float64, copy=True)
-    dofs = local_to_dofs(skeleton, out)
+    T = out.shape[0]
     for j, o in enumerate(skeleton.rot_orders):
         if len(o) == 3:
             continue
         if not o:
-            out[:, j] = R.identity((out.shape[0],))
+            out[:, j] = R.identity((T,))
             continue
         c = skeleton.axes[j]
-        m = R.from_euler(dofs[j], o)
-        out[:, j] = R.mul(R.mul(c, m), R.conj(c))
+        m = R.mul(R.mul(R.conj(c), out[:, j]), c)
+        full = o + "".join(a for a in "xyz" if a not in o)
+        e = R.to_euler(m, full)
+        alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
+        cands = [R.from_euler(_wrap(b[:, :len(o)]), o) for b in (e, alt)]
+        err = [R.angle_between(q, m) for q in cands]
+        best = np.where((err[1] < err[0] - 1e-12)[:, None], cands[1], cands[0])
+        out[:, j] = R.mul(R.mul(c, best), R.conj(c))
     return out
 
 

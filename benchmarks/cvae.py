@@ -1,0 +1,201 @@
+"""CVAE augmentation on HDM05, judged by an action recogniser (Action2Motion / ACTOR protocol).
+
+Setting: the six MotionAug classes in ../shared/data, train on actors bd, bk, dg, mm, hold out tr.
+
+1. train the CVAE (preset ``fast`` unless ``--preset``) and the ablation without discriminators,
+   on the same data, epochs and seed (both resume from their checkpoints in ``--out``);
+2. generate ``--n`` motions per class from each (seed 0), decoded onto the reference skeleton (bd);
+3. IK-augmented motions too, when ``physaug.augment.ik`` offers a generator (else the row is pending);
+4. train the GRU recogniser on real clips of the training actors; score real held-out clips and
+   every generated set: recognition accuracy, FID (vs real training-actor clips), diversity,
+   multimodality.
+
+Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
+run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLASSES = ["kickLFront1Reps", "jogLeftCircle4StepsRstart", "sneak2StepsLStart", "grabHighR", "depositFloorR",
+           "throwBasketball"]
+TRAIN_ACTORS = ["bd", "bk", "dg", "mm"]
+HOLDOUT = "tr"
+
+
+def ik_set(train_clips, classes, n_per_class, seed):
+    """IK-augmented motions (physaug.augment.ik) of every class that has a spec in configs/ik/:
+    ``n_per_class`` per class, spread evenly over the class's training clips."""
+    try:
+        from physaug.augment.ik import augment, load_spec
+    except Exception as e:  # noqa: BLE001
+        return None, f"physaug.augment.ik not importable ({e})"
+    from physaug.io import load_motion
+
+    ms, ls, missing = [], [], []
+    for c in classes:
+        spec_path = ROOT / "configs" / "ik" / f"hdm05_{c}.toml"
+        if not spec_path.is_file():
+            missing.append(c)
+            continue
+        spec = load_spec(spec_path)
+        src = [x for x in train_clips if x.label == c]
+        per = -(-n_per_class // len(src))
+        got = []
+        for k, clip in enumerate(src):
+            got += [r.motion for r in augment(load_motion(clip.path), spec, per, seed=seed, stream=k)]
+        ms += got[:n_per_class]
+        ls += [c] * len(got[:n_per_class])
+    note = "evaluated" + (f"; no IK spec for {missing}" if missing else "")
+    return ((ms, ls) if ms else None), note
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae"))
+    ap.add_argument("--preset", default=None)
+    ap.add_argument("--epochs", type=int)
+    ap.add_argument("--n", type=int, default=None, help="generated motions per class (default 50)")
+    ap.add_argument("--recogniser-epochs", type=int, default=None)
+    ap.add_argument("--gif", action="store_true")
+    args = ap.parse_args(argv)
+
+    import numpy as np
+
+    from physaug.augment.cvae.representation import dof_projection_error
+    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.augment.cvae.train import load_config, train
+    from physaug.evaluate.recognition import RecogniserConfig, evaluate_generation
+    from physaug.io.atomic import atomic_write_json
+    from physaug.io.datasets import leave_one_actor_out, scan
+
+    data = Path(args.data)
+    if not data.is_dir():
+        print(f"cvae benchmark: no data at {data}", file=sys.stderr)
+        return 2
+    out = Path(args.out + ("_quick" if args.quick else ""))
+    preset = args.preset or ("tiny" if args.quick else "fast")
+    epochs = args.epochs or (2 if args.quick else None)
+    n = args.n or (4 if args.quick else 50)
+    rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 60),
+                               length=load_config(preset).length)
+    clips = scan(data, classes=CLASSES)
+    train_c, test_c = leave_one_actor_out(clips, HOLDOUT)
+    assert sorted({c.actor for c in train_c}) == TRAIN_ACTORS, sorted({c.actor for c in train_c})
+
+    models, minutes = {}, {}
+    for name, disc in (("full", True), ("no_discriminators", False)):
+        cfg = load_config(preset, epochs=epochs, discriminators=disc)
+        t0 = time.perf_counter()
+        path = train(train_c, CLASSES, cfg, out / name, progress=not args.quick)
+        b = load_model(path)
+        models[name] = b
+        minutes[name] = b.seconds / 60.0
+        print(f"# trained {name}: {b.epoch} epochs, {b.seconds / 60:.1f} min of training "
+              f"({(time.perf_counter() - t0) / 60:.1f} min this call)", file=sys.stderr)
+
+    sets, proj = {}, {}
+    for name, b in models.items():
+        ms, ls = [], []
+        for k, c in enumerate(CLASSES):
+            g = generate(b, c, n, seed=k)
+            ms += g
+            ls += [c] * len(g)
+        # the dof projection that decoding made (knees, feet, wrists...): measured on the raw decode
+        from physaug.augment.cvae.representation import decode
+        from physaug.augment.cvae.sample import sample_features
+
+        raw = [decode(f, b.spec, b.reference, project_dofs=False) for f in sample_features(b, CLASSES[0], 8, 0)]
+        proj[name] = dof_projection_error(b.reference, np.concatenate([m.rotations for m in raw]))
+        sets["generated" if name == "full" else name] = (ms, ls)
+    ik, ik_note = ik_set(train_c, CLASSES, n, 0)
+    if ik is not None:
+        sets["ik"] = ik
+        ik_classes = set(ik[1])
+        ms, ls = sets["generated"]
+        sets["generated_ik_classes"] = ([m for m, l in zip(ms, ls) if l in ik_classes],
+                                        [l for l in ls if l in ik_classes])
+
+    res = evaluate_generation(data, CLASSES, HOLDOUT, sets, recogniser=out / "recogniser.pt", cfg=rec_cfg,
+                              out=out, progress=not args.quick)
+    g, a = res["generated"], res["no_discriminators"]
+    lines = {
+        "recog_acc_real_train": res["real_train"]["accuracy"],
+        "recog_acc_real_heldout": res["real_heldout"]["accuracy"],
+        "recog_acc_generated": g["accuracy"],
+        "recog_acc_no_discriminators": a["accuracy"],
+        "fid_real_heldout": res["real_heldout"]["fid"],
+        "fid_full": g["fid"],
+        "fid_no_discriminators": a["fid"],
+        "diversity_real_train": res["real_train"]["diversity"],
+        "diversity": g["diversity"],
+        "diversity_no_discriminators": a["diversity"],
+        "multimodality_real_train": res["real_train"]["multimodality"],
+        "multimodality": g["multimodality"],
+        "multimodality_no_discriminators": a["multimodality"],
+        "dof_projection_mean_deg": float(np.degrees(proj["full"]["mean"])),
+        "train_minutes": minutes["full"],
+        "train_minutes_no_discriminators": minutes["no_discriminators"],
+        "epochs": models["full"].epoch,
+        "generated_per_class": n,
+    }
+    if "ik" in res:
+        gi = res["generated_ik_classes"]
+        lines.update({"ik_classes": len(res["ik"]["classes"]),
+                      "recog_acc_ik": res["ik"]["accuracy"], "fid_ik": res["ik"]["fid"],
+                      "diversity_ik": res["ik"]["diversity"], "multimodality_ik": res["ik"]["multimodality"],
+                      "recog_acc_generated_ik_classes": gi["accuracy"], "fid_full_ik_classes": gi["fid"],
+                      "diversity_ik_classes": gi["diversity"]})
+    else:
+        print(f"# ik: pending ({ik_note})", file=sys.stderr)
+    for k, v in lines.items():
+        print(f"{k}: {v:.4f}" if isinstance(v, float) else f"{k}: {v}")
+    atomic_write_json(out / "benchmark.json", {"lines": lines, "ik": ik_note,
+                                               "preset": preset, "confusion_generated": g["confusion"],
+                                               "confusion_no_discriminators": a["confusion"],
+                                               "confusion_real_heldout": res["real_heldout"]["confusion"],
+                                               "classes": CLASSES})
+    if args.gif:
+        draw_gif(models, out, train_c)
+    return 0
+
+
+def draw_gif(models, out: Path, train_clips) -> list[Path]:
+    """Per class (kick, basketball throw): a real training clip (green), three samples of the full
+    model (blue) and one of the model without discriminators (orange), side by side; a GIF and a
+    contact sheet (PNG) each."""
+    from physaug.augment.cvae.sample import generate
+    from physaug.io import load_motion
+
+    try:
+        from physaug.viz import contact_sheet, save_animation
+        from physaug.viz.render import GENERATED, ORIGINAL
+    except ImportError:
+        print("# gif: physaug.viz not available", file=sys.stderr)
+        return []
+    written = []
+    for c in ("kickLFront1Reps", "throwBasketball"):
+        real = load_motion(next(x.path for x in train_clips if x.label == c and x.actor == "bd"))
+        full = generate(models["full"], c, 3, seed=100)
+        abl = generate(models["no_discriminators"], c, 1, seed=100)
+        ms = [real] + full + abl
+        labels = ["real (bd)"] + [f"CVAE #{k}" for k in range(3)] + ["no discriminators"]
+        colors = [ORIGINAL] + [GENERATED] * 3 + ["#ff7f0e"]
+        kw = dict(colors=colors, labels=labels, layout="side", size=(1500, 360), title=c)
+        written.append(save_animation(ms, out / f"cvae_{c}.gif", **kw))
+        contact_sheet(ms, out / f"cvae_{c}_sheet.png", n_frames=6, cols=1, select="even", colors=colors,
+                      labels=labels, layout="side")
+    for p in written:
+        print(f"# gif: {p}", file=sys.stderr)
+    return written
+
+
+if __name__ == "__main__":
+    sys.exit(main())

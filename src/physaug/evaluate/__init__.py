@@ -1,0 +1,1 @@
+"""Evaluation: recogniser-based scores of generated motions, motion-prediction benchmarks."""
