@@ -237,6 +237,25 @@ def test_leakage_refused_from_file_actor_and_validation_sources_dropped(tmp_path
     assert len(clips) == 1 and info["dropped_validation_sources"] == 1
 
 
+def test_jsonl_manifest_and_generated_file_names(tmp_path):
+    from physaug.io import save_motion
+
+    m = _motion(label="walk", actor="bd")
+    for name in ("HDM_bd_walk_001_120_ik000.npz", "HDM_tr_walk_002_120_ik001.npz"):
+        save_motion(m, tmp_path / "ik" / name)
+    rows = [{"output": "HDM_bd_walk_001_120_ik000.npz", "source": "/d/HDM_bd_walk_001_120.amc"}]
+    (tmp_path / "ik" / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    items = read_augmented(tmp_path / "ik", CLASSES)
+    assert [(i.path.name, i.label, i.sources, i.actors) for i in items] == \
+        [("HDM_bd_walk_001_120_ik000.npz", "walk", ["HDM_bd_walk_001_120"], ["bd"])]
+    # without a manifest, every file counts, and its name tells its source actor
+    (tmp_path / "ik" / "manifest.jsonl").unlink()
+    items = read_augmented(tmp_path / "ik", CLASSES)
+    assert [i.actors for i in items] == [["bd"], ["tr"]]
+    with pytest.raises(LeakageError):
+        check_leakage(items, "tr", "ik")
+
+
 def test_folder_without_manifest_labels_from_class_folder(tmp_path):
     from physaug.io import save_motion
 

@@ -24,7 +24,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--predictors", default="gru,mlp", help="comma-separated: gru, mlp (zero velocity is always added)")
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
     p.add_argument("--classes", help="comma-separated classes (default: the six MotionAug classes)")
-    p.add_argument("--steps", type=int, help="max optimiser steps per run (default 2000; --quick 60)")
+    p.add_argument("--steps", type=int, help="max optimiser steps per run (default 1500; --quick 60)")
     p.add_argument("--batch", type=int, help="batch size (default 64)")
     p.add_argument("--gru-hidden", type=int, help="GRU units (default 256; Martinez used 1024)")
     p.add_argument("--mlp-blocks", type=int, help="siMLPe MLP blocks (default 8)")

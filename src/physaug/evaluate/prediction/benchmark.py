@@ -153,6 +153,7 @@ def load_fold(cfg: BenchmarkConfig, heldout: str, progress: bool = False, _aug_c
     cache = _aug_cache if _aug_cache is not None else {}
     for name, folders in cfg.sets.items():
         if name in SPECIAL_SETS:
+            fd.train_real.materialize()
             fd.sets[name] = fd.train_real
             fd.set_info[name] = {"windows": len(fd.train_real), "real_windows": len(fd.train_real)}
             continue
@@ -166,6 +167,7 @@ def load_fold(cfg: BenchmarkConfig, heldout: str, progress: bool = False, _aug_c
             aug, info = cache[key]
             ws = concat_windows(ws, build_windows(aug, cfg.train_stride, cfg.classes, real=False))
             infos.append(info)
+        ws.materialize()
         fd.sets[name] = ws
         fd.set_info[name] = {"windows": len(ws), "real_windows": int(ws.is_real.sum()), "folders": infos}
     return fd

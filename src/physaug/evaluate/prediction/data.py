@@ -157,9 +157,25 @@ class WindowSet:
     def __len__(self) -> int:
         return int(self.starts.shape[0])
 
+    def materialize(self, max_bytes: int = 768 << 20) -> bool:
+        """Canonicalise every window once (float32) when they fit in ``max_bytes``; ``get`` then gathers."""
+        need = len(self) * WINDOW * self.n_joints * 3 * 4
+        if need > max_bytes or len(self) == 0:
+            return False
+        if getattr(self, "_all", None) is None:
+            self._all = np.concatenate([self._compute(self.starts[s:s + 4096], np.float32)
+                                        for s in range(0, len(self), 4096)])
+        return True
+
     def get(self, idx: np.ndarray | None = None, dtype=np.float32) -> np.ndarray:
         """``[n, 42, J*3]`` canonical windows (all of them when ``idx`` is None)."""
+        cache = getattr(self, "_all", None)
+        if cache is not None and dtype == np.float32:
+            return cache if idx is None else cache[np.asarray(idx)]
         st = self.starts if idx is None else self.starts[np.asarray(idx)]
+        return self._compute(st, dtype)
+
+    def _compute(self, st: np.ndarray, dtype) -> np.ndarray:
         w = canonical_windows(self.pos, self.heading, st)
         return w.reshape(w.shape[0], w.shape[1], -1).astype(dtype)
 
@@ -274,46 +290,84 @@ class AugItem:
     holdout: list[str] | None  # the actors the generator was told to hold out, when the manifest says
 
 
+def _row_item(folder: Path, r: dict, classes: Sequence[str]) -> AugItem | None:
+    from physaug.io.datasets import parse_name
+
+    rel = r.get("path") or r.get("output") or r.get("file")
+    if not rel:
+        return None
+    p = Path(str(rel))
+    p = p if p.is_absolute() else folder / p
+    srcs = [Path(x).stem for c in _SOURCE_COLS if c in r for x in _split_multi(str(r[c] or ""))]
+    actors = [a for c in _ACTOR_COLS if c in r for a in _split_multi(str(r[c] or ""))]
+    hc = [c for c in _HOLDOUT_COLS if c in r]
+    hold = [a for c in hc for a in _split_multi(str(r[c] or ""))] if hc else None
+    lab = r.get("label") or r.get("class")
+    if not lab:
+        lab = parse_name(p).get("label") or next((parse_name(x).get("label") for x in srcs), None)
+    if lab not in classes:
+        lab = next((q.name for q in p.parents if q.name in classes), lab)
+    return AugItem(p, str(lab or ""), srcs, actors, hold)
+
+
+def _name_provenance(it: AugItem) -> AugItem:
+    """A generated file named after its source take (``HDM_bd_kick_001_120_ik003``) names its source and actor."""
+    from physaug.io.datasets import parse_name
+
+    info = parse_name(it.path)
+    if info.get("dataset") == "hdm05" and info.get("actor"):
+        it.actors = sorted(set(it.actors) | {str(info["actor"])})
+        tag = info.get("tag")
+        stem = it.path.stem
+        src = stem[: -len(tag) - 1] if tag and stem.endswith("_" + str(tag)) else stem
+        if src not in it.sources:
+            it.sources.append(src)
+    it.actors = sorted(set(it.actors) | {a for a in (_actor_of(s) for s in it.sources) if a})
+    return it
+
+
 def read_augmented(folder: str | Path, classes: Sequence[str]) -> list[AugItem]:
     """The motions of an augmented folder with their class and provenance.
 
-    With ``folder/manifest.tsv`` (``path`` + ``label``/``class`` columns, paths relative to
-    the folder; optional provenance columns ``source``/``source_actor``/``holdout`` ...), its
-    rows; else every motion file below the folder, labelled by its file name or by the
-    name of a parent folder that is a class."""
-    from physaug.io.datasets import MOTION_SUFFIXES, parse_name
+    Rows of ``folder/manifest.tsv`` (``path`` + ``label``/``class`` columns, as ``augment-cvae``
+    writes) or ``folder/manifest.jsonl`` (``output``/``path`` + ``source`` ..., as ``augment-ik``
+    writes), paths relative to the folder; else every motion file below the folder. Provenance
+    (source take, actors, the generator's held-out actors) comes from the columns
+    ``source``/``source_actor``/``actor``/``holdout`` ... and from HDM05-style file names
+    (``HDM_bd_kick_001_120_ik003``: made from take ``HDM_bd_kick_001_120`` of actor ``bd``).
+    The class is the row's label, else the file name's, the source's, or a parent folder's."""
+    import json
+
+    from physaug.io.datasets import MOTION_SUFFIXES
 
     folder = Path(folder)
     if not folder.is_dir():
         raise ValidationError(f"augmented set {folder}: not a folder")
-    man = folder / "manifest.tsv"
+    tsv, jsonl = folder / "manifest.tsv", folder / "manifest.jsonl"
     items: list[AugItem] = []
-    if man.is_file():
-        with open(man, newline="") as f:
+    if tsv.is_file():
+        with open(tsv, newline="") as f:
             rd = csv.DictReader(f, delimiter="\t")
             cols = rd.fieldnames or []
-            key = "label" if "label" in cols else ("class" if "class" in cols else None)
-            if "path" not in cols or key is None:
-                raise ValidationError(f"{man}: needs 'path' and 'label' columns, has {cols}")
-            for r in rd:
-                p = Path(r["path"])
-                p = p if p.is_absolute() else folder / p
-                srcs = [Path(s).stem for c in _SOURCE_COLS if c in r for s in _split_multi(r[c])]
-                actors = [a for c in _ACTOR_COLS if c in r for a in _split_multi(r[c])]
-                actors += [a for a in (_actor_of(s) for s in srcs) if a]
-                hold = None
-                hc = [c for c in _HOLDOUT_COLS if c in r]
-                if hc:
-                    hold = [a for c in hc for a in _split_multi(r[c])]
-                items.append(AugItem(p, r[key], srcs, sorted(set(actors)), hold))
+            if "path" not in cols or not ({"label", "class"} & set(cols)):
+                raise ValidationError(f"{tsv}: needs 'path' and 'label' columns, has {cols}")
+            rows = list(rd)
+    elif jsonl.is_file():
+        from physaug.io.manifest import read_manifest
+
+        rows = read_manifest(jsonl)
+        if rows and not any(k in rows[0] for k in ("path", "output", "file")):
+            raise ValidationError(f"{jsonl}: rows need an 'output' or 'path' field, have {sorted(rows[0])}")
     else:
-        for p in sorted(folder.rglob("*")):
-            if p.suffix.lower() not in MOTION_SUFFIXES or not p.is_file():
-                continue
-            lab = parse_name(p).get("label")
-            if lab not in classes:
-                lab = next((q.name for q in p.parents if q.name in classes), lab)
-            items.append(AugItem(p, str(lab) if lab else "", [], [], None))
+        rows = [{"path": str(p)} for p in sorted(folder.rglob("*"))
+                if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()]
+    seen = set()
+    for r in rows:
+        it = _row_item(folder, r, classes)
+        if it is None or str(it.path) in seen:
+            continue
+        seen.add(str(it.path))
+        items.append(_name_provenance(it))
     kept = [it for it in items if it.label in classes]
     if items and not kept:
         raise ValidationError(f"augmented set {folder}: none of its {len(items)} motions is of classes {list(classes)}")

@@ -17,17 +17,17 @@ class TrainConfig:
     """Budget and hyper-parameters (same for every training set, so the comparison is fair:
     a fixed number of optimiser steps, whatever the set's size)."""
 
-    steps: int = 2000  #: maximum optimiser steps
+    steps: int = 1500  #: maximum optimiser steps
     batch: int = 64
     lr: float = 1e-3  #: Adam; cosine decay to lr * lr_final over ``steps``
     lr_final: float = 0.05
     weight_decay: float = 0.0
     clip: float = 1.0  #: gradient-norm clip
     eval_every: int = 100  #: validation every this many steps
-    patience: int = 6  #: stop after this many validations without improvement
+    patience: int = 5  #: stop after this many validations without improvement
     gru_hidden: int = 256
     mlp_blocks: int = 8
-    threads: int = 2
+    threads: int = 1
     noise_frac: float = 0.01  #: noise set: std = noise_frac * per-dimension std of the training data
     noise_on: str = "inputs"  #: "inputs" (observed frames only) or "sequence" (observed and target)
     real_fraction: float | None = None  #: None: sample the union uniformly; else this share of each batch is real
@@ -38,7 +38,7 @@ class TrainConfig:
 
     @staticmethod
     def quick() -> "TrainConfig":
-        return TrainConfig(steps=60, batch=32, eval_every=20, patience=3, gru_hidden=64, mlp_blocks=2)
+        return TrainConfig(steps=60, batch=32, eval_every=20, patience=3, gru_hidden=64, mlp_blocks=2, threads=1)
 
 
 def mpjpe(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -110,6 +110,7 @@ def train_predictor(kind: str, train: WindowSet, val: np.ndarray, cfg: TrainConf
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 7919])
     D = train.n_joints * 3
+    train.materialize()
     mu, sd = data_stats(train, cfg.stats_max)
     model = make_model(kind, D, hidden=cfg.gru_hidden, blocks=cfg.mlp_blocks)
     model.set_stats(mu, sd)
