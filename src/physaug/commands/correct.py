@@ -1,0 +1,63 @@
+"""``physaug correct FILES... --out DIR``: correct motions by physics (sampling-based tracking MPC, no training).
+
+Writes one corrected file per clip (the source's format by default), its per-frame
+curves (``DIR/curves/<stem>.npz``: reward, body-position error, MPJPE, qpos), a
+manifest row (``DIR/manifest.jsonl``: success, errors, plausibility before/after),
+``DIR/run.json`` and ``DIR/report.md`` with error-curve PNGs. Resumable; see docs/correct.md.
+"""
+from __future__ import annotations
+
+import argparse
+
+NAME = "correct"
+HELP = "correct motions by physics: a simulated humanoid tracks them with a sampling-based MPC (no training)"
+ORDER = 60
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("files", nargs="+", metavar="FILE", help="motions (.amc, .bvh, .npz)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--method", choices=["mpc"], default="mpc", help="corrector")
+    p.add_argument("--ray-address", metavar="ADDR",
+                   help="spread the clips over a Ray cluster (ADDR, 'auto', or 'local' for a local Ray)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (the physics threads are split among them); with "
+                        "--ray-address local: Ray CPUs")
+    p.add_argument("--seed", type=int, default=0, help="random seed (clip seeds mix it with the file name)")
+    p.add_argument("--fps", type=float, default=30.0, help="control rate = output frame rate (Hz)")
+    p.add_argument("--sim-hz", type=float, default=240.0, help="physics rate (Hz)")
+    p.add_argument("--format", choices=["same", "amc", "bvh", "npz"], default="same", help="output format")
+    p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
+    p.add_argument("--drop-first", choices=["auto", "yes", "no"], default="auto",
+                   help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
+    p.add_argument("--samples", type=int, help="MPC rollouts per replanning")
+    p.add_argument("--horizon", type=int, help="MPC horizon (control steps)")
+    p.add_argument("--replan-every", type=int, help="control steps executed per plan")
+    p.add_argument("--sigma", type=float, help="knot noise (rad)")
+    p.add_argument("--threads", type=int, help="mujoco.rollout threads (default 2)")
+    p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.correct.runner import correct_files
+
+    kw = {"control_hz": args.fps, "sim_hz": args.sim_hz}
+    for k in ("samples", "horizon", "replan_every", "sigma"):
+        v = getattr(args, k)
+        if v is not None:
+            kw[k] = v
+    if args.threads is not None:
+        kw["nthread"] = args.threads
+    if args.no_feedforward:
+        kw["feedforward"] = False
+    cfg = MPCConfig(**kw)
+    drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
+    res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
+                        workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
+                        progress=not args.no_progress)
+    n_ok = sum(r["success"] for r in res["rows"])
+    print(f"correct: {res['written']} written ({n_ok} successes), {res['skipped']} already done, "
+          f"{res['rejected']} rejected -> {args.out}/ (report.md)")
+    return 1 if res["rejected"] else 0

@@ -1,0 +1,366 @@
+"""Sampling-based tracking MPC: predictive sampling over PD-target offsets on a receding horizon.
+
+The humanoid's 45 position servos are driven, at every control step ``t`` (30 Hz),
+towards ``log(q^_j(t+1) exp(a_j)) + f_j(t+1)``: the reference pose of the next
+frame (exactly the imitation environment's action convention,
+:func:`physaug.physics.env.pd_targets`), an offset ``a`` that the planner
+chooses, and an optional feed-forward term ``f`` from inverse dynamics of the
+reference (``mj_inverse``: the joint torques the reference needs, divided by the
+servo gain, plus the servo's velocity lead ``kv/kp * omega^``).
+
+Planner (predictive sampling, Howell et al. 2022, as in MuJoCo MPC): the plan is
+the offset sequence ``U [H, 45]`` over ``H`` control steps, parameterised by a
+few knots (linear interpolation). Each replanning draws ``K - 1`` perturbed
+plans around the nominal (the previous plan shifted by the steps executed),
+keeps the nominal itself as sample 0, rolls all ``K`` out from the current
+physics state with one ``mujoco.rollout`` call (``nthread`` threads, no Python
+inside the physics loop), scores them with the paper's reward plus balance
+terms, and executes the first ``replan_every`` control steps of the best one.
+The executed states are read from that rollout (no second simulation), so the
+result is a function of the start state, the reference, the config and the seed
+only: bit for bit reproducible.
+
+No residual (non-physical) root forces are applied: the humanoid is moved by its
+joint servos and ground contact alone.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from physaug import rotations as R
+from physaug.errors import ValidationError
+from physaug.humanoid.mapping import ReferenceTrajectory
+from physaug.humanoid.mjcf import BODY_NAMES, JOINT_BODIES, NQ, NU, NV, HumanoidModel
+from physaug.physics.rewards import humanoid_reward
+
+_GROUP = {"abdomen": "torso", "chest": "torso", "head": "head", "upper_arm": "arm", "forearm": "arm",
+          "hand": "hand", "thigh": "leg", "shin": "leg", "foot": "foot"}
+
+
+def _group(body: str) -> str:
+    return _GROUP[body.split("_", 1)[1] if body[:2] in ("l_", "r_") else body]
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Knobs of the tracking MPC (docs/correct.md explains each)."""
+
+    control_hz: float = 30.0
+    sim_hz: float = 240.0
+    samples: int = 32  #: K rollouts per replanning (sample 0 is the nominal plan)
+    horizon: int = 10  #: H control steps
+    knots: int = 4  #: spline knots over the horizon (linear interpolation)
+    replan_every: int = 2  #: control steps executed from each plan
+    sigma: float = 0.12  #: rad, noise on the knots (times the group scale)
+    sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
+                                                       "head": 0.2, "hand": 0.1})
+    feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
+    ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
+    nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
+    root_feedback: float = 0.5  #: gain in [0, 1]: hips keep the reference thigh orientation in the world
+    contact_timeconst: float | None = None  #: s, geom solref time constant (None: the model's, 0.02)
+    nthread: int = 2
+    # cost weights (per control step; the reward enters as -reward)
+    w_reward: float = 1.0
+    w_body: float = 20.0  #: mean squared body-position error (m^2)
+    w_foot: float = 50.0  #: squared foot-position error summed over both feet (m^2)
+    w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
+    w_height: float = 10.0  #: pelvis height error^2 (m^2)
+    w_com: float = 50.0  #: horizontal CoM error^2 (m^2)
+    w_ctrl: float = 0.01  #: mean squared offset (rad^2)
+    w_terminal: float = 2.0  #: extra weight on the last step of the horizon
+    start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
+    # failure
+    fall_height: float = 0.35  #: m, pelvis height deviation from the reference that counts as a fall
+    fall_angle_deg: float = 60.0  #: pelvis up-vector deviation from the reference's that counts as a fall
+    error_limit: float = 0.5  #: m, mean body-position error above which the clip fails
+    stop_on_failure: bool = True  #: stop simulating a clip once it has failed
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "MPCConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        bad = [k for k in d if k not in names]
+        if bad:
+            raise ValidationError(f"MPCConfig: unknown knobs {bad} (known: {sorted(names)})")
+        return cls(**d)
+
+    def validate(self) -> None:
+        nsub = self.sim_hz / self.control_hz
+        if abs(nsub - round(nsub)) > 1e-9 or nsub < 1:
+            raise ValidationError(f"MPCConfig: sim_hz {self.sim_hz} must be a multiple of control_hz {self.control_hz}")
+        if self.samples < 1 or self.horizon < 1 or self.knots < 1 or self.replan_every < 1:
+            raise ValidationError("MPCConfig: samples, horizon, knots and replan_every must be >= 1")
+        if self.replan_every > self.horizon:
+            raise ValidationError(f"MPCConfig: replan_every {self.replan_every} exceeds the horizon {self.horizon}")
+        if self.sigma < 0:
+            raise ValidationError("MPCConfig: sigma must be >= 0")
+
+
+@dataclass
+class TrackResult:
+    """What the controller produced for one reference (MuJoCo frame, control rate)."""
+
+    qpos: np.ndarray  #: [T, 67] simulated states (frame 0 = the reference's start state)
+    qvel: np.ndarray  #: [T, 51]
+    reward: np.ndarray  #: [T] paper reward per frame (frame 0 included)
+    body_error: np.ndarray  #: [T] m, mean over the 16 bodies of |x - x^| (world frame, no alignment)
+    fell: bool
+    failed_frame: int | None  #: first frame that fell or exceeded the error limit
+    success: bool
+    physics_steps: int
+    wall_s: float
+    info: dict = field(default_factory=dict)
+
+
+def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
+                        clip: float = 0.5) -> np.ndarray:
+    """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
+
+    ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
+    of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``.
+    The 6 root components of ``tau`` (the residual the actuators cannot supply) are
+    ignored."""
+    import mujoco
+
+    T = ref.n_frames
+    qacc = np.zeros((T, NV))
+    if T >= 3:
+        qacc[1:-1] = (ref.qvel[2:] - ref.qvel[:-2]) * (ref.fps / 2.0)
+        qacc[0], qacc[-1] = qacc[1], qacc[-2]
+    d = mujoco.MjData(mjmodel)
+    tau = np.zeros((T, NV))
+    for t in range(T):
+        d.qpos[:] = ref.qpos[t]
+        d.qvel[:] = ref.qvel[t]
+        d.qacc[:] = qacc[t]
+        mujoco.mj_inverse(mjmodel, d)
+        tau[t] = d.qfrc_inverse
+    kp3 = np.repeat(kp, 3)
+    kd3 = np.repeat(kd, 3)
+    off = (tau[:, 6:] + kd3 * ref.qvel[:, 6:]) / kp3
+    return np.clip(off, -clip, clip)
+
+
+def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """``log(q^ exp(a))``: ref joint quats ``[..., 15, 4]``, offsets ``[..., 45]`` -> servo goals ``[..., 45]``."""
+    lead = offsets.shape[:-1]
+    a = offsets.reshape(lead + (15, 3))
+    return R.to_rotvec(R.mul(ref_quats, R.from_rotvec(a))).reshape(lead + (45,))
+
+
+class MPCTracker:
+    """Predictive-sampling tracking controller for one humanoid (reuse it across clips)."""
+
+    def __init__(self, humanoid: HumanoidModel, config: MPCConfig | None = None):
+        import mujoco
+        from mujoco import rollout
+
+        self.cfg = config or MPCConfig()
+        self.cfg.validate()
+        self.humanoid = humanoid
+        self.m = humanoid.compile()
+        self.m.opt.timestep = 1.0 / self.cfg.sim_hz
+        self.nsub = int(round(self.cfg.sim_hz / self.cfg.control_hz))
+        if self.cfg.contact_timeconst is not None:
+            self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
+        self._mj = mujoco
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.nstate = mujoco.mj_stateSize(self.m, self._spec)
+        self._datas = [mujoco.MjData(self.m) for _ in range(max(1, self.cfg.nthread))]
+        self._pool = rollout.Rollout(nthread=max(1, self.cfg.nthread))
+        scale = np.array([self.cfg.sigma_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
+        self.sigma = np.repeat(scale, 3) * self.cfg.sigma  # [45]
+        self._feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
+        self._hips = [JOINT_BODIES.index("l_thigh"), JOINT_BODIES.index("r_thigh")]
+        H, nk = self.cfg.horizon, self.cfg.knots
+        # linear interpolation matrix knots -> control steps [H, nk]
+        if nk == 1:
+            self.interp = np.ones((H, 1))
+        else:
+            s = np.linspace(0.0, nk - 1, H) if H > 1 else np.zeros(1)
+            W = np.zeros((H, nk))
+            for h, x in enumerate(s):
+                i = min(int(np.floor(x)), nk - 2)
+                f = x - i
+                W[h, i], W[h, i + 1] = 1.0 - f, f
+            self.interp = W
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __del__(self):  # pragma: no cover
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------
+    def _state(self, qpos, qvel) -> np.ndarray:
+        s = np.zeros(self.nstate)
+        s[1:1 + NQ] = qpos
+        s[1 + NQ:1 + NQ + NV] = qvel
+        return s
+
+    def _rollout(self, state, base_q, ff, ref_root, S_buf):
+        """Roll ``K`` plans out for ``H`` control steps; returns states ``[K, H, nstate]`` at control steps.
+
+        ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
+        ``ref_root [H, 4]`` reference pelvis orientations for the root feedback."""
+        c = self.cfg
+        K, H = base_q.shape[:2]
+        nsub = self.nsub
+        st = np.ascontiguousarray(np.broadcast_to(state, (K, self.nstate)))
+        ctrl = np.empty((K, 1, NU))
+        out = np.empty((K, nsub, self.nstate))
+        hips = self._hips
+        for h in range(H):
+            q = base_q[:, h]
+            if c.root_feedback > 0:
+                # hips hold the reference thigh orientation in the world: q_hip = P^-1 P^ q^_hip
+                P = st[:, 4:8]
+                corr = R.mul(R.conj(P), ref_root[h][None])  # [K, 4]
+                if c.root_feedback < 1:
+                    corr = R.slerp(R.identity((K,)), corr, c.root_feedback)
+                q = q.copy()
+                q[:, hips] = R.mul(corr[:, None], q[:, hips])
+            ctrl[:, 0] = R.to_rotvec(q).reshape(K, NU) + ff[h]
+            self._pool.rollout([self.m] * K, self._datas, st, ctrl, nstep=nsub, state=out)
+            st = out[:, -1].copy()
+            st[:, 0] = 0.0
+            S_buf[:, h] = st
+        return S_buf
+
+    def _stage_cost(self, qpos, qvel, U, t_idx, refs):
+        """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames."""
+        c = self.cfg
+        hm = self.humanoid
+        xpos, xmat = hm.fk_mat(qpos)
+        com = hm.com(qpos, xpos, xmat)
+        rq, rv, rc, rx, rup = (refs[k][t_idx] for k in ("qpos", "qvel", "com", "xpos", "up"))
+        r, _ = humanoid_reward(qpos, qvel, com, rq, rv, rc)
+        e_body = np.mean(np.sum((xpos - rx) ** 2, axis=-1), axis=-1)
+        e_foot = np.sum((xpos[..., self._feet, :] - rx[..., self._feet, :]) ** 2, axis=(-2, -1))
+        up = xmat[..., 0, :, 2]
+        e_up = 1.0 - np.sum(up * rup, axis=-1)
+        e_h = (qpos[..., 2] - rq[..., 2]) ** 2
+        e_com = np.sum((com[..., :2] - rc[..., :2]) ** 2, axis=-1)
+        e_u = np.mean(U ** 2, axis=-1)
+        cost = (-c.w_reward * r + c.w_body * e_body + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
+                + c.w_ctrl * e_u)
+        cost[..., -1] *= 1.0 + c.w_terminal
+        return cost
+
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None) -> TrackResult:
+        """Run the controller along ``ref`` (at ``control_hz``) from its first frame."""
+        c = self.cfg
+        if abs(ref.fps - c.control_hz) > 1e-6:
+            raise ValidationError(f"MPC: reference at {ref.fps} fps, expected control_hz {c.control_hz}")
+        T = ref.n_frames
+        if T < 2:
+            raise ValidationError("MPC: reference has fewer than 2 frames")
+        t0 = time.perf_counter()
+        rng = np.random.default_rng(seed)
+        hm = self.humanoid
+        K, H, nsub = c.samples, c.horizon, self.nsub
+        # reference arrays padded by the horizon (the last frame held)
+        pad = np.r_[np.arange(T), np.full(H + 1, T - 1)]
+        _, rxmat = hm.fk_mat(ref.qpos)
+        refs = {"qpos": ref.qpos[pad], "qvel": ref.qvel[pad], "com": ref.com[pad], "xpos": ref.xpos[pad],
+                "up": rxmat[pad, 0, :, 2]}
+        ref_jq = ref.qpos[pad, 7:].reshape(-1, 15, 4)
+        if c.feedforward:
+            ff = feedforward_targets(self.m, ref, hm.kp, hm.kd, c.ff_clip)[pad]
+        else:
+            ff = np.zeros((len(pad), NU))
+        qpos_out = np.zeros((T, NQ))
+        qvel_out = np.zeros((T, NV))
+        qpos_out[0], qvel_out[0] = ref.qpos[0], ref.qvel[0]
+        q0 = ref.qpos[0].copy()
+        if c.start_on_floor:
+            q0[2] -= float(np.clip(hm.foot_corners(q0)[..., 2].min(), -0.1, 0.1))
+        qpos_out[0] = q0
+        state = self._state(q0, ref.qvel[0])
+        plan = np.zeros((H, NU))
+        steps = 0
+        t = 0
+        S_buf = np.empty((K, H, self.nstate))
+        cos_fall = np.cos(np.deg2rad(c.fall_angle_deg))
+        failed = None
+        fell = False
+        while t < T - 1:
+            # samples: nominal + perturbed knots
+            noise = rng.standard_normal((K, c.knots, NU)) * self.sigma
+            noise[0] = 0.0
+            U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
+            tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
+            base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
+            S = self._rollout(state, base_q, ff[tf], refs["qpos"][tf, 3:7], S_buf)
+            steps += K * H * nsub
+            qp = S[..., 1:1 + NQ]
+            qv = S[..., 1 + NQ:1 + NQ + NV]
+            cost = self._stage_cost(qp, qv, U, tf, refs).sum(axis=1)
+            cost = np.where(np.isfinite(cost), cost, np.inf)
+            best = int(np.argmin(cost))
+            n_exec = min(c.replan_every, T - 1 - t)
+            qpos_out[t + 1:t + 1 + n_exec] = qp[best, :n_exec]
+            qvel_out[t + 1:t + 1 + n_exec] = qv[best, :n_exec]
+            state = S[best, n_exec - 1].copy()
+            state[0] = 0.0
+            # warm start: shift the best plan
+            nxt = np.empty_like(plan)
+            nxt[:H - n_exec] = U[best, n_exec:]
+            nxt[H - n_exec:] = U[best, -1]
+            plan = c.nominal_decay * nxt
+            # failure check on the executed frames
+            for k in range(t + 1, t + 1 + n_exec):
+                if failed is None and self._failed(qpos_out[k], refs, k, cos_fall):
+                    failed = k
+            t += n_exec
+            if progress is not None:
+                progress(n_exec)
+            if failed is not None and c.stop_on_failure:
+                break
+        Tn = t + 1
+        qpos_out, qvel_out = qpos_out[:Tn], qvel_out[:Tn]
+        rew, err, fall_mask = self.evaluate(qpos_out, qvel_out, ref)
+        fell = bool(fall_mask.any())
+        bad = fall_mask | (err > c.error_limit)
+        failed = int(np.argmax(bad)) if bad.any() else None
+        success = failed is None and Tn == T
+        return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
+                           success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
+                           info={"frames": T, "simulated_frames": Tn})
+
+    def _failed(self, qpos, refs, k, cos_fall) -> bool:
+        xpos, xmat = self.humanoid.fk_mat(qpos)
+        if not np.all(np.isfinite(qpos)):
+            return True
+        if abs(qpos[2] - refs["qpos"][k, 2]) > self.cfg.fall_height:
+            return True
+        if float(np.dot(xmat[0, :, 2], refs["up"][k])) < cos_fall:
+            return True
+        return float(np.mean(np.linalg.norm(xpos - refs["xpos"][k], axis=-1))) > self.cfg.error_limit
+
+    def evaluate(self, qpos, qvel, ref: ReferenceTrajectory):
+        """Per-frame reward, body-position error (m) and fall mask of a simulated trajectory against ``ref``."""
+        Tn = qpos.shape[0]
+        hm = self.humanoid
+        xpos, xmat = hm.fk_mat(qpos)
+        com = hm.com(qpos, xpos, xmat)
+        rew, _ = humanoid_reward(qpos, qvel, com, ref.qpos[:Tn], ref.qvel[:Tn], ref.com[:Tn])
+        err = np.mean(np.linalg.norm(xpos - ref.xpos[:Tn], axis=-1), axis=-1)
+        _, rxmat = hm.fk_mat(ref.qpos[:Tn])
+        cosang = np.sum(xmat[:, 0, :, 2] * rxmat[:, 0, :, 2], axis=-1)
+        fall = (np.abs(qpos[:, 2] - ref.qpos[:Tn, 2]) > self.cfg.fall_height) | (
+            cosang < np.cos(np.deg2rad(self.cfg.fall_angle_deg))) | ~np.all(np.isfinite(qpos), axis=-1)
+        return rew, err, fall

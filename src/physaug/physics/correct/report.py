@@ -1,0 +1,84 @@
+"""The run report of ``physaug correct``: ``report.md`` plus per-clip error-curve PNGs in ``DIR/curves/``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def plot_curves(npz: Path, png: Path, title: str, fps: float, error_limit: float = 0.5) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from physaug.io.atomic import atomic_write
+
+    z = np.load(npz)
+    t = np.arange(len(z["body_error"])) / fps
+    fig, ax = plt.subplots(2, 1, figsize=(6.4, 4.0), sharex=True)
+    ax[0].plot(t, 100 * z["body_error"], color="#d62728", label="body-position error (world)")
+    ax[0].plot(t, 100 * z["mpjpe"], color="#1f77b4", label="MPJPE (root-aligned)")
+    ax[0].axhline(100 * error_limit, color="0.5", ls="--", lw=0.8, label="failure limit")
+    ax[0].set_ylabel("cm")
+    ax[0].set_ylim(0, max(60.0, 100 * float(np.max(z["body_error"])) * 1.05))
+    ax[0].legend(fontsize=7, loc="upper left")
+    ax[0].set_title(title, fontsize=9)
+    ax[1].plot(t, z["reward"], color="k")
+    ax[1].set_ylabel("reward")
+    ax[1].set_ylim(0, 1)
+    ax[1].set_xlabel("s")
+    fig.tight_layout()
+
+    def w(p):
+        fig.savefig(p, format="png", dpi=80)
+
+    try:
+        atomic_write(png, w)
+    finally:
+        plt.close(fig)
+    return png
+
+
+def write_report(out: str | Path) -> Path:
+    """(Re)write ``out/report.md`` from the manifest and the curves."""
+    from physaug.io.atomic import atomic_write_text
+    from physaug.io.manifest import read_manifest
+
+    out = Path(out)
+    rows = read_manifest(out / "manifest.jsonl")
+    ok = [r for r in rows if r.get("status") == "ok"]
+    rej = [r for r in rows if r.get("status") == "rejected"]
+    lines = ["# physaug correct: run report", ""]
+    if ok:
+        succ = [r for r in ok if r["success"]]
+        dur = sum(r["duration_s"] for r in ok)
+        wall = sum(r["wall_s"] for r in ok)
+        lines += [f"clips: {len(ok)} corrected ({len(succ)} successes, {len(ok) - len(succ)} failures), "
+                  f"{len(rej)} rejected; {dur:.1f} s of motion in {wall:.1f} s of tracking "
+                  f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: none", ""]
+        lines += ["| clip | success | failed at (s) | reward | body err mean / max (cm) | MPJPE (cm) | "
+                  "skate mm/frame in -> out | pen. mm in -> out | float mm in -> out | wall s |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in ok:
+            b, a = r["before"], r["after"]
+            ff = "-" if r["failed_frame"] is None else f"{r['failed_frame'] / r['fps']:.2f}"
+            lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no'} | {ff} | {r['reward_mean']:.3f} | "
+                         f"{100 * r['body_error_mean_m']:.1f} / {100 * r['body_error_max_m']:.1f} | "
+                         f"{100 * r['mpjpe_m']:.1f} | {b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
+                         f"{b['penetration_mm']:.2f} -> {a['penetration_mm']:.2f} | "
+                         f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {r['wall_s']:.1f} |")
+        lines += ["", "## Error curves", ""]
+        for r in ok:
+            npz = out / r["curves"]
+            if not npz.exists():
+                continue
+            png = npz.with_suffix(".png")
+            if not png.exists() or png.stat().st_mtime < npz.stat().st_mtime:
+                plot_curves(npz, png, f"{r['output']} ({'success' if r['success'] else 'failure'})", r["fps"])
+            lines.append(f"![{r['output']}]({png.relative_to(out).as_posix()})")
+    if rej:
+        lines += ["", "## Rejected inputs", ""] + [f"- `{r['source']}`: {r['error']}" for r in rej]
+    lines += ["", "Overlay a clip on its input: `physaug show INPUT OUT/CLIP --colors generated,corrected "
+              "--labels input,corrected --out clip.gif` (blue: input, red: corrected).", ""]
+    return atomic_write_text(out / "report.md", "\n".join(lines))

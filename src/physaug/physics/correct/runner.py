@@ -1,0 +1,279 @@
+"""Correct motion files by physics: one clip -> one corrected file + curves + a manifest row.
+
+:func:`correct_motion` is the pure part (Motion in, :class:`Correction` out).
+:func:`correct_files` runs a batch: clips are computed in worker processes
+(local, ``concurrent.futures``) or Ray tasks (``ray_address``), and the *driver*
+writes every output atomically and appends its manifest row, so a cluster needs
+no shared file system, a rerun skips the clips the manifest lists whose files
+exist, and a killed run never leaves a partial file. A file that cannot be read
+or mapped gets a ``status: "rejected"`` row and the batch carries on.
+
+Seeds: clip ``f`` is corrected with ``seed_for(seed, stem)`` (crc32 of the stem
+mixed with the run seed), so its result does not depend on the order, the
+worker count or the backend (local or Ray): bit for bit.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import os
+import time
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from physaug.errors import PhysaugError, ValidationError
+
+log = logging.getLogger("physaug.correct")
+
+METHODS = ("mpc",)  #: pluggable: a method maps (humanoid, reference, config, seed) -> TrackResult
+
+
+@dataclass
+class Correction:
+    """One corrected clip."""
+
+    motion: Any  #: corrected Motion on the source skeleton (3-dof where the source joint had fewer)
+    reference: Any  #: the ReferenceTrajectory tracked
+    track: Any  #: mpc.TrackResult
+    mpjpe: np.ndarray  #: [T] m, root-aligned mean per-body position error
+    before: dict  #: plausibility of the input (at the control rate)
+    after: dict  #: plausibility of the corrected motion
+    floor: float
+    row: dict = field(default_factory=dict)
+
+
+def seed_for(seed: int, stem: str) -> int:
+    return (int(seed) * 1_000_003 + zlib.crc32(stem.encode("utf-8"))) % (2 ** 32)
+
+
+def load_input(path: str | Path, *, skeleton: str | Path | None = None, drop_first: bool | None = None):
+    """Read a motion file; ``drop_first`` (default: for BVH files from cgspeed) drops frame 1 (T-pose)."""
+    from physaug.io import load_motion
+
+    p = Path(path)
+    m = load_motion(p, skeleton=skeleton)
+    if drop_first is None:
+        drop_first = p.suffix.lower() == ".bvh" and _is_tpose(m)
+    if drop_first and m.n_frames > 2:
+        m = m.replace(root_pos=m.root_pos[1:], rotations=m.rotations[1:])
+    return m
+
+
+def _is_tpose(m) -> bool:
+    """First frame is (nearly) the rest pose while the second is not (the cgspeed BVH T-pose)."""
+    from physaug import rotations as R
+
+    if m.n_frames < 3:
+        return False
+    a0 = R.angle_between(m.rotations[0, 1:], np.broadcast_to(R.identity(), m.rotations[0, 1:].shape))
+    a1 = R.angle_between(m.rotations[1, 1:], np.broadcast_to(R.identity(), m.rotations[1, 1:].shape))
+    return float(np.max(a0)) < 1e-3 and float(np.max(a1)) > 1e-2
+
+
+def full_dof_skeleton(skeleton, joints: Sequence[int]):
+    """The skeleton with three rotational dofs (``zyx``, limits dropped) on ``joints`` that have fewer, so that
+    AMC files keep the humanoid's ball-joint rotations exactly (as the IK augmenter does)."""
+    orders = list(skeleton.rot_orders)
+    limits = list(skeleton.limits) if skeleton.limits is not None else [None] * skeleton.n_joints
+    changed = []
+    for j in joints:
+        if j and len(orders[j]) < 3:
+            orders[j] = "zyx"
+            limits[j] = None
+            changed.append(skeleton.joint_names[j])
+    if not changed:
+        return skeleton
+    meta = dict(skeleton.meta)
+    meta["physics_full_dofs"] = changed
+    return skeleton.replace(rot_orders=tuple(orders), limits=tuple(limits), meta=meta)
+
+
+def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
+                   humanoid=None) -> Correction:
+    """Correct one Motion by physics (see docs/correct.md)."""
+    from physaug.evaluate.plausibility import estimate_floor, plausibility
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.kinematics.fk import resample
+    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+    from physaug.types import Motion
+
+    if method not in METHODS:
+        raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
+    cfg = config or MPCConfig()
+    hum = humanoid or build_humanoid(motion.skeleton)
+    rt = Retargeter(hum, motion.skeleton)
+    ref = rt.to_reference(motion, fps=cfg.control_hz)
+    if ref.n_frames < 3:
+        raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
+                              f"{cfg.control_hz:g} Hz)")
+    tracker = MPCTracker(hum, cfg)
+    try:
+        tr = tracker.track(ref, seed=seed, progress=progress)
+    finally:
+        tracker.close()
+    back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source)
+    sk3 = full_dof_skeleton(motion.skeleton, sorted(rt.primary))
+    meta = dict(back.meta)
+    meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
+    out = Motion(sk3, back.fps, back.root_pos, back.rotations, label=motion.label, source=motion.source, meta=meta)
+    # root-aligned per-body error (MPJPE): the pelvis translated onto the reference's
+    xpos, _ = hum.fk_mat(tr.qpos)
+    rx = ref.xpos[:len(tr.qpos)]
+    mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
+    src_ctrl = resample(motion, cfg.control_hz)
+    floor = float(estimate_floor(motion))
+    before = plausibility(src_ctrl, floor)
+    after = plausibility(out, floor)
+    succ = np.asarray(tr.body_error)
+    row = {
+        "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
+        "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
+        "duration_s": (ref.n_frames - 1) / ref.fps,
+        "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
+        "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
+        "mpjpe_m": float(mpjpe.mean()), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
+        "realtime_factor": ((len(tr.qpos) - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
+        "residual_forces": False, "floor_m": floor,
+        "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
+        "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
+    }
+    return Correction(motion=out, reference=ref, track=tr, mpjpe=mpjpe, before=before, after=after, floor=floor,
+                      row=row)
+
+
+# ---------------------------------------------------------------------------
+# batch
+# ---------------------------------------------------------------------------
+def _compute(task: dict) -> dict:
+    """Worker: correct one file; returns arrays + row (the driver writes). Never raises for bad input."""
+    from physaug.physics.correct.mpc import MPCConfig
+
+    path = task["path"]
+    t0 = time.perf_counter()
+    try:
+        cfg = MPCConfig.from_dict(task["config"])
+        m = load_input(path, skeleton=task.get("skeleton"), drop_first=task.get("drop_first"))
+        c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"])
+    except (PhysaugError, ValueError, OSError) as e:
+        return {"status": "rejected", "error": f"{type(e).__name__}: {e}", "path": path}
+    mo = c.motion
+    return {"status": "ok", "path": path, "row": c.row, "wall_total_s": time.perf_counter() - t0,
+            "motion": {"skeleton": mo.skeleton, "fps": mo.fps, "root_pos": mo.root_pos, "rotations": mo.rotations,
+                       "label": mo.label, "source": mo.source, "meta": dict(mo.meta)},
+            "curves": {"reward": c.track.reward, "body_error": c.track.body_error, "mpjpe": c.mpjpe,
+                       "qpos": c.track.qpos, "ref_qpos": c.reference.qpos}}
+
+
+def _compute_ray(task: dict) -> dict:  # pragma: no cover - wrapped by ray.remote
+    return _compute(task)
+
+
+def output_name(path: str | Path, fmt: str) -> str:
+    p = Path(path)
+    suffix = p.suffix.lower() if fmt == "same" else "." + fmt
+    return f"{p.stem}{suffix}"
+
+
+def _write(out: Path, name: str, res: dict, man) -> dict:
+    from physaug.io import save_motion
+    from physaug.io.atomic import atomic_write
+    from physaug.types import Motion
+
+    mo = Motion(**res["motion"])
+    curves = out / "curves" / (Path(name).stem + ".npz")
+    curves.parent.mkdir(parents=True, exist_ok=True)
+
+    def w(p):
+        with open(p, "wb") as f:
+            np.savez(f, **res["curves"])
+
+    atomic_write(curves, w)
+    save_motion(mo, out / name)  # atomic per file (the ASF first, then the AMC)
+    row = {"output": name, "source": res["path"], "status": "ok", "curves": str(curves.relative_to(out)),
+           **res["row"]}
+    man.append(row)
+    return row
+
+
+def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, seed: int = 0, method: str = "mpc",
+                  fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
+                  drop_first: bool | None = None, progress: bool = True, report: bool = True) -> dict:
+    """Correct ``files`` into ``out`` (resumable). Returns counts and the rows of this run."""
+    from tqdm import tqdm
+
+    from physaug.io.manifest import Manifest, write_run_info
+    from physaug.physics.correct.mpc import MPCConfig
+
+    cfg = config or MPCConfig()
+    cfg.validate()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if workers < 1:
+        raise ValidationError(f"correct: --workers must be >= 1, got {workers}")
+    if workers > 1 and ray_address is None:
+        cfg = dataclasses.replace(cfg, nthread=max(1, cfg.nthread // workers))
+    write_run_info(out, {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
+                         "files": [str(f) for f in files], "format": fmt, "workers": workers,
+                         "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
+                         "drop_first": drop_first, "residual_forces": False})
+    man = Manifest(out / "manifest.jsonl", key="source")
+    by_source = {r["source"]: r for r in man.rows}
+    tasks, skipped = [], 0
+    for f in files:
+        name = output_name(f, fmt)
+        r = by_source.get(str(f))
+        if r is not None and (r.get("status") == "rejected" or (out / r.get("output", name)).exists()):
+            skipped += 1
+            continue
+        tasks.append({"path": str(f), "name": name, "config": cfg.to_dict(), "seed": seed_for(seed, Path(f).stem),
+                      "method": method, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first})
+    done_rows, rejected = [], 0
+    bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
+
+    def handle(task, res):
+        nonlocal rejected
+        if res["status"] != "ok":
+            log.error("%s: rejected: %s", task["path"], res["error"])
+            man.append({"source": task["path"], "output": None, "status": "rejected", "error": res["error"]})
+            rejected += 1
+        else:
+            done_rows.append(_write(out, task["name"], res, man))
+        bar.update(1)
+
+    t0 = time.perf_counter()
+    if ray_address is not None:
+        import ray
+
+        if not ray.is_initialized():
+            if ray_address == "local":
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=ray_address, log_to_driver=False)
+        remote = ray.remote(num_cpus=max(1, cfg.nthread))(_compute_ray)
+        pending = {remote.remote(t): t for t in tasks}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                handle(pending.pop(ref), ray.get(ref))
+    elif workers > 1 and len(tasks) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
+            futs = {ex.submit(_compute, t): t for t in tasks}
+            for fu in as_completed(futs):
+                handle(futs[fu], fu.result())
+    else:
+        for t in tasks:
+            handle(t, _compute(t))
+    bar.close()
+    wall = time.perf_counter() - t0
+    if report:
+        from physaug.physics.correct.report import write_report
+
+        write_report(out)
+    return {"written": len(done_rows), "skipped": skipped, "rejected": rejected, "rows": done_rows, "wall_s": wall}

@@ -1,0 +1,158 @@
+"""Physics correction (sampling MPC): success + determinism on a short clip, no penetration, resumable batches,
+atomic outputs under a kill, rejected inputs, and Ray == local bit for bit."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+
+from physaug.io import load_motion, save_motion  # noqa: E402
+from physaug.io.manifest import read_manifest  # noqa: E402
+from physaug.physics.correct import MPCConfig, correct_files, correct_motion  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SAMPLE = ROOT / "data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc"
+FAST = MPCConfig(samples=8, horizon=4, knots=2)
+
+
+def _short(frames: int = 49):
+    m = load_motion(SAMPLE)
+    return m.replace(root_pos=m.root_pos[:frames], rotations=m.rotations[:frames])
+
+
+@pytest.fixture(scope="module")
+def clips(tmp_path_factory):
+    d = tmp_path_factory.mktemp("clips")
+    m = load_motion(SAMPLE)
+    paths = []
+    for k, (a, b) in enumerate([(0, 49), (8, 57), (16, 65)]):
+        p = d / f"clip{k}.npz"
+        save_motion(m.replace(root_pos=m.root_pos[a:b], rotations=m.rotations[a:b]), p)
+        paths.append(p)
+    bad = d / "broken.amc"
+    bad.write_text("this is not an AMC file\n")
+    return paths, bad
+
+
+def test_short_clip_succeeds_and_is_deterministic():
+    m = _short()
+    a = correct_motion(m, config=FAST, seed=3)
+    b = correct_motion(m, config=FAST, seed=3)
+    c = correct_motion(m, config=MPCConfig(samples=8, horizon=4, knots=2, nthread=1), seed=3)
+    assert a.row["success"] and not a.row["fell"]
+    assert a.track.qpos.shape == (13, 67)
+    np.testing.assert_array_equal(a.track.qpos, b.track.qpos)  # same seed, same result
+    np.testing.assert_array_equal(a.track.qpos, c.track.qpos)  # thread count does not matter
+    d = correct_motion(m, config=FAST, seed=4)
+    assert not np.array_equal(a.track.qpos[1:], d.track.qpos[1:])  # the seed does
+    # the corrected motion is on the source skeleton, at the control rate, and its errors are finite
+    assert a.motion.skeleton.joint_names == m.skeleton.joint_names
+    assert a.motion.fps == 30.0 and a.motion.n_frames == 13
+    assert np.all(a.track.body_error < 0.5) and np.isfinite(a.row["mpjpe_m"])
+    assert set(a.before) == set(a.after) and "skate_mm_per_frame" in a.after
+    assert a.row["residual_forces"] is False
+
+
+def test_no_ground_penetration_beyond_tolerance():
+    """Independent oracle: numpy FK of the simulated states -> foot-box corners stay above the floor plane."""
+    m = _short(97)
+    c = correct_motion(m, config=FAST, seed=0)
+    from physaug.humanoid import build_humanoid
+
+    hum = build_humanoid(m.skeleton)
+    low = hum.foot_corners(c.track.qpos)[..., 2].min(axis=-1)
+    # soft contacts: most frames within 1 cm; hard landings of this (weak) controller reach a few cm
+    assert np.median(low) > -0.01
+    assert low.min() > -0.08
+    # the back-mapped motion agrees: with the humanoid's contact level as the floor, little penetration
+    assert c.after["penetration_mm"] <= c.before["penetration_mm"] + 20.0
+
+
+def test_failure_is_flagged_honestly():
+    """A horizon-1, 1-sample controller (pure PD on the reference) cannot hold a 1.3 s kick."""
+    m = load_motion(SAMPLE)
+    c = correct_motion(m, config=MPCConfig(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0),
+                       seed=0)
+    bad = (c.track.body_error > 0.5)
+    assert not c.row["success"]
+    assert c.row["failed_frame"] is not None
+    assert bad.any() or c.row["fell"]
+
+
+def test_batch_resume_and_rejection(tmp_path, clips):
+    paths, bad = clips
+    out = tmp_path / "out"
+    files = [paths[0], bad, paths[1]]
+    r1 = correct_files(files, out, config=FAST, progress=False)
+    assert r1["written"] == 2 and r1["rejected"] == 1 and r1["skipped"] == 0
+    rows = read_manifest(out / "manifest.jsonl")
+    assert [r["status"] for r in rows].count("rejected") == 1
+    rej = next(r for r in rows if r["status"] == "rejected")
+    assert rej["source"] == str(bad) and "broken.amc" in rej["error"]
+    for r in rows:
+        if r["status"] == "ok":
+            back = load_motion(out / r["output"])
+            assert back.n_frames == r["simulated_frames"]
+            assert (out / r["curves"]).exists()
+    assert (out / "report.md").exists() and (out / "run.json").exists()
+    assert (out / "curves" / "clip0.png").exists()
+    before = (out / "clip0.npz").read_bytes()
+    r2 = correct_files(files + [paths[2]], out, config=FAST, progress=False)
+    assert r2["skipped"] == 3 and r2["written"] == 1
+    assert (out / "clip0.npz").read_bytes() == before
+    assert len(read_manifest(out / "manifest.jsonl")) == 4
+
+
+def test_killed_run_leaves_only_complete_files(tmp_path, clips):
+    paths, _ = clips
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "physaug.cli", "correct", *map(str, paths), "--out", str(out), "--samples", "8",
+           "--horizon", "4", "--no-progress"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    man = out / "manifest.jsonl"
+    t0 = time.time()
+    while time.time() - t0 < 120:  # kill right after the first clip is listed
+        if man.exists() and man.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.01)
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    listed = {r["output"] for r in read_manifest(man)}
+    assert listed and len(listed) < 3
+    for f in out.glob("*.npz"):
+        assert f.name in listed  # nothing unlisted, no partial file
+        load_motion(f)
+    assert not list(out.glob("*.tmp*")) and not list(out.glob(".*"))
+    r = subprocess.run(cmd, env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    rows = read_manifest(man)
+    assert sorted(x["output"] for x in rows) == ["clip0.npz", "clip1.npz", "clip2.npz"]
+
+
+@pytest.mark.slow
+def test_ray_matches_local_bit_for_bit(tmp_path, clips):
+    ray = pytest.importorskip("ray")
+    paths, _ = clips
+    loc = correct_files(paths[:2], tmp_path / "local", config=FAST, seed=5, progress=False, report=False)
+    try:
+        ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+        rr = correct_files(paths[:2], tmp_path / "ray", config=FAST, seed=5, ray_address="local", workers=2,
+                           progress=False, report=False)
+    finally:
+        ray.shutdown()
+    assert loc["written"] == rr["written"] == 2
+    for name in ("clip0.npz", "clip1.npz", "curves/clip0.npz", "curves/clip1.npz"):
+        a = np.load(tmp_path / "local" / name)
+        b = np.load(tmp_path / "ray" / name)
+        for k in a.files:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}:{k}")
