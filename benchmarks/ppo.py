@@ -1,0 +1,170 @@
+"""Benchmark: PPO training throughput (this lean batched PPO vs stable-baselines3) and a kick policy.
+
+Prints ``name: value`` lines:
+  train_env_steps_per_s        lean batched PPO (physaug.physics.ppo), whole training loop (motion
+                               generation + rollout + update), 2 physics threads, 64 envs
+  rollout_env_steps_per_s      the same run, the rollout phase alone
+  sb3_train_env_steps_per_s    stable-baselines3 PPO, SubprocVecEnv of 2 ImitationEnv (--sb3; needs
+                               `pip install stable-baselines3`, not a dependency of physaug)
+  hours_to_reward_0_7          from a training run (--run DIR, made by `physaug train-policy`, or
+                               trained here for --minutes): wall time until the held-out mean
+                               per-step reward first reached 0.7 ("not reached" otherwise)
+  best_heldout_mean_reward     best held-out mean per-step reward of that run, and when (hours)
+  heldout_success_rate         of the reached-0.7 policy (else the best one) on the held-out takes
+  heldout_mpjpe_mm             idem
+Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
+with configs/ik/hdm05_kickLFront1Reps.toml.
+Usage: python benchmarks/ppo.py [--quick] [--sb3] [--run DIR | --minutes 60]
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = Path("/work/shared/data/hdm05")
+KICKS = DATA / "cut" / "kickLFront1Reps"
+
+
+def _load(f):
+    from physaug.io import load_motion
+
+    a = re.search(r"HDM_(\w\w)_", str(f)).group(1)
+    return load_motion(f, skeleton=DATA / "asf" / f"HDM_{a}.asf")
+
+
+def kick_sets():
+    files = sorted(glob.glob(str(KICKS / "HDM_*.amc")))
+    train = [_load(f) for f in files if "HDM_tr_" not in f]
+    held = [_load(f) for f in files if "HDM_tr_" in f]
+    return train, held
+
+
+class _EnvFactory:
+    def __init__(self, hum, refs, seed):
+        self.hum, self.refs, self.seed = hum, refs, seed
+
+    def __call__(self):
+        from stable_baselines3.common.monitor import Monitor
+
+        from physaug.physics.env import ImitationEnv
+
+        env = Monitor(ImitationEnv(self.hum, self.refs, sim_hz=120.0))
+        env.reset(seed=self.seed)
+        return env
+
+
+def sb3_rate(hum, refs, steps: int) -> float:
+    import sys
+
+    import torch
+
+    if "cv2" not in sys.modules:  # a stray namespace package named cv2 breaks sb3's optional OpenCV import
+        import importlib.util
+
+        if importlib.util.find_spec("cv2") is None or not hasattr(importlib.import_module("cv2"), "ocl"):
+            sys.modules["cv2"] = None
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    torch.set_num_threads(1)
+    venv = SubprocVecEnv([_EnvFactory(hum, refs, k) for k in range(2)], start_method="fork")
+    model = PPO("MlpPolicy", venv, n_steps=512, batch_size=256, n_epochs=4, seed=0, verbose=0,
+                policy_kwargs={"net_arch": [256, 256]}, device="cpu")
+    model.learn(1024)  # warm-up (process start, first update)
+    t = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    dt = time.perf_counter() - t
+    venv.close()
+    return steps / dt
+
+
+def report_run(run: Path, held_refs, hum) -> None:
+    import csv
+
+    from physaug.physics.ppo.correct import load_policy, track
+
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    ev = [(float(r["wall_s"]), float(r["eval/mean_reward"])) for r in rows if r.get("eval/mean_reward") not in ("", "nan", None)
+          and not math.isnan(float(r["eval/mean_reward"]))]
+    hit = next((w for w, m in ev if m >= 0.7), None)
+    print(f"hours_to_reward_0_7: {hit / 3600:.3f}" if hit is not None else
+          f"hours_to_reward_0_7: not reached in {float(rows[-1]['wall_s']) / 3600:.3f} h")
+    if ev:
+        w, m = max(ev, key=lambda x: x[1])
+        print(f"best_heldout_mean_reward: {m:.4f}")
+        print(f"best_heldout_at_hours: {w / 3600:.3f}")
+    print(f"run_env_steps: {rows[-1]['env_steps']}")
+    print(f"run_train_env_steps_per_s: {float(rows[-1]['env_steps']) / float(rows[-1]['wall_s']):.0f}")
+    pol = run / "reached_0.7.pt"
+    if not pol.exists():
+        pol = run / "best.pt"
+    b = load_policy(pol)
+    res = track(b.ac, hum, held_refs, b.env)
+    print(f"heldout_policy: {pol.name}")
+    print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
+    print(f"heldout_success_rate: {np.mean([r.success for r in res]):.3f}")
+    print(f"heldout_mpjpe_mm: {np.mean([r.mpjpe_mm for r in res]):.1f}")
+    print(f"heldout_completed_without_fall: {np.mean([r.fell_at is None for r in res]):.3f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="short throughput runs, no kick training")
+    ap.add_argument("--sb3", action="store_true", help="also measure stable-baselines3")
+    ap.add_argument("--run", type=Path, help="report a finished train-policy run instead of training")
+    ap.add_argument("--minutes", type=float, default=60.0, help="training budget for the kick policy")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/physaug_ppo_bench"))
+    args = ap.parse_args()
+
+    from physaug.augment.ik import load_spec
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.ppo.sources import ClipSource, IKSource
+    from physaug.physics.ppo.train import TrainConfig, load_config, train
+
+    train_m, held_m = kick_sets()
+    hum = build_humanoid(None)
+    held = ClipSource.from_motions(hum, held_m).refs
+    spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+
+    # throughput of the lean batched PPO (a fresh short run)
+    steps = 8 * 4096 if args.quick else 32 * 4096
+    cfg = TrainConfig(total_steps=steps, eval_every=10 ** 9, ckpt_every=10 ** 9, nthread=2)
+    src = IKSource(hum, train_m, spec, seed=0)
+    out = args.out / "throughput"
+    import shutil
+
+    shutil.rmtree(out, ignore_errors=True)
+    s = train(src, out, cfg, resume=False, progress=False, tensorboard=False)
+    import csv
+
+    rows = list(csv.DictReader(open(out / "progress.csv")))[1:]  # the first iteration warms up
+    tot = sum(float(r["rollout_s"]) + float(r["update_s"]) + float(r["gen_s"]) for r in rows)
+    n = sum(cfg.n_steps * cfg.n_envs for _ in rows)
+    print(f"train_env_steps_per_s: {n / tot:.0f}")
+    print(f"rollout_env_steps_per_s: {n / sum(float(r['rollout_s']) for r in rows):.0f}")
+    print(f"update_share: {sum(float(r['update_s']) for r in rows) / tot:.3f}")
+    print(f"motion_generation_share: {sum(float(r['gen_s']) for r in rows) / tot:.3f}")
+    if args.sb3:
+        print(f"sb3_train_env_steps_per_s: {sb3_rate(hum, held, 2048 if args.quick else 8192):.0f}")
+    if args.quick:
+        return
+    run = args.run
+    if run is None:
+        run = args.out / "kick"
+        kcfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")
+        kcfg.max_minutes = args.minutes
+        train(IKSource(hum, train_m, spec, seed=kcfg.seed), run, kcfg, eval_refs=held, progress=False)
+    report_run(run, held, hum)
+
+
+if __name__ == "__main__":
+    main()

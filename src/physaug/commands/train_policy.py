@@ -1,0 +1,88 @@
+"""``physaug train-policy --spec SPEC --source ik|cvae|clips FILES... --out DIR``: train a PPO imitation policy.
+
+Each episode's reference comes from the motion source: ``clips`` (the FILES
+themselves), ``ik`` (new motions by the IK augmenter from FILES with the class
+spec, the paper's setting) or ``cvae`` (new motions from a trained CVAE,
+``--cvae MODEL --label LABEL``). ``--eval FILES`` are tracked every few
+iterations (held-out mean per-step reward, success, MPJPE). Writes
+``DIR/ckpt.pt`` (resumes there when rerun), ``DIR/policy.pt``, ``DIR/best.pt``,
+``DIR/progress.csv``, TensorBoard logs in ``DIR/tb`` and ``DIR/run.json``.
+See docs/ppo.md.
+"""
+from __future__ import annotations
+
+import argparse
+
+NAME = "train-policy"
+HELP = "train a PPO imitation policy (the paper's physics corrector) on a stream of generated motions"
+ORDER = 62
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("files", nargs="*", metavar="FILE", help="source motions (clips / IK sources)")
+    p.add_argument("--source", choices=["ik", "cvae", "clips"], default="ik", help="motion source")
+    p.add_argument("--spec", help="IK class spec (TOML), e.g. configs/ik/hdm05_kickLFront1Reps.toml (--source ik)")
+    p.add_argument("--cvae", help="trained CVAE model (--source cvae)")
+    p.add_argument("--label", help="class label for the CVAE (--source cvae)")
+    p.add_argument("--eval", nargs="*", default=[], metavar="FILE", help="held-out motions tracked during training")
+    p.add_argument("--config", help="training config (TOML), e.g. configs/ppo/hdm05_kick.toml")
+    p.add_argument("--out", required=True, help="output folder (resumed from when it holds ckpt.pt)")
+    p.add_argument("--steps", type=int, help="total environment steps (overrides the config)")
+    p.add_argument("--minutes", type=float, help="stop after this much training wall time")
+    p.add_argument("--envs", type=int, help="environments (overrides the config)")
+    p.add_argument("--threads", type=int, help="physics threads (overrides the config)")
+    p.add_argument("--seed", type=int, help="seed (overrides the config)")
+    p.add_argument("--residual-force", action="store_true",
+                   help="MotionAug's residual force on the root (off by default: it makes motions less physical)")
+    p.add_argument("--skeleton", help="ASF file for AMC inputs (default: found beside each AMC)")
+    p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint in --out")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from physaug.errors import ValidationError
+    from physaug.humanoid import build_humanoid
+    from physaug.io import load_motion
+    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource
+    from physaug.physics.ppo.train import TrainConfig, load_config, train
+
+    cfg = load_config(args.config) if args.config else TrainConfig()
+    if args.steps is not None:
+        cfg.total_steps = args.steps
+    if args.minutes is not None:
+        cfg.max_minutes = args.minutes
+    if args.envs is not None:
+        cfg.n_envs = args.envs
+    if args.threads is not None:
+        cfg.nthread = args.threads
+    if args.seed is not None:
+        cfg.seed = args.seed
+    if args.residual_force:
+        cfg.residual_force = True
+    hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
+    motions = [load_motion(f, skeleton=args.skeleton) for f in args.files]
+    if args.source == "clips":
+        if not motions:
+            raise ValidationError("train-policy --source clips: give the clips as FILES")
+        src = ClipSource.from_motions(hum, motions, fps=cfg.control_hz, seed=cfg.seed)
+    elif args.source == "ik":
+        if not args.spec:
+            raise ValidationError("train-policy --source ik needs --spec")
+        if not motions:
+            raise ValidationError("train-policy --source ik: give the source motions as FILES")
+        from physaug.augment.ik import load_spec
+
+        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.control_hz, seed=cfg.seed)
+    else:
+        if not (args.cvae and args.label):
+            raise ValidationError("train-policy --source cvae needs --cvae MODEL and --label LABEL")
+        src = CVAESource(hum, args.cvae, args.label, fps=cfg.control_hz, seed=cfg.seed,
+                         skeleton=motions[0].skeleton if motions else None)
+    ev = ClipSource.from_motions(hum, [load_motion(f, skeleton=args.skeleton) for f in args.eval],
+                                 fps=cfg.control_hz).refs if args.eval else None
+    s = train(src, args.out, cfg, eval_refs=ev, resume=not args.fresh, progress=not args.no_progress,
+              describe=src.describe())
+    best = s["best_eval_mean_reward"]
+    print(f"train-policy: {s['iterations']} iterations, {s['env_steps']} env steps, {s['wall_s'] / 60:.1f} min"
+          + (f", best held-out mean reward {best:.3f}" if ev else "") + f" -> {args.out}/policy.pt")
+    return 0

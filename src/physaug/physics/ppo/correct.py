@@ -1,0 +1,213 @@
+"""Physics correction with a trained PPO policy: the humanoid tracks each motion, the simulated
+motion is the corrected one.
+
+:func:`track` runs a policy (deterministic: the Gaussian's mean) on a batch of
+references from their first frame to their end, all in one :class:`StreamEnv`.
+:func:`correct_with_policy` does that for Motions and maps the simulated humanoid back
+onto each motion's own skeleton.
+
+Per clip: ``mean_reward`` (the paper's per-step reward, summed over the clip and divided
+by its ``T - 1`` steps, so steps after a fall count 0), ``success`` (no fall or drift
+before the end *and* ``mean_reward >= threshold``, 0.7 as MotionAug keeps), ``fell_at``
+(control step of the fall, or None), ``mpjpe_mm`` (mean over simulated frames and the 16
+humanoid bodies of the distance to the reference's body positions, mm, no alignment).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from physaug.errors import FormatError, ValidationError
+
+FORMAT = "physaug-ppo-1"
+
+
+@dataclass
+class PolicyBundle:
+    """A trained policy and what it was trained on."""
+
+    ac: Any  #: :class:`~physaug.physics.ppo.policy.ActorCritic`
+    env: dict  #: control_hz, sim_hz, fall_tol, drift_tol, residual_force, residual_scale
+    humanoid: dict  #: build_humanoid arguments (height, mass, skeleton)
+    meta: dict = field(default_factory=dict)
+    path: str | None = None
+
+    def build_humanoid(self):
+        from physaug.humanoid import build_humanoid
+
+        h = self.humanoid  # the default de Leva body at the given height and mass (the paper's single agent)
+        return build_humanoid(None, height=h.get("height", 1.70), mass=h.get("mass", 70.0))
+
+
+def save_policy(path, ac, env: dict, humanoid: dict, meta: dict | None = None) -> Path:
+    import torch
+
+    from physaug.io.atomic import atomic_write
+
+    obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": dict(env),
+           "humanoid": dict(humanoid), "meta": dict(meta or {})}
+    return atomic_write(path, lambda p: torch.save(obj, p))
+
+
+def load_policy(path) -> PolicyBundle:
+    """A policy saved by :func:`save_policy` or a training checkpoint (``ckpt.pt``)."""
+    import torch
+
+    from physaug.physics.ppo.policy import ActorCritic
+
+    p = Path(path)
+    if not p.exists():
+        raise FormatError(str(p), "no such policy file")
+    try:
+        obj = torch.load(p, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise FormatError(str(p), f"not a torch file: {e}") from e
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise FormatError(str(p), f"not a physaug PPO policy (format {FORMAT!r} expected)")
+    c = obj["ac_config"]
+    ac = ActorCritic(c["obs_dim"], c["act_dim"], c["hidden"], obs_clip=c.get("obs_clip", 5.0))
+    ac.load_state_dict(obj["state_dict"])
+    ac.eval()
+    return PolicyBundle(ac=ac, env=obj["env"], humanoid=obj["humanoid"], meta=obj.get("meta", {}), path=str(p))
+
+
+@dataclass
+class TrackResult:
+    """One reference tracked by the policy (arrays at the control rate)."""
+
+    qpos: np.ndarray  #: [T', 67] simulated states, frame 0 = the reference's first state (T' = T, or fewer after a fall)
+    rewards: np.ndarray  #: [T' - 1]
+    mean_reward: float
+    success: bool
+    fell_at: int | None
+    mpjpe_mm: float
+    terms: dict  #: mean pose / vel / com factors
+
+    def row(self) -> dict:
+        return {"mean_reward": round(self.mean_reward, 6), "success": bool(self.success), "fell_at": self.fell_at,
+                "mpjpe_mm": round(self.mpjpe_mm, 4), "frames": int(self.qpos.shape[0]),
+                **{k: round(v, 6) for k, v in self.terms.items()}}
+
+
+def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, threshold: float = 0.7,
+          deterministic: bool = True, seed: int = 0) -> list[TrackResult]:
+    """Run ``ac`` on every reference from frame 0 to its last frame (one batch)."""
+    import torch
+
+    from physaug.physics.ppo.stream import StreamEnv
+
+    refs = list(refs)
+    if not refs:
+        return []
+    n = len(refs)
+    env = StreamEnv(humanoid, refs[0], n, control_hz=env_cfg.get("control_hz", 30.0),
+                    sim_hz=env_cfg.get("sim_hz", 120.0), nthread=nthread, random_start=False,
+                    fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
+                    residual_force=env_cfg.get("residual_force", False),
+                    residual_scale=env_cfg.get("residual_scale", 100.0))
+    if ac.act_dim != env.act_dim:
+        raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
+                              f"(residual_force={env.residual_force})")
+    gen = torch.Generator().manual_seed(seed)
+    try:
+        env.load(np.arange(n), refs)
+        env.reset_idx(np.arange(n), np.zeros(n, dtype=int))
+        lengths = env.lengths.copy()
+        Tm = int(lengths.max())
+        qpos = np.zeros((n, Tm, env.sim.nq))
+        qpos[:, 0] = env.sim.qpos
+        rew = np.zeros((n, Tm - 1))
+        tsum = {"pose": np.zeros(n), "vel": np.zeros(n), "com": np.zeros(n)}
+        alive = np.ones(n, dtype=bool)
+        fell = np.full(n, -1)
+        err_sum = np.zeros(n)
+        err_cnt = np.zeros(n)
+        for t in range(Tm - 1):
+            o = env.obs()
+            # one row at a time: a batched float32 matmul may round a row differently with other rows
+            # beside it (measured, ~1e-9), so a clip's correction does not depend on its batch
+            a = np.concatenate([ac.act(o[i:i + 1], deterministic=deterministic, generator=gen)[0] for i in range(n)])
+            a = np.clip(a, -np.pi, np.pi)
+            r, term, trunc, info = env.step(a)
+            live = alive & (t < lengths - 1)
+            rew[live, t] = r[live]
+            for k in tsum:
+                tsum[k][live] += info[k][live]
+            qpos[live, t + 1] = env.sim.qpos[live]
+            xpos, _ = humanoid.fk_mat(env.sim.qpos)
+            ar = np.arange(n)
+            refx, _ = humanoid.fk_mat(env.ref_qpos[ar, env.frame])
+            e = np.linalg.norm(xpos - refx, axis=-1).mean(-1)
+            err_sum[live] += e[live]
+            err_cnt[live] += 1
+            newly = live & term
+            fell[newly] = t + 1
+            alive &= ~term
+            done_rows = np.flatnonzero(term | trunc)
+            if len(done_rows):  # keep finished rows inert: restart them at frame 0 (their results are frozen)
+                env.reset_idx(done_rows, np.zeros(len(done_rows), dtype=int))
+        out = []
+        for i in range(n):
+            T = int(lengths[i])
+            steps = T - 1
+            m = float(rew[i, :steps].sum() / steps)
+            nfr = T if fell[i] < 0 else int(fell[i]) + 1
+            out.append(TrackResult(qpos=qpos[i, :nfr].copy(), rewards=rew[i, :nfr - 1].copy(), mean_reward=m,
+                                   success=bool(fell[i] < 0 and m >= threshold),
+                                   fell_at=None if fell[i] < 0 else int(fell[i]),
+                                   mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
+                                   terms={k: float(v[i] / steps) for k, v in tsum.items()}))
+        return out
+    finally:
+        env.close()
+
+
+@dataclass
+class PolicyCorrection:
+    """A motion corrected by a policy: the simulated motion on the source skeleton, and its scores."""
+
+    motion: Any  #: physaug Motion at the control rate, on the input motion's skeleton
+    track: TrackResult
+    reference: Any  #: the ReferenceTrajectory the humanoid tracked
+    meta: dict
+
+    @property
+    def success(self) -> bool:
+        return self.track.success
+
+    def row(self) -> dict:
+        return {**self.track.row(), **self.meta}
+
+
+def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, threshold: float = 0.7,
+                        seed: int = 0) -> list[PolicyCorrection]:
+    """Correct ``motions`` (a Motion or a list) with a trained policy (a :class:`PolicyBundle` or a path).
+
+    Each motion is retargeted to the policy's humanoid at its control rate, tracked from its
+    first frame (deterministic actions, all motions in one batch) and mapped back onto its own
+    skeleton. ``meta`` records the method, the checkpoint and ``residual_force``.
+    """
+    from physaug.humanoid.mapping import Retargeter
+
+    if not isinstance(policy, PolicyBundle):
+        policy = load_policy(policy)
+    single = not isinstance(motions, (list, tuple))
+    motions = [motions] if single else list(motions)
+    hum = humanoid if humanoid is not None else policy.build_humanoid()
+    fps = float(policy.env.get("control_hz", 30.0))
+    rts, refs = [], []
+    for m in motions:
+        rt = Retargeter(hum, m.skeleton)
+        rts.append(rt)
+        refs.append(rt.to_reference(m, fps=fps))
+    results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
+    out = []
+    for m, rt, ref, tr in zip(motions, rts, refs, results):
+        mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source)
+        meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.get("residual_force")),
+                "control_hz": fps, "sim_hz": float(policy.env.get("sim_hz", 120.0)), "threshold": threshold}
+        out.append(PolicyCorrection(motion=mo, track=tr, reference=ref, meta=meta))
+    return out[0] if single else out

@@ -1,0 +1,173 @@
+"""Motion sources for PPO training: where each episode's reference comes from.
+
+A source makes reference trajectories on the training humanoid at the control
+rate: ``source.sample(n) -> list[ReferenceTrajectory]``.
+
+* :class:`ClipSource`: a fixed set of clips (each call draws ``n`` at random).
+* :class:`IKSource`: the IK augmenter with a class spec (the paper's setting):
+  every motion is new, from a random source clip and a target drawn from the
+  class region; motion ``k`` of the source is seeded ``(seed, k, stream)``.
+* :class:`CVAESource`: the CVAE sampler (a trained model from ``physaug train-cvae``).
+
+Retargeting costs ~20 ms per motion and IK ~4 ms (measured), so the trainer keeps a
+rolling pool of fresh motions (see :class:`MotionPool`) rather than making one per
+episode: an episode of a 1.3 s kick lasts <= 40 control steps.
+"""
+from __future__ import annotations
+
+import zlib
+from typing import Sequence
+
+import numpy as np
+
+from physaug.errors import ValidationError
+from physaug.humanoid.mapping import ReferenceTrajectory, Retargeter
+
+
+def _retarget(cache: dict, humanoid, motion, fps: float) -> ReferenceTrajectory:
+    key = id(motion.skeleton)
+    rt = cache.get(key)
+    if rt is None:
+        rt = cache[key] = (Retargeter(humanoid, motion.skeleton), motion.skeleton)
+    return rt[0].to_reference(motion, fps=fps)
+
+
+class ClipSource:
+    """A fixed set of reference clips, drawn uniformly."""
+
+    kind = "clips"
+
+    def __init__(self, refs: Sequence[ReferenceTrajectory], seed: int = 0):
+        if not refs:
+            raise ValidationError("ClipSource: no clips")
+        self.refs = list(refs)
+        self.rng = np.random.default_rng(seed)
+
+    @classmethod
+    def from_motions(cls, humanoid, motions, fps: float = 30.0, seed: int = 0) -> "ClipSource":
+        cache: dict = {}
+        return cls([_retarget(cache, humanoid, m, fps) for m in motions], seed=seed)
+
+    def sample(self, n: int) -> list[ReferenceTrajectory]:
+        return [self.refs[i] for i in self.rng.integers(0, len(self.refs), size=n)]
+
+    def state(self) -> dict:
+        return {"rng": self.rng.bit_generator.state}
+
+    def set_state(self, s: dict) -> None:
+        self.rng.bit_generator.state = s["rng"]
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "clips": [r.source or r.label for r in self.refs]}
+
+
+class IKSource:
+    """New motions from the IK augmenter: random source clip, random target in the spec's region."""
+
+    kind = "ik"
+
+    def __init__(self, humanoid, motions, spec, fps: float = 30.0, seed: int = 0, batch: int = 8):
+        if not motions:
+            raise ValidationError("IKSource: no source motions")
+        self.humanoid, self.motions, self.spec = humanoid, list(motions), spec
+        self.fps, self.seed, self.batch = float(fps), int(seed), max(1, int(batch))
+        self.rng = np.random.default_rng(seed)
+        self.made = 0  # motion counter: motion k draws its IK target from (seed, k, stream)
+        self._cache: dict = {}
+        self._streams = [zlib.crc32(str(m.source or i).encode()) for i, m in enumerate(self.motions)]
+
+    def sample(self, n: int) -> list[ReferenceTrajectory]:
+        from physaug.augment.ik import augment
+
+        out: list[ReferenceTrajectory] = []
+        while len(out) < n:
+            k = min(self.batch, n - len(out))
+            s = int(self.rng.integers(0, len(self.motions)))
+            idx = list(range(self.made, self.made + k))
+            self.made += k
+            for r in augment(self.motions[s], self.spec, seed=self.seed, stream=self._streams[s], indices=idx):
+                out.append(_retarget(self._cache, self.humanoid, r.motion, self.fps))
+        return out
+
+    def state(self) -> dict:
+        return {"rng": self.rng.bit_generator.state, "made": self.made}
+
+    def set_state(self, s: dict) -> None:
+        self.rng.bit_generator.state = s["rng"]
+        self.made = int(s["made"])
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "spec": self.spec.to_dict(), "sources": [m.source for m in self.motions],
+                "seed": self.seed}
+
+
+class CVAESource:
+    """New motions from a trained CVAE (``physaug.augment.cvae``), class ``label``."""
+
+    kind = "cvae"
+
+    def __init__(self, humanoid, model_path, label: str, fps: float = 30.0, seed: int = 0, batch: int = 16,
+                 skeleton=None):
+        from physaug.augment.cvae.sample import load_model
+
+        self.humanoid, self.label, self.fps, self.seed = humanoid, label, float(fps), int(seed)
+        self.bundle = load_model(model_path)
+        self.model_path = str(model_path)
+        self.skeleton = skeleton
+        self.batch = max(1, int(batch))
+        self.calls = 0
+        self._cache: dict = {}
+
+    def sample(self, n: int) -> list[ReferenceTrajectory]:
+        from physaug.augment.cvae.sample import generate
+
+        out: list[ReferenceTrajectory] = []
+        while len(out) < n:
+            k = min(self.batch, n - len(out))
+            ms = generate(self.bundle, self.label, k, seed=self.seed * 1_000_003 + self.calls, skeleton=self.skeleton)
+            self.calls += 1
+            out.extend(_retarget(self._cache, self.humanoid, m, self.fps) for m in ms)
+        return out
+
+    def state(self) -> dict:
+        return {"calls": self.calls}
+
+    def set_state(self, s: dict) -> None:
+        self.calls = int(s["calls"])
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed}
+
+
+class MotionPool:
+    """A rolling pool of ``size`` references; :meth:`refresh` replaces the oldest ``k`` with new ones.
+
+    Each episode draws a motion from the pool (:meth:`draw`); ``draws / made`` says how many
+    episodes each generated motion served on average.
+    """
+
+    def __init__(self, source, size: int, seed: int = 0):
+        self.source = source
+        self.size = int(size)
+        self.rng = np.random.default_rng(seed)
+        self.refs: list[ReferenceTrajectory] = source.sample(self.size)
+        self.ids = list(range(self.size))
+        self.made = self.size
+        self.draws = 0
+        self._next = 0  # the oldest slot
+
+    def refresh(self, k: int) -> None:
+        k = min(int(k), self.size)
+        if k <= 0:
+            return
+        new = self.source.sample(k)
+        for r in new:
+            self.refs[self._next] = r
+            self.ids[self._next] = self.made
+            self.made += 1
+            self._next = (self._next + 1) % self.size
+
+    def draw(self, n: int) -> tuple[list[ReferenceTrajectory], list[int]]:
+        j = self.rng.integers(0, self.size, size=n)
+        self.draws += n
+        return [self.refs[i] for i in j], [self.ids[i] for i in j]

@@ -1,0 +1,171 @@
+"""A batched imitation environment whose motions change every episode, for PPO.
+
+:class:`StreamEnv` is :class:`physaug.physics.env._Core` (the same step, reward,
+observation and termination code as :class:`~physaug.physics.env.BatchedImitationEnv`,
+bit for bit) with one *slot* per environment: each environment holds its own
+reference, swapped at reset without rebuilding the MuJoCo model
+(:meth:`StreamEnv.load`). The observation keeps its fixed size (237) whatever the
+clip length; the phase is ``frame / (T - 1)`` of the clip in the slot.
+
+Residual root force (MotionAug's option, off by default): with
+``residual_force=True`` the action has 6 more components, a force (N) and torque
+(Nm) on the free root joint, ``scale * a``, applied through ``qfrc_applied`` in
+``mujoco.rollout`` (control spec ``CTRL | QFRC_APPLIED``). It makes motions less
+physical; the correction's metadata records it.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from physaug.errors import ValidationError
+from physaug.humanoid.mapping import ReferenceTrajectory
+from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
+from physaug.physics.env import OBS_DIM, _Core
+from physaug.physics.sim import Simulator
+
+_HEAD = BODY_NAMES.index("head")
+RESIDUAL_DIM = 6
+
+
+class ResidualSimulator(Simulator):
+    """:class:`Simulator` that also applies generalised forces on the free root (``qfrc_applied[:6]``)."""
+
+    def __init__(self, model, n: int = 1, **kw):
+        super().__init__(model, n, **kw)
+        import mujoco
+
+        self.qfrc_root = np.zeros((self.n, RESIDUAL_DIM))
+        self._cspec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        self._ctrl2 = np.zeros((self.n, 1, self.nu + self.nv))
+
+    def step(self, ctrl: np.ndarray, nsub: int) -> None:
+        mj = self._mj
+        m = self.mjmodel
+        ctrl = np.asarray(ctrl, dtype=np.float64)
+        if self.backend == "serial":
+            for i, d in enumerate(self._datas):
+                mj.mj_setState(m, d, self.state[i], self._spec)
+                d.qacc_warmstart[:] = 0.0
+                d.ctrl[:] = ctrl[i]
+                d.qfrc_applied[:] = 0.0
+                d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
+                mj.mj_step(m, d, nsub)
+                mj.mj_getState(m, d, self.state[i], self._spec)
+            return
+        self._ctrl2[:, 0, :self.nu] = ctrl
+        self._ctrl2[:, 0, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root
+        if self._out is None or self._out.shape[1] != nsub:
+            self._out = np.empty((self.n, nsub, self.nstate))
+        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl2, control_spec=self._cspec, nstep=nsub,
+                           state=self._out)
+        self.state[:] = self._out[:, -1]
+
+
+class StreamEnv(_Core):
+    """``n`` humanoids, each imitating the reference in its own slot.
+
+    Args:
+        model: the humanoid.
+        first: a reference to fill every slot with at the start.
+        n: number of environments.
+        control_hz, sim_hz: control and physics rates (``sim_hz / control_hz`` substeps).
+        nthread: physics threads (``mujoco.rollout``).
+        random_start: start episodes at a random frame (reference state initialisation).
+        fall_tol, drift_tol: termination thresholds, as the imitation environment.
+        residual_force: add 6 action components, a root force/torque (see module doc).
+        residual_scale: N (and Nm) per unit of those components.
+    """
+
+    def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
+                 sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
+                 fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
+                 residual_scale: float = 100.0):
+        super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
+                         random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol)
+        self.residual_force = bool(residual_force)
+        self.residual_scale = float(residual_scale)
+        if self.residual_force:
+            self.sim.close()
+            self.sim = ResidualSimulator(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
+        L = first.n_frames
+        self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
+        self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)
+        self.ref_com = np.repeat(self.ref_com[:1], n, axis=0)
+        self.ref_head = np.repeat(self.ref_head[:1], n, axis=0)
+        self.lengths = np.full(n, L)
+        self.clip = np.arange(n)  # slot i reads reference row i
+        self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
+
+    @property
+    def act_dim(self) -> int:
+        return NU + (RESIDUAL_DIM if self.residual_force else 0)
+
+    @property
+    def obs_dim(self) -> int:
+        return OBS_DIM
+
+    def _grow(self, L: int) -> None:
+        cur = self.ref_qpos.shape[1]
+        if L <= cur:
+            return
+
+        def pad(a):
+            extra = np.repeat(a[:, -1:], L - cur, axis=1)
+            return np.concatenate([a, extra], axis=1)
+
+        self.ref_qpos, self.ref_qvel = pad(self.ref_qpos), pad(self.ref_qvel)
+        self.ref_com, self.ref_head = pad(self.ref_com), pad(self.ref_head)
+
+    def load(self, idx: Sequence[int], refs: Sequence[ReferenceTrajectory], ids: Sequence[int] | None = None) -> None:
+        """Put reference ``refs[k]`` into slot ``idx[k]`` (the episode there must be reset afterwards)."""
+        idx = np.asarray(idx, dtype=int)
+        if len(idx) != len(refs):
+            raise ValidationError(f"StreamEnv.load: {len(idx)} slots for {len(refs)} references")
+        for r in refs:
+            if abs(r.fps - self.control_hz) > 1e-6:
+                raise ValidationError(f"StreamEnv: reference {r.source or r.label!r} is at {r.fps} fps, "
+                                      f"expected {self.control_hz}")
+            if r.n_frames < 2:
+                raise ValidationError(f"StreamEnv: reference {r.source or r.label!r} has < 2 frames")
+        if len(refs):
+            self._grow(max(r.n_frames for r in refs))
+        for k, (i, r) in enumerate(zip(idx, refs)):
+            T = r.n_frames
+            self.ref_qpos[i, :T], self.ref_qpos[i, T:] = r.qpos, r.qpos[-1]
+            self.ref_qvel[i, :T], self.ref_qvel[i, T:] = r.qvel, r.qvel[-1]
+            self.ref_com[i, :T], self.ref_com[i, T:] = r.com, r.com[-1]
+            head = r.xpos[:, _HEAD]
+            self.ref_head[i, :T], self.ref_head[i, T:] = head, head[-1]
+            self.lengths[i] = T
+            self.slot_id[i] = -1 if ids is None else int(ids[k])
+
+    def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
+        """Start episodes in slots ``idx`` from the reference state at ``start`` (default: random or 0)."""
+        idx = np.asarray(idx, dtype=int)
+        k = len(idx)
+        if k == 0:
+            return
+        if start is None:
+            if self.random_start:
+                start = self.rng.integers(0, self.lengths[idx] - 1)
+            else:
+                start = np.zeros(k, dtype=int)
+        start = np.asarray(start, dtype=int)
+        self.frame[idx], self.steps[idx] = start, 0
+        self.sim.set_state(self.ref_qpos[idx, start], self.ref_qvel[idx, start], idx)
+
+    def step(self, action: np.ndarray):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != (self.n, self.act_dim):
+            raise ValidationError(f"StreamEnv: action shape {action.shape}, expected {(self.n, self.act_dim)}")
+        if self.residual_force:
+            if not np.all(np.isfinite(action)):
+                raise ValidationError("StreamEnv: non-finite action")
+            self.sim.qfrc_root[:] = self.residual_scale * action[:, NU:]
+            action = action[:, :NU]
+        return super().step(action)
+
+    def close(self) -> None:
+        self.sim.close()

@@ -1,0 +1,228 @@
+"""PPO imitation policies: GAE against a plain loop, the streaming env against the batched env,
+the residual root force, end-to-end training, determinism, resume, correction."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+torch = pytest.importorskip("torch")
+
+from physaug.humanoid import Retargeter, build_humanoid
+from physaug.physics.env import BatchedImitationEnv
+from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, gae, load_policy, train
+from physaug.physics.ppo.sources import ClipSource, IKSource, MotionPool
+from physaug.physics.ppo.stream import StreamEnv
+
+
+# -- GAE -------------------------------------------------------------------------------------------
+def _gae_plain(r, v, nv, term, done, gamma, lam):
+    """Definition: A_t = sum_l (gamma lam)^l delta_{t+l}, summed until the episode's end."""
+    T, n = r.shape
+    adv = np.zeros((T, n))
+    for i in range(n):
+        for t in range(T):
+            s, k = 0.0, 0
+            while t + k < T:
+                u = t + k
+                delta = r[u, i] + gamma * nv[u, i] * (0.0 if term[u, i] else 1.0) - v[u, i]
+                s += (gamma * lam) ** k * delta
+                if done[u, i]:
+                    break
+                k += 1
+            adv[t, i] = s
+    return adv
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gae_matches_plain_loop(seed):
+    rng = np.random.default_rng(seed)
+    T, n = 23, 5
+    r, v, nv = rng.random((T, n)), rng.normal(size=(T, n)), rng.normal(size=(T, n))
+    term = rng.random((T, n)) < 0.1
+    trunc = (rng.random((T, n)) < 0.1) & ~term
+    done = term | trunc
+    adv, ret = gae(r, v, nv, term, done, 0.95, 0.9)
+    np.testing.assert_allclose(adv, _gae_plain(r, v, nv, term, done, 0.95, 0.9), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(ret, adv + v)
+
+
+def test_gae_lambda_one_is_discounted_return():
+    # lam = 1, V = 0, one episode ending by termination: the advantage is the discounted return
+    r = np.arange(1.0, 7.0)[:, None]
+    z = np.zeros_like(r)
+    term = np.zeros_like(r, dtype=bool)
+    term[-1] = True
+    adv, _ = gae(r, z, z, term, term, 0.9, 1.0)
+    want = [sum(0.9 ** k * r[t + k, 0] for k in range(len(r) - t)) for t in range(len(r))]
+    np.testing.assert_allclose(adv[:, 0], want)
+
+
+# -- environment -----------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def setup(hdm_kick):
+    hum = build_humanoid(None)
+    ref = Retargeter(hum, hdm_kick.skeleton).to_reference(hdm_kick, fps=30.0)
+    return hum, ref
+
+
+def test_stream_env_equals_batched_env(setup):
+    hum, ref = setup
+    n = 6
+    be = BatchedImitationEnv(hum, [ref], n, nthread=2, sim_hz=120.0)
+    obs_b, info = be.reset(seed=3)
+    se = StreamEnv(hum, ref, n, nthread=2, sim_hz=120.0)
+    se.load(np.arange(n), [ref] * n)
+    se.reset_idx(np.arange(n), info["frame"])
+    np.testing.assert_array_equal(se.obs(), obs_b)
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        a = 0.05 * rng.normal(size=(n, 45))
+        ob, rb, tb, trb, _ = be.step(a)
+        rs, ts, trs, _ = se.step(a)
+        if np.any(tb | trb):
+            break
+        np.testing.assert_array_equal(rs, rb)
+        np.testing.assert_array_equal(se.obs(), ob)
+    be.close()
+    se.close()
+
+
+def test_stream_env_slot_swap(setup, hdm_kick):
+    hum, ref = setup
+    short = Retargeter(hum, hdm_kick.skeleton).to_reference(hdm_kick.slice(0, 80) if hasattr(hdm_kick, "slice")
+                                                            else hdm_kick, fps=30.0)
+    se = StreamEnv(hum, short, 2, nthread=1, sim_hz=120.0, random_start=False)
+    se.load([1], [ref])  # a longer clip grows the buffers; slot 0 keeps its own
+    se.reset_idx(np.arange(2))
+    assert list(se.lengths) == [short.n_frames, ref.n_frames]
+    np.testing.assert_array_equal(se.sim.qpos[1], ref.qpos[0])
+    assert se.obs().shape == (2, 237)
+    se.close()
+
+
+def test_residual_force_zero_is_identical_and_nonzero_acts(setup):
+    hum, ref = setup
+    a = np.zeros((2, 45))
+    plain = StreamEnv(hum, ref, 2, nthread=1, sim_hz=120.0, random_start=False)
+    resid = StreamEnv(hum, ref, 2, nthread=1, sim_hz=120.0, random_start=False, residual_force=True,
+                      residual_scale=100.0)
+    assert resid.act_dim == 51
+    for e in (plain, resid):
+        e.reset_idx(np.arange(2))
+    extra = np.zeros((2, 6))
+    extra[1, 2] = 5.0  # 500 N upwards on env 1
+    for _ in range(3):
+        plain.step(a)
+        resid.step(np.concatenate([a, extra], axis=1))
+    np.testing.assert_array_equal(resid.sim.qpos[0], plain.sim.qpos[0])
+    assert resid.sim.qpos[1, 2] > plain.sim.qpos[1, 2] + 1e-3
+    plain.close()
+    resid.close()
+
+
+def test_ik_source_makes_new_motions(setup, hdm_kick):
+    from pathlib import Path
+
+    from physaug.augment.ik import load_spec
+
+    hum, _ = setup
+    spec = load_spec(Path(__file__).resolve().parents[1] / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+    src = IKSource(hum, [hdm_kick], spec, seed=0, batch=2)
+    a = src.sample(3)
+    b = src.sample(1)
+    assert len(a) == 3 and len(b) == 1 and src.made == 4
+    assert all(r.fps == 30.0 for r in a + b)
+    assert not np.allclose(a[0].qpos, a[1].qpos)
+    pool = MotionPool(src, 4, seed=0)
+    first = list(pool.ids)
+    pool.refresh(2)
+    assert pool.ids[:2] == [4, 5] and pool.ids[2:] == first[2:]
+
+
+# -- training --------------------------------------------------------------------------------------
+def _tiny(**kw):
+    c = TrainConfig(n_envs=8, n_steps=16, nthread=1, hidden=(32, 32), pool_size=4, refresh=1, total_steps=3 * 128,
+                    eval_every=1, ckpt_every=1, warmup_steps=4, ppo=PPOConfig(epochs=2, minibatch=64))
+    for k, v in kw.items():
+        setattr(c, k, v)
+    return c
+
+
+def test_training_smoke_end_to_end(setup, tmp_path):
+    hum, ref = setup
+    s = train(ClipSource([ref]), tmp_path, _tiny(), eval_refs=[ref], progress=False)
+    assert s["iterations"] == 3 and s["env_steps"] == 384
+    for k in ("pi_loss", "v_loss", "approx_kl", "reward_per_step", "eval/mean_reward"):
+        assert math.isfinite(s["last"][k]), k
+    for f in ("ckpt.pt", "policy.pt", "best.pt", "progress.csv", "run.json", "summary.json"):
+        assert (tmp_path / f).exists(), f
+    assert any((tmp_path / "tb").iterdir())  # TensorBoard event file
+    lines = (tmp_path / "progress.csv").read_text().splitlines()
+    assert len(lines) == 4 and "eval/mean_reward" in lines[0]
+
+
+def _params(path):
+    return torch.load(path, map_location="cpu", weights_only=False)["state_dict"]
+
+
+def test_training_is_deterministic_with_a_seed(setup, tmp_path):
+    hum, ref = setup
+    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
+        train(ClipSource([ref], seed=seed), tmp_path / name, _tiny(seed=seed, total_steps=2 * 128), progress=False,
+              tensorboard=False)
+    pa, pb, pc = (_params(tmp_path / k / "policy.pt") for k in "abc")
+    for k in pa:
+        assert torch.equal(pa[k], pb[k]), k
+    assert any(not torch.equal(pa[k], pc[k]) for k in pa if k.startswith("mu."))
+
+
+def test_resume_after_a_kill(setup, tmp_path):
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
+    p2 = _params(tmp_path / "ckpt.pt")
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=4 * 128), progress=False, tensorboard=False)
+    # the run's own config is kept on resume: total_steps=256 -> nothing more to do
+    assert s["iterations"] == 2
+    ck = torch.load(tmp_path / "ckpt.pt", map_location="cpu", weights_only=False)
+    ck["config"]["total_steps"] = 4 * 128  # extend the budget, as `train-policy --steps` does
+    torch.save(ck, tmp_path / "ckpt.pt")
+    s = train(ClipSource([ref]), tmp_path, _tiny(), progress=False, tensorboard=False)
+    assert s["iterations"] == 4 and s["env_steps"] == 512
+    p4 = _params(tmp_path / "ckpt.pt")
+    assert any(not torch.equal(p2[k], p4[k]) for k in p2 if k.startswith("mu."))
+    rows = (tmp_path / "progress.csv").read_text().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3", "4"]
+
+
+def test_correct_with_policy(setup, tmp_path, hdm_kick):
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128), progress=False, tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    res = correct_with_policy(pol, [hdm_kick, hdm_kick])
+    assert len(res) == 2
+    r = res[0]
+    assert r.motion.skeleton is hdm_kick.skeleton
+    assert r.motion.n_frames == r.track.qpos.shape[0] <= r.reference.n_frames
+    assert r.meta["method"] == "ppo" and r.meta["residual_force"] is False
+    assert 0.0 <= r.track.mean_reward <= 1.0 and np.isfinite(r.track.mpjpe_mm)
+    np.testing.assert_array_equal(res[0].track.qpos, res[1].track.qpos)  # deterministic, batch rows agree
+    # frame 0 is the reference's first state: the back-mapped motion starts where the input does
+    from physaug.humanoid.mapping import Retargeter as RT
+
+    rt = RT(hum, hdm_kick.skeleton)
+    np.testing.assert_allclose(rt.mapped_positions(r.motion)[0], rt.mapped_positions(
+        rt.to_motion(r.reference.qpos[:1], 30.0, offset=r.reference.offset))[0], atol=1e-9)
+
+
+def test_load_policy_rejects_other_files(tmp_path):
+    from physaug.errors import PhysaugError
+
+    p = tmp_path / "x.pt"
+    torch.save({"a": 1}, p)
+    with pytest.raises(PhysaugError):
+        load_policy(p)
+    with pytest.raises(PhysaugError):
+        load_policy(tmp_path / "missing.pt")
