@@ -1,0 +1,121 @@
+"""Benchmark of the physics corrector (sampling MPC): success, MPJPE, reward, realtime factor, plausibility.
+
+Sets (full): all HDM05 kickLFront1Reps takes, 10 CMU walks, the CMU cartwheels 49_06 and 49_07 (cgspeed
+BVH, T-pose frame dropped), 10 IK-augmented kicks (configs/ik/hdm05_kickLFront1Reps.toml, seed 0, from
+HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 s of each clip.
+
+Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
+body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
+process: mujoco.rollout on 2 threads), and skate/penetration/floating in -> out and their reduction (%).
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+DATA = Path(os.environ.get("PHYSAUG_SHARED", "/work/shared/data"))
+WALKS = ["07_01", "07_02", "07_03", "07_06", "07_07", "08_01", "08_02", "08_03", "02_01", "06_01"]
+
+
+def _clip(m, seconds):
+    if seconds is None:
+        return m
+    n = min(m.n_frames, int(round(seconds * m.fps)) + 1)
+    return m.replace(root_pos=m.root_pos[:n], rotations=m.rotations[:n])
+
+
+def sets(quick: bool, seconds):
+    from physaug.io import load_motion
+    from physaug.physics.correct.runner import load_input
+
+    kicks = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/*.amc")))
+    walks = [DATA / f"cmu/amc/{w}.amc" for w in WALKS]
+    carts = [DATA / "cmu/bvh_cgspeed/49_06.bvh", DATA / "cmu/bvh_cgspeed/49_07.bvh"]
+    if quick:
+        kicks, walks, carts = kicks[::10][:3], walks[:2], []
+    out = {"kicks": [load_input(f) for f in kicks], "walks": [load_input(f) for f in walks],
+           "cartwheels": [load_input(f, drop_first=True) for f in carts]}
+    from physaug.augment.ik import augment, load_spec
+
+    src = load_motion(kicks[0])
+    res = augment(src, load_spec(ROOT / "configs/ik/hdm05_kickLFront1Reps.toml"), n=3 if quick else 10, seed=0)
+    out["ik_kicks"] = [r.motion.replace(source=f"ik{r.index}") for r in res]
+    return {k: [_clip(m, seconds) for m in v] for k, v in out.items() if v}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--quick", action="store_true", help="small sets, 4-s clips (< 5 min)")
+    ap.add_argument("--seconds", type=float, help="cut clips to this length (default: full; --quick: 4)")
+    ap.add_argument("--samples", type=int)
+    ap.add_argument("--horizon", type=int)
+    ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
+    args = ap.parse_args(argv)
+    from physaug.physics.correct import MPCConfig, correct_motion
+
+    kw = {k: v for k, v in {"samples": args.samples, "horizon": args.horizon}.items() if v is not None}
+    cfg = MPCConfig(**kw)
+    seconds = args.seconds if args.seconds is not None else (4.0 if args.quick else None)
+    t_all = time.perf_counter()
+    print(f"loadavg_start: {os.getloadavg()[0]:.2f}")
+    print(f"config: samples={cfg.samples} horizon={cfg.horizon} replan_every={cfg.replan_every} "
+          f"knots={cfg.knots} nthread={cfg.nthread}")
+    for name, motions in sets(args.quick, seconds).items():
+        rows, mp = [], []
+        dur = wall = 0.0
+        for i, m in enumerate(motions):
+            c = correct_motion(m, config=cfg, seed=i)
+            r = c.row
+            rows.append(r)
+            dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
+            wall += r["wall_s"]
+            if r["success"]:
+                mp.append(r["mpjpe_m"])
+            if args.save and name == "ik_kicks":
+                from physaug.io import save_motion
+
+                Path(args.save).mkdir(parents=True, exist_ok=True)
+                save_motion(c.motion.replace(meta={}), Path(args.save) / f"ik{i}_corrected.npz")
+                save_motion(m, Path(args.save) / f"ik{i}_input.npz")
+            print(f"  {name}[{i}] {m.source and Path(str(m.source)).name}: success={r['success']} "
+                  f"failed_s={None if r['failed_frame'] is None else round(r['failed_frame'] / r['fps'], 2)} "
+                  f"err_cm={100 * r['body_error_mean_m']:.1f} mpjpe_cm={100 * r['mpjpe_m']:.1f} "
+                  f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f}", flush=True)
+        succ = np.mean([r["success"] for r in rows])
+
+        ok = [r for r in rows if r["success"]]
+        prow = ok or rows  # plausibility of the corrected motions: on successes (failures fall over)
+
+        def avg(key, side):
+            return float(np.mean([r[side][key] for r in prow]))
+
+        print(f"{name}_plausibility_on: {'successes' if ok else 'all (no success)'}")
+
+        print(f"{name}_clips: {len(rows)}")
+        print(f"{name}_success_rate: {succ:.3f}")
+        print(f"{name}_mpjpe_cm: {100 * np.mean(mp):.2f}" if mp else f"{name}_mpjpe_cm: nan")
+        print(f"{name}_body_err_cm: {100 * np.mean([r['body_error_mean_m'] for r in rows]):.2f}")
+        print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")
+        print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
+        for key, lab in (("skate_mm_per_frame", "skate_mm"), ("penetration_mm", "penetration_mm"),
+                         ("floating_mm", "floating_mm")):
+            b, a = avg(key, "before"), avg(key, "after")
+            red = 100.0 * (b - a) / b if b > 0.1 else float("nan")  # nan: the input has (almost) none
+            print(f"{name}_{lab}_in: {b:.2f}")
+            print(f"{name}_{lab}_out: {a:.2f}")
+            print(f"{name}_{lab}_reduction_pct: {red:.1f}")
+        print(f"{name}_loadavg: {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"wall_s: {time.perf_counter() - t_all:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
