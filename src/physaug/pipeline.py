@@ -1,0 +1,510 @@
+"""The whole chain: dataset -> IK and CVAE augmentation -> physics correction -> filters -> export -> report.
+
+``physaug augment --config configs/hdm05.toml`` runs :func:`run`. Every stage
+writes into its own folder under ``out`` with a JSONL manifest
+(:mod:`physaug.io.manifest`); files are written atomically before their row is
+appended, so a run killed at any point (even ``kill -9``) is finished by a
+rerun with no duplicate or partial files. Seeds are derived from the config's
+``seed`` and each item's name, so the same config gives the same dataset.
+
+Layout of ``out``::
+
+    run.json                 resolved config + versions
+    sources.tsv              the source clips (held-out actor excluded)
+    ik/<class>/...           IK motions           + ik/manifest.jsonl
+    cvae/model/model.pt      the CVAE (trained here unless cvae.model is given)
+    cvae/<class>/...         CVAE motions         + cvae/manifest.jsonl
+    recogniser.pt            action recogniser on the real training clips
+    corrected/{ik,cvae}/...  physics-corrected    + corrected/<stage>/manifest.jsonl (+ curves, report.md)
+    dataset/<class>/...      kept motions, the augmented dataset + dataset/manifest.jsonl
+    report/index.html        tables, plots, animated comparisons
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import shutil
+import tomllib
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from physaug.errors import PhysaugError, ValidationError
+
+log = logging.getLogger("physaug.pipeline")
+
+
+# ---------------------------------------------------------------------------
+# configuration: typed dataclasses; TOML keys = field names; `--set section.key=value` on the CLI
+# ---------------------------------------------------------------------------
+@dataclass
+class DataConfig:
+    folder: str = "../shared/data/hdm05/cut"  #: folder of source clips (scanned recursively)
+    classes: list[str] = field(default_factory=list)  #: class labels to use (empty: every labelled class)
+    heldout: str = "tr"  #: actor whose clips are never used as sources (the prediction test actor)
+    max_sources_per_class: int = 0  #: 0 = all sources; else the first N per class (sorted by path)
+    fps: float = 120.0  #: frame rate of the exported motions (AMC stores none; HDM05 is 120)
+
+
+@dataclass
+class IKConfig:
+    enabled: bool = True
+    n_per_source: int = 4  #: IK motions per source clip
+    specs: dict[str, str] = field(default_factory=dict)  #: class -> IK spec TOML (classes without one get no IK)
+
+
+@dataclass
+class CVAEStageConfig:
+    enabled: bool = True
+    model: str = ""  #: an existing model.pt; empty: train one on the sources here
+    preset: str = "fast"  #: training preset (configs/cvae/<preset>.toml) or a TOML path
+    epochs: int = 0  #: override the preset's epochs (0 = keep)
+    n_per_class: int = 20  #: CVAE motions per class
+
+
+@dataclass
+class CorrectConfig:
+    enabled: bool = True
+    method: str = "mpc"  #: "mpc" (sampling corrector, no training) or "ppo" (needs policy)
+    policy: str = ""  #: PPO checkpoint for method "ppo"
+    workers: int = 0  #: local worker processes (0 = automatic)
+    ray_address: str = ""  #: spread clips over this Ray cluster ("auto" or host:port); empty: local cores
+    options: dict[str, Any] = field(default_factory=dict)  #: extra corrector options (see docs/correct.md)
+
+
+@dataclass
+class FilterConfig:
+    require_success: bool = True  #: keep only corrections that did not fall or drift
+    min_reward: float = 0.7  #: MotionAug's threshold on the mean per-step reward
+    recogniser: bool = True  #: keep only motions the recogniser assigns to their class
+    recogniser_epochs: int = 60
+
+
+@dataclass
+class ExportConfig:
+    format: str = "same"  #: "same" (the sources' format), "amc", "bvh" or "npz"
+
+
+@dataclass
+class ReportConfig:
+    enabled: bool = True
+    examples: int = 3  #: animated comparisons (original green, generated blue, corrected red)
+    fps: float = 30.0
+
+
+@dataclass
+class PipelineConfig:
+    seed: int = 0
+    out: str = "out/augment"
+    data: DataConfig = field(default_factory=DataConfig)
+    ik: IKConfig = field(default_factory=IKConfig)
+    cvae: CVAEStageConfig = field(default_factory=CVAEStageConfig)
+    correct: CorrectConfig = field(default_factory=CorrectConfig)
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    export: ExportConfig = field(default_factory=ExportConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+    base_dir: str = ""  #: folder relative paths in the config are resolved against (the config's folder)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def path(self, p: str) -> Path:
+        """A config path, relative to ``base_dir`` unless absolute."""
+        q = Path(p)
+        return q if q.is_absolute() or not self.base_dir else Path(self.base_dir) / q
+
+
+_SECTIONS = {"data": DataConfig, "ik": IKConfig, "cvae": CVAEStageConfig, "correct": CorrectConfig,
+             "filter": FilterConfig, "export": ExportConfig, "report": ReportConfig}
+
+
+def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
+    f = {x.name: x for x in dataclasses.fields(cls)}.get(key)
+    if f is None:
+        raise ValidationError(f"{where}: unknown key {key!r} (known: {', '.join(x.name for x in dataclasses.fields(cls))})")
+    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+    try:
+        if isinstance(default, bool):
+            if isinstance(value, str):
+                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                    raise ValueError(value)
+                return value.lower() in ("true", "1", "yes")
+            return bool(value)
+        if isinstance(default, int):
+            return int(value)
+        if isinstance(default, float):
+            return float(value)
+        if isinstance(default, list) and isinstance(value, str):
+            return [v.strip() for v in value.split(",") if v.strip()]
+        if isinstance(default, dict) and not isinstance(value, dict):
+            raise ValueError(value)
+    except (TypeError, ValueError):
+        raise ValidationError(f"{where}: {key} = {value!r} is not a {type(default).__name__}") from None
+    return value
+
+
+def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PipelineConfig:
+    """Read a pipeline TOML (see configs/hdm05.toml) and apply ``overrides`` (``{"ik.n_per_source": 2}``)."""
+    raw: dict[str, Any] = {}
+    base = ""
+    if path is not None:
+        p = Path(path)
+        try:
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ValidationError(f"config {p} not found") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ValidationError(f"config {p}: {e}") from None
+        base = str(p.resolve().parent.parent if p.resolve().parent.name == "configs" else p.resolve().parent)
+    cfg = PipelineConfig(base_dir=base)
+    for k, v in raw.items():
+        if k in _SECTIONS:
+            if not isinstance(v, dict):
+                raise ValidationError(f"config [{k}] must be a table")
+            sec = getattr(cfg, k)
+            for kk, vv in v.items():
+                setattr(sec, kk, _coerce(type(sec), kk, vv, f"config [{k}]"))
+        else:
+            setattr(cfg, k, _coerce(PipelineConfig, k, v, "config"))
+    for dotted, v in (overrides or {}).items():
+        if "." in dotted:
+            s, kk = dotted.split(".", 1)
+            if s not in _SECTIONS:
+                raise ValidationError(f"--set {dotted}: unknown section {s!r}")
+            sec = getattr(cfg, s)
+            setattr(sec, kk, _coerce(type(sec), kk, v, f"--set {dotted}"))
+        else:
+            setattr(cfg, dotted, _coerce(PipelineConfig, dotted, v, f"--set {dotted}"))
+    if cfg.correct.method not in ("mpc", "ppo"):
+        raise ValidationError(f"correct.method must be 'mpc' or 'ppo', got {cfg.correct.method!r}")
+    if cfg.export.format not in ("same", "amc", "bvh", "npz"):
+        raise ValidationError(f"export.format must be same, amc, bvh or npz, got {cfg.export.format!r}")
+    return cfg
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+def _stream(name: str) -> int:
+    return zlib.crc32(name.encode("utf-8"))
+
+
+def _suffix(cfg: PipelineConfig, source_suffix: str) -> str:
+    return source_suffix if cfg.export.format == "same" else "." + cfg.export.format
+
+
+def _load(path: Path):
+    from physaug.io import load_motion
+
+    asf = path.with_suffix(".asf")
+    return load_motion(path, skeleton=asf if path.suffix.lower() == ".amc" and asf.exists() else None)
+
+
+def _save(motion, path: Path) -> None:
+    from physaug.io import save_motion
+
+    save_motion(motion, path)
+
+
+def _copy_motion_file(src: Path, dst: Path) -> None:
+    """Copy a motion file (and its ASF for AMC), atomically."""
+    from physaug.io.atomic import atomic_write
+
+    atomic_write(dst, lambda t: shutil.copyfile(src, t))
+    if src.suffix.lower() == ".amc" and src.with_suffix(".asf").exists():
+        atomic_write(dst.with_suffix(".asf"), lambda t: shutil.copyfile(src.with_suffix(".asf"), t))
+
+
+def _done(man, name: str, folder: Path) -> bool:
+    return name in man and (folder / name).exists()
+
+
+@dataclass
+class Context:
+    cfg: PipelineConfig
+    out: Path
+    progress: bool = True
+    sources: list = field(default_factory=list)
+    classes: list[str] = field(default_factory=list)
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------
+# stages
+# ---------------------------------------------------------------------------
+def stage_sources(ctx: Context) -> None:
+    from physaug.io.datasets import scan, write_table
+
+    cfg = ctx.cfg
+    folder = cfg.path(cfg.data.folder)
+    clips = scan(folder, classes=cfg.data.classes or None)
+    clips = [c for c in clips if c.label]
+    if cfg.data.heldout:
+        clips = [c for c in clips if c.actor != cfg.data.heldout]
+    if cfg.data.max_sources_per_class > 0:
+        keep, seen = [], {}
+        for c in clips:
+            if seen.get(c.label, 0) < cfg.data.max_sources_per_class:
+                keep.append(c)
+                seen[c.label] = seen.get(c.label, 0) + 1
+        clips = keep
+    if not clips:
+        raise ValidationError(f"no labelled source clips in {folder} (classes {cfg.data.classes or 'any'}, "
+                              f"held-out actor {cfg.data.heldout!r} excluded)")
+    ctx.sources = clips
+    ctx.classes = list(cfg.data.classes) or sorted({c.label for c in clips})
+    missing = [k for k in ctx.classes if not any(c.label == k for c in clips)]
+    if missing:
+        raise ValidationError(f"classes {missing} have no source clips in {folder}")
+    write_table(clips, ctx.out / "sources.tsv")
+    ctx.stats["sources"] = {k: sum(c.label == k for c in clips) for k in ctx.classes}
+    log.info("%d source clips in %d classes (held out: %s)", len(clips), len(ctx.classes), cfg.data.heldout or "-")
+
+
+def stage_ik(ctx: Context) -> None:
+    from tqdm import tqdm
+
+    from physaug.augment.ik import augment, load_spec
+    from physaug.io.manifest import Manifest
+
+    cfg = ctx.cfg
+    root = ctx.out / "ik"
+    man = Manifest(root / "manifest.jsonl", key="output")
+    specs = {k: load_spec(cfg.path(v)) for k, v in cfg.ik.specs.items() if k in ctx.classes}
+    todo_sources = [c for c in ctx.sources if c.label in specs]
+    n = cfg.ik.n_per_source
+    bar = tqdm(total=len(todo_sources) * n, desc="ik", unit="motion", disable=not ctx.progress)
+    failed = 0
+    for c in todo_sources:
+        src = Path(c.path)
+        suf = _suffix(cfg, src.suffix.lower())
+        names = {k: f"{c.label}/{src.stem}_ik{k:03d}{suf}" for k in range(n)}
+        todo = [k for k, nm in names.items() if not _done(man, nm, root)]
+        bar.update(n - len(todo))
+        if not todo:
+            continue
+        try:
+            m = _load(src)
+            results = augment(m, specs[c.label], seed=cfg.seed, stream=_stream(src.stem), indices=todo)
+        except PhysaugError as e:
+            log.error("ik: %s", e)
+            for k in todo:
+                man.append({"output": names[k], "source": str(src), "label": c.label, "method": "ik",
+                            "error": str(e)})
+            failed += len(todo)
+            bar.update(len(todo))
+            continue
+        for r in results:
+            path = root / names[r.index]
+            _save(r.motion, path)
+            man.append({"output": names[r.index], "source": str(src), "label": c.label, "actor": c.actor,
+                        "method": "ik", "spec": specs[c.label].name, "seed": cfg.seed, "stream": _stream(src.stem),
+                        **r.row()})
+            bar.update(1)
+    bar.close()
+    ctx.stats["ik"] = {"written": sum(1 for r in man.rows if "error" not in r), "failed": failed}
+
+
+def stage_cvae(ctx: Context) -> None:
+    from tqdm import tqdm
+
+    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.io.manifest import Manifest
+
+    cfg = ctx.cfg
+    root = ctx.out / "cvae"
+    if cfg.cvae.model:
+        model_path = cfg.path(cfg.cvae.model)
+    else:
+        from physaug.augment.cvae.train import load_config as cvae_config
+        from physaug.augment.cvae.train import train
+
+        model_path = root / "model" / "model.pt"
+        if not model_path.exists():
+            preset = cfg.cvae.preset
+            if preset.endswith(".toml"):
+                preset = str(cfg.path(preset))
+            over = {"seed": cfg.seed}
+            if cfg.cvae.epochs > 0:
+                over["epochs"] = cfg.cvae.epochs
+            ccfg = cvae_config(preset, **over)
+            train(ctx.sources, ctx.classes, ccfg, root / "model", progress=ctx.progress)
+    bundle = load_model(model_path)
+    man = Manifest(root / "manifest.jsonl", key="output")
+    suf = _suffix(cfg, Path(ctx.sources[0].path).suffix.lower())
+    ref_actor = ctx.sources[0].actor or "xx"
+    n = cfg.cvae.n_per_class
+    bar = tqdm(total=len(ctx.classes) * n, desc="cvae", unit="motion", disable=not ctx.progress)
+    for label in ctx.classes:
+        if label not in bundle.classes:
+            log.warning("cvae: model %s has no class %r; skipped", model_path, label)
+            bar.update(n)
+            continue
+        names = [f"{label}/HDM_{ref_actor}_{label}_{k:03d}_{int(cfg.data.fps)}_cvae{suf}" for k in range(n)]
+        if all(_done(man, nm, root) for nm in names):
+            bar.update(n)
+            continue
+        seed = (cfg.seed * 1_000_003 + _stream(label)) % (2**31)
+        motions = generate(bundle, label, n, seed, fps=cfg.data.fps)
+        for k, (nm, m) in enumerate(zip(names, motions)):
+            if _done(man, nm, root):
+                bar.update(1)
+                continue
+            m = m.replace(actor=None, source=str(model_path))
+            _save(m, root / nm)
+            man.append({"output": nm, "source": str(model_path), "label": label, "method": "cvae",
+                        "seed": seed, "index": k, "frames": m.n_frames})
+            bar.update(1)
+    bar.close()
+    ctx.stats["cvae"] = {"written": len(man.rows), "model": str(model_path)}
+
+
+def _recogniser(ctx: Context):
+    from physaug.evaluate.recognition import Recogniser, RecogniserConfig, train_recogniser
+
+    path = ctx.out / "recogniser.pt"
+    if path.exists():
+        return Recogniser.load(path)
+    motions = [_load(Path(c.path)) for c in ctx.sources]
+    rec = train_recogniser(motions, [c.label for c in ctx.sources], ctx.classes,
+                           RecogniserConfig(epochs=ctx.cfg.filter.recogniser_epochs, seed=ctx.cfg.seed),
+                           progress=ctx.progress)
+    rec.save(path)
+    return rec
+
+
+def _generated(ctx: Context) -> list[tuple[str, Path, dict]]:
+    """``(stage, path, manifest row)`` of every generated motion (IK, then CVAE)."""
+    from physaug.io.manifest import read_manifest
+
+    items = []
+    for stage in ("ik", "cvae"):
+        for r in read_manifest(ctx.out / stage / "manifest.jsonl"):
+            if "error" not in r:
+                items.append((stage, ctx.out / stage / r["output"], r))
+    return items
+
+
+def stage_correct(ctx: Context) -> None:
+    """Correct every generated motion by physics (``corrected/<stage>/``, one file and manifest row each)."""
+    from physaug.io.manifest import read_manifest
+
+    cfg = ctx.cfg
+    if cfg.correct.method == "ppo" and not cfg.correct.policy:
+        raise ValidationError("correct.method = 'ppo' needs correct.policy (a checkpoint from physaug train-policy)")
+    items = _generated(ctx)
+    total = ok = 0
+    for stage in ("ik", "cvae"):
+        files = [p for s, p, _ in items if s == stage]
+        if not files:
+            continue
+        out = ctx.out / "corrected" / stage
+        _correct_files(cfg, files, out, ctx.progress)
+        rows = read_manifest(out / "manifest.jsonl")
+        total += len(rows)
+        ok += sum(bool(r.get("success")) for r in rows)
+    ctx.stats["corrected"] = {"total": total, "success": ok}
+
+
+def _correct_files(cfg: PipelineConfig, files: list[Path], out: Path, progress: bool) -> None:
+    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.correct.runner import correct_files
+
+    opts = dict(cfg.correct.options)
+    mpc_cfg = MPCConfig.from_dict(opts) if opts else MPCConfig()
+    kw: dict[str, Any] = {}
+    if cfg.correct.method == "ppo":
+        kw["policy"] = cfg.correct.policy
+    correct_files([str(f) for f in files], out, config=mpc_cfg, seed=cfg.seed, method=cfg.correct.method,
+                  workers=max(1, cfg.correct.workers or 1), ray_address=cfg.correct.ray_address or None,
+                  progress=progress, **kw)
+
+
+def stage_filter_export(ctx: Context) -> None:
+    """Keep corrected motions that pass the filters; export them with a manifest row each."""
+    from physaug.io.manifest import Manifest, read_manifest
+
+    cfg = ctx.cfg
+    root = ctx.out / "dataset"
+    man = Manifest(root / "manifest.jsonl", key="output")
+    gen = {str(p): (stage, r) for stage, p, r in _generated(ctx)}
+    rec = None
+    use_rec = cfg.filter.recogniser and len(ctx.classes) > 1
+    if cfg.filter.recogniser and not use_rec:
+        log.info("filter: one class only, the recogniser filter is skipped")
+    for stage in ("ik", "cvae"):
+        cdir = ctx.out / "corrected" / stage
+        for r in read_manifest(cdir / "manifest.jsonl"):
+            stage_, g = gen.get(str(r.get("source")), (stage, {}))
+            label = g.get("label")
+            cid = f"{label}/{r['output']}" if r.get("output") else f"{label}/{Path(str(r.get('source'))).name}"
+            if cid in man:
+                continue
+            why = []
+            if r.get("status") != "ok":
+                why.append("rejected: " + str(r.get("error")))
+            else:
+                if cfg.filter.require_success and not r.get("success"):
+                    why.append("not success")
+                if float(r.get("reward_mean", 0.0)) < cfg.filter.min_reward:
+                    why.append(f"reward < {cfg.filter.min_reward}")
+            pred = None
+            if not why and use_rec:
+                if rec is None:
+                    rec = _recogniser(ctx)
+                p, _ = rec.predict([_load(cdir / r["output"])])
+                pred = rec.classes[int(np.argmax(p[0]))]
+                if pred != label:
+                    why.append(f"recognised as {pred}")
+            row = {"output": cid, "label": label, "method": stage, "generated": str(r.get("source")),
+                   "source": g.get("source"), "seed": g.get("seed"), "p_key": g.get("p_key"),
+                   "reward_mean": r.get("reward_mean"), "success": r.get("success"), "recognised": pred,
+                   "mpjpe_m": r.get("mpjpe_m"), "metrics_before": r.get("before"), "metrics_after": r.get("after"),
+                   "kept": not why, "rejected_because": why}
+            if not why:
+                _copy_motion_file(cdir / r["output"], root / cid)
+            man.append(row)
+    reasons: dict[str, int] = {}
+    for x in man.rows:
+        for w in x.get("rejected_because") or []:
+            k = w.split(" as ")[0].split(":")[0]
+            reasons[k] = reasons.get(k, 0) + 1
+    ctx.stats["dataset"] = {"kept": sum(bool(x.get("kept")) for x in man.rows),
+                            "rejected": sum(not x.get("kept") for x in man.rows), "reasons": reasons}
+
+
+STAGES = ("sources", "ik", "cvae", "correct", "dataset", "report")
+
+
+def run(cfg: PipelineConfig, *, progress: bool = True, stop_after: str | None = None) -> Context:
+    """Run (or resume) the pipeline; returns the context with per-stage statistics."""
+    from physaug.io.manifest import write_run_info
+
+    out = Path(cfg.out) if Path(cfg.out).is_absolute() else Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    write_run_info(out, cfg.to_dict())
+    ctx = Context(cfg, out, progress)
+    steps: list[tuple[str, Callable[[], None]]] = [("sources", lambda: stage_sources(ctx))]
+    if cfg.ik.enabled:
+        steps.append(("ik", lambda: stage_ik(ctx)))
+    if cfg.cvae.enabled:
+        steps.append(("cvae", lambda: stage_cvae(ctx)))
+    if cfg.correct.enabled:
+        steps.append(("correct", lambda: stage_correct(ctx)))
+        steps.append(("dataset", lambda: stage_filter_export(ctx)))
+    if cfg.report.enabled:
+        from physaug.report import write_report
+
+        steps.append(("report", lambda: write_report(ctx)))
+    for name, fn in steps:
+        log.info("stage %s", name)
+        fn()
+        if stop_after == name:
+            break
+    from physaug.io.atomic import atomic_write_json
+
+    atomic_write_json(out / "stats.json", ctx.stats)
+    return ctx

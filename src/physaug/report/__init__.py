@@ -1,0 +1,197 @@
+"""The HTML report of a pipeline run: ``out/report/index.html``.
+
+Tables (per class: sources, generated, corrected, kept; plausibility before and
+after correction), plots (reward distributions, metric changes), animated
+comparisons (original green, generated blue, physics-corrected red) and, when
+``out/prediction`` holds a motion-prediction benchmark, its table and plot.
+Everything is static files beside ``index.html``; open it in any browser.
+"""
+from __future__ import annotations
+
+import html
+import json
+import logging
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+log = logging.getLogger("physaug.report")
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;margin:2em auto;max-width:1100px;color:#222}
+h1{font-size:1.6em} h2{font-size:1.25em;margin-top:1.6em;border-bottom:1px solid #ddd}
+table{border-collapse:collapse;margin:.6em 0} td,th{border:1px solid #ccc;padding:.25em .6em;text-align:right}
+th{background:#f3f3f3} td:first-child,th:first-child{text-align:left}
+.small{color:#666;font-size:.9em} img{max-width:100%;border:1px solid #eee}
+.g{color:#2ca02c;font-weight:bold}.b{color:#1f77b4;font-weight:bold}.r{color:#d62728;font-weight:bold}
+code{background:#f6f6f6;padding:0 .2em}
+"""
+
+
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    def cell(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.3g}" if abs(v) < 1e4 else f"{v:.0f}"
+        return html.escape(str(v))
+
+    h = "".join(f"<th>{html.escape(str(c))}</th>" for c in header)
+    body = "".join("<tr>" + "".join(f"<td>{cell(v)}</td>" for v in r) + "</tr>" for r in rows)
+    return f"<table><tr>{h}</tr>{body}</table>"
+
+
+def _mean(rows: list[dict], key: str, sub: str) -> float:
+    vals = [float(r[key][sub]) for r in rows if isinstance(r.get(key), dict) and r[key].get(sub) is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def _plots(out: Path, corrected: list[dict]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    imgs = []
+    if corrected:
+        fig, ax = plt.subplots(figsize=(6, 3.2), dpi=100)
+        for method, color in (("ik", "#1f77b4"), ("cvae", "#9467bd")):
+            v = [float(r.get("reward_mean", np.nan)) for r in corrected if r.get("method") == method]
+            v = [x for x in v if np.isfinite(x)]
+            if v:
+                ax.hist(v, bins=np.linspace(0, 1, 21), alpha=0.6, color=color, label=f"{method} (n={len(v)})")
+        ax.axvline(0.7, color="k", ls="--", lw=1, label="keep threshold 0.7")
+        ax.set_xlabel("mean per-step reward of the correction")
+        ax.set_ylabel("motions")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "reward_hist.png")
+        plt.close(fig)
+        imgs.append("reward_hist.png")
+    return imgs
+
+
+def _examples(ctx: Any, out: Path, kept: list[dict], n: int, fps: float) -> list[tuple[str, str]]:
+    from physaug.io import load_motion
+    from physaug.viz import save_animation
+
+    shown = []
+    by_method: dict[str, list[dict]] = {}
+    for r in kept:
+        by_method.setdefault(str(r.get("method")), []).append(r)
+    picks: list[dict] = []
+    while len(picks) < n and any(by_method.values()):
+        for m in list(by_method):
+            if by_method[m] and len(picks) < n:
+                picks.append(by_method[m].pop(0))
+    for k, r in enumerate(picks):
+        cid = r["output"]
+        stage = str(r.get("method"))
+        gen = Path(str(r.get("generated")))
+        cor = ctx.out / "corrected" / stage / Path(cid).name
+        motions, colors, labels = [], [], []
+        try:
+            src = r.get("source")
+            if stage == "ik" and src and Path(src).exists():
+                motions.append(load_motion(src))
+                colors.append("original")
+                labels.append("original")
+            for path, col, lab in ((gen, "generated", stage), (cor, "corrected", "physics-corrected")):
+                asf = path.with_suffix(".asf")
+                motions.append(load_motion(path, skeleton=asf if asf.exists() and path.suffix == ".amc" else None))
+                colors.append(col)
+                labels.append(lab)
+            name = f"example_{k}.gif"
+            save_animation(motions, out / name, colors=colors, labels=labels, fps=fps, size=(560, 420),
+                           title=f"{r.get('label')}: {Path(cid).name}", progress=False)
+            shown.append((name, f"{r.get('label')} / {stage}: reward {float(r.get('reward_mean') or 0):.2f}"))
+        except Exception as e:  # a picture must never break the report
+            log.warning("report: example %s not drawn: %s", cid, e)
+    return shown
+
+
+def _prediction_section(ctx: Any, out: Path) -> str:
+    pred = ctx.out / "prediction"
+    table = pred / "table.md"
+    if not table.exists():
+        return ""
+    import shutil
+
+    parts = ["<h2>Motion prediction</h2>", "<pre>" + html.escape(table.read_text()) + "</pre>"]
+    for png in sorted(pred.glob("*.png")):
+        shutil.copyfile(png, out / f"prediction_{png.name}")
+        parts.append(f'<img src="prediction_{png.name}" alt="{png.stem}">')
+    return "\n".join(parts)
+
+
+def write_report(ctx: Any) -> Path:
+    """Write ``ctx.out/report/index.html`` from the run's manifests; returns its path."""
+    from physaug.io.atomic import atomic_write_text
+    from physaug.io.manifest import read_manifest
+
+    out = ctx.out / "report"
+    out.mkdir(parents=True, exist_ok=True)
+    ik = [r for r in read_manifest(ctx.out / "ik" / "manifest.jsonl") if "error" not in r]
+    cv = read_manifest(ctx.out / "cvae" / "manifest.jsonl")
+    ds = read_manifest(ctx.out / "dataset" / "manifest.jsonl")
+    # one row per corrected motion, with its class and stage (from the dataset manifest, which sees them all)
+    cor = [dict(r, method=r.get("method")) for r in ds if not any(str(w).startswith("rejected") for w in
+                                                                   (r.get("rejected_because") or []))]
+    classes = list(ctx.classes)
+    rows = []
+    for c in classes + ["all"]:
+        def f(rs, c=c):
+            return [r for r in rs if c == "all" or r.get("label") == c]
+        n_src = sum(1 for s in ctx.sources if c == "all" or s.label == c)
+        cc = f(cor)
+        kept = [r for r in f(ds) if r.get("kept")]
+        rows.append([c, n_src, len(f(ik)), len(f(cv)), len(cc), sum(bool(r.get("success")) for r in cc),
+                     float(np.mean([r.get("reward_mean", np.nan) for r in cc])) if cc else float("nan"), len(kept),
+                     f"{100.0 * len(kept) / max(1, len(cc)):.0f}%"])
+    counts = _table(["class", "sources", "IK", "CVAE", "corrected", "success", "reward mean", "kept", "kept %"], rows)
+    metric_rows = []
+    for method in ("ik", "cvae"):
+        rs = [r for r in cor if r.get("method") == method]
+        if not rs:
+            continue
+        for key, name in (("penetration_mm", "penetration (mm)"), ("penetration_max_mm", "penetration max (mm)"),
+                          ("floating_mm", "floating (mm)"), ("skate_mm_per_frame", "skating (mm/frame)"),
+                          ("skate_ratio", "skating ratio"), ("jerk", "jerk (m/s^3)")):
+            b, a = _mean(rs, "metrics_before", key), _mean(rs, "metrics_after", key)
+            if np.isfinite(b) or np.isfinite(a):
+                red = f"{100 * (1 - a / b):.0f}%" if b and np.isfinite(b) and np.isfinite(a) and b > 0 else "-"
+                metric_rows.append([method, name, b, a, red])
+    metrics = _table(["input", "metric", "before", "after", "reduction"], metric_rows) if metric_rows else \
+        "<p class=small>no corrections yet</p>"
+    reasons = ctx.stats.get("dataset", {}).get("reasons", {})
+    reason_html = _table(["rejected because", "motions"], sorted(reasons.items())) if reasons else ""
+    imgs = _plots(out, cor)
+    kept_rows = [r for r in ds if r.get("kept")]
+    # show kept motions; with none kept, show corrected ones anyway (the report says which)
+    ex = _examples(ctx, out, kept_rows or cor, ctx.cfg.report.examples, ctx.cfg.report.fps)
+    run_info = ctx.out / "run.json"
+    versions = json.loads(run_info.read_text()).get("versions", {}) if run_info.exists() else {}
+    parts = [
+        "<!doctype html><html><head><meta charset='utf-8'><title>physaug report</title>",
+        f"<style>{_CSS}</style></head><body>",
+        "<h1>physaug: augmented dataset report</h1>",
+        f"<p class=small>output folder <code>{html.escape(str(ctx.out))}</code>; seed {ctx.cfg.seed}; "
+        f"held-out actor <code>{html.escape(ctx.cfg.data.heldout or '-')}</code>; corrector "
+        f"<code>{html.escape(ctx.cfg.correct.method)}</code>; versions: "
+        + html.escape(", ".join(f"{k} {v}" for k, v in versions.items() if v and k != "platform")) + "</p>",
+        "<h2>Motions per stage</h2>", counts,
+        "<p class=small>kept = corrected without a fall or drift (success), mean reward &ge; "
+        f"{ctx.cfg.filter.min_reward}" + (", and recognised as its class" if ctx.cfg.filter.recogniser else "")
+        + ".</p>", reason_html,
+        "<h2>Physical plausibility before and after correction</h2>", metrics,
+        "".join(f'<img src="{i}" alt="{i}">' for i in imgs),
+        "<h2>Examples</h2><p><span class=g>original</span> &middot; <span class=b>generated</span> &middot; "
+        "<span class=r>physics-corrected</span></p>",
+        "".join(f'<figure><img src="{n}" alt="{html.escape(c)}"><figcaption class=small>{html.escape(c)}'
+                "</figcaption></figure>" for n, c in ex) or "<p class=small>no kept motions to show</p>",
+        _prediction_section(ctx, out),
+        "</body></html>",
+    ]
+    path = out / "index.html"
+    atomic_write_text(path, "\n".join(parts))
+    log.info("report: %s", path)
+    return path
