@@ -226,3 +226,44 @@ def test_load_policy_rejects_other_files(tmp_path):
         load_policy(p)
     with pytest.raises(PhysaugError):
         load_policy(tmp_path / "missing.pt")
+
+
+def test_feedforward_offsets(setup):
+    hum, ref = setup
+    from physaug.physics.correct.mpc import feedforward_targets
+    from physaug.physics.env import pd_targets
+
+    plain = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False)
+    zero = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True, ff_clip=0.0)
+    ff = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True)
+    manual = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False)
+    off = feedforward_targets(ff.sim.mjmodel, ref, hum.kp, hum.kd, 0.5)
+    for e in (plain, zero, ff, manual):
+        e.load([0], [ref])
+        e.reset_idx(np.array([0]))
+    a = np.zeros((1, 45))
+    for t in range(3):
+        plain.step(a)
+        zero.step(a)
+        ff.step(a)
+        # the oracle: the servo goal itself moved by the offset of the frame aimed at
+        manual.sim.step(pd_targets(ref.qpos[t + 1][None], a) + off[t + 1][None], manual.nsub)
+    np.testing.assert_array_equal(zero.sim.qpos, plain.sim.qpos)  # clamped to 0: no change
+    np.testing.assert_allclose(ff.sim.qpos, manual.sim.qpos, atol=1e-12)
+    assert np.abs(ff.sim.qpos - plain.sim.qpos).max() > 1e-4
+
+
+def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
+    hum, ref = setup
+    from physaug.physics.correct.mpc import TrackResult as MPCTrackResult
+    from physaug.physics.ppo import PPOTracker
+
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, feedforward=True), progress=False, tensorboard=False)
+    t = PPOTracker(tmp_path / "policy.pt", hum, nthread=1)
+    r = t.track(ref)
+    t.close()
+    assert isinstance(r, MPCTrackResult)
+    n = len(r.qpos)
+    assert r.reward.shape == (n,) and r.body_error.shape == (n,) and r.qvel.shape == (n, 51)
+    assert r.success == (r.failed_frame is None and n == ref.n_frames)
+    assert r.info["method"] == "ppo" and r.info["residual_force"] is False and r.info["feedforward"] is True

@@ -79,6 +79,7 @@ class TrackResult:
     """One reference tracked by the policy (arrays at the control rate)."""
 
     qpos: np.ndarray  #: [T', 67] simulated states, frame 0 = the reference's first state (T' = T, or fewer after a fall)
+    qvel: np.ndarray  #: [T', 51]
     rewards: np.ndarray  #: [T' - 1]
     mean_reward: float
     success: bool
@@ -107,7 +108,8 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
                     sim_hz=env_cfg.get("sim_hz", 120.0), nthread=nthread, random_start=False,
                     fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
                     residual_force=env_cfg.get("residual_force", False),
-                    residual_scale=env_cfg.get("residual_scale", 100.0))
+                    residual_scale=env_cfg.get("residual_scale", 100.0),
+                    feedforward=env_cfg.get("feedforward", False), ff_clip=env_cfg.get("ff_clip", 0.5))
     if ac.act_dim != env.act_dim:
         raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
                               f"(residual_force={env.residual_force})")
@@ -119,6 +121,8 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
         Tm = int(lengths.max())
         qpos = np.zeros((n, Tm, env.sim.nq))
         qpos[:, 0] = env.sim.qpos
+        qvel = np.zeros((n, Tm, env.sim.nv))
+        qvel[:, 0] = env.sim.qvel
         rew = np.zeros((n, Tm - 1))
         tsum = {"pose": np.zeros(n), "vel": np.zeros(n), "com": np.zeros(n)}
         alive = np.ones(n, dtype=bool)
@@ -137,6 +141,7 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
             for k in tsum:
                 tsum[k][live] += info[k][live]
             qpos[live, t + 1] = env.sim.qpos[live]
+            qvel[live, t + 1] = env.sim.qvel[live]
             xpos, _ = humanoid.fk_mat(env.sim.qpos)
             ar = np.arange(n)
             refx, _ = humanoid.fk_mat(env.ref_qpos[ar, env.frame])
@@ -155,7 +160,7 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
             steps = T - 1
             m = float(rew[i, :steps].sum() / steps)
             nfr = T if fell[i] < 0 else int(fell[i]) + 1
-            out.append(TrackResult(qpos=qpos[i, :nfr].copy(), rewards=rew[i, :nfr - 1].copy(), mean_reward=m,
+            out.append(TrackResult(qpos=qpos[i, :nfr].copy(), qvel=qvel[i, :nfr].copy(), rewards=rew[i, :nfr - 1].copy(), mean_reward=m,
                                    success=bool(fell[i] < 0 and m >= threshold),
                                    fell_at=None if fell[i] < 0 else int(fell[i]),
                                    mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
@@ -208,6 +213,61 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     for m, rt, ref, tr in zip(motions, rts, refs, results):
         mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source)
         meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.get("residual_force")),
+                "feedforward": bool(policy.env.get("feedforward", False)),
                 "control_hz": fps, "sim_hz": float(policy.env.get("sim_hz", 120.0)), "threshold": threshold}
         out.append(PolicyCorrection(motion=mo, track=tr, reference=ref, meta=meta))
     return out[0] if single else out
+
+
+class PPOTracker:
+    """A trained policy behind the sampling corrector's tracker interface
+    (``track(ref, seed=0, progress=None) -> physaug.physics.correct.mpc.TrackResult``, ``close()``),
+    so that ``physaug.physics.correct.runner.correct_motion`` can use it in place of ``MPCTracker``:
+    the same output files, manifest row and metrics (reward, body error, fall and success by the
+    MPC's criteria, :meth:`MPCTracker.evaluate`). ``info`` adds the policy's own scores (mean
+    per-step reward over the clip, success at ``threshold``) and ``residual_force``.
+
+    Args:
+        policy: a :class:`PolicyBundle` or a path to one.
+        humanoid: the humanoid (default: the one the policy was trained on; pass the same one
+            to ``correct_motion(humanoid=...)``).
+        mpc_config: the :class:`~physaug.physics.correct.mpc.MPCConfig` whose failure criteria
+            score the result (default: its defaults at the policy's rates).
+    """
+
+    def __init__(self, policy, humanoid=None, *, mpc_config=None, nthread: int = 2, threshold: float = 0.7):
+        from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+
+        self.policy = policy if isinstance(policy, PolicyBundle) else load_policy(policy)
+        self.humanoid = humanoid if humanoid is not None else self.policy.build_humanoid()
+        env = self.policy.env
+        cfg = mpc_config or MPCConfig(control_hz=float(env.get("control_hz", 30.0)),
+                                      sim_hz=float(env.get("sim_hz", 120.0)), nthread=nthread)
+        self._scorer = MPCTracker(self.humanoid, cfg)
+        self.nthread, self.threshold = int(nthread), float(threshold)
+
+    def track(self, ref, seed: int = 0, progress=None):
+        import time
+
+        from physaug.physics.correct.mpc import TrackResult as MPCTrackResult
+
+        t0 = time.perf_counter()
+        tr = track(self.policy.ac, self.humanoid, [ref], self.policy.env, nthread=self.nthread,
+                   threshold=self.threshold, seed=seed)[0]
+        if progress is not None:
+            progress(len(tr.qpos) - 1)
+        rew, err, fall_mask = self._scorer.evaluate(tr.qpos, tr.qvel, ref)
+        bad = fall_mask | (err > self._scorer.cfg.error_limit)
+        failed = int(np.argmax(bad)) if bad.any() else None
+        nsub = round(float(self.policy.env.get("sim_hz", 120.0)) / float(self.policy.env.get("control_hz", 30.0)))
+        return MPCTrackResult(qpos=tr.qpos, qvel=tr.qvel, reward=rew, body_error=err, fell=bool(fall_mask.any()),
+                              failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
+                              physics_steps=int((len(tr.qpos) - 1) * nsub), wall_s=time.perf_counter() - t0,
+                              info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
+                                    "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
+                                    "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
+                                    "residual_force": bool(self.policy.env.get("residual_force", False)),
+                                    "feedforward": bool(self.policy.env.get("feedforward", False))})
+
+    def close(self) -> None:
+        self._scorer.close()

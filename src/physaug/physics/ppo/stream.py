@@ -15,6 +15,7 @@ physical; the correction's metadata records it.
 """
 from __future__ import annotations
 
+import weakref
 from typing import Sequence
 
 import numpy as np
@@ -26,11 +27,24 @@ from physaug.physics.env import OBS_DIM, _Core
 from physaug.physics.sim import Simulator
 
 _HEAD = BODY_NAMES.index("head")
+_FF_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 RESIDUAL_DIM = 6
 
 
-class ResidualSimulator(Simulator):
-    """:class:`Simulator` that also applies generalised forces on the free root (``qfrc_applied[:6]``)."""
+class OffsetSimulator(Simulator):
+    """:class:`Simulator` that adds ``ctrl_offset [n, nu]`` (feed-forward servo-goal offsets) to every
+    control it is given."""
+
+    def __init__(self, model, n: int = 1, **kw):
+        super().__init__(model, n, **kw)
+        self.ctrl_offset = np.zeros((self.n, self.nu))
+
+    def step(self, ctrl: np.ndarray, nsub: int) -> None:
+        super().step(np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset, nsub)
+
+
+class ResidualSimulator(OffsetSimulator):
+    """:class:`OffsetSimulator` that also applies generalised forces on the free root (``qfrc_applied[:6]``)."""
 
     def __init__(self, model, n: int = 1, **kw):
         super().__init__(model, n, **kw)
@@ -43,7 +57,7 @@ class ResidualSimulator(Simulator):
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
         mj = self._mj
         m = self.mjmodel
-        ctrl = np.asarray(ctrl, dtype=np.float64)
+        ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
         if self.backend == "serial":
             for i, d in enumerate(self._datas):
                 mj.mj_setState(m, d, self.state[i], self._spec)
@@ -76,24 +90,31 @@ class StreamEnv(_Core):
         fall_tol, drift_tol: termination thresholds, as the imitation environment.
         residual_force: add 6 action components, a root force/torque (see module doc).
         residual_scale: N (and Nm) per unit of those components.
+        feedforward: add the inverse-dynamics feed-forward servo-goal offset of the reference
+            (:func:`physaug.physics.correct.mpc.feedforward_targets`: ``mj_inverse`` torques / kp
+            plus the servo velocity lead, clamped to ``ff_clip`` rad) to every PD target; the
+            policy's action is then a correction on top of it.
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
                  sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
-                 residual_scale: float = 100.0):
+                 residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5):
         super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
                          random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol)
         self.residual_force = bool(residual_force)
         self.residual_scale = float(residual_scale)
-        if self.residual_force:
+        self.feedforward, self.ff_clip = bool(feedforward), float(ff_clip)
+        if self.residual_force or self.feedforward:
             self.sim.close()
-            self.sim = ResidualSimulator(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
+            cls = ResidualSimulator if self.residual_force else OffsetSimulator
+            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
         L = first.n_frames
         self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
         self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)
         self.ref_com = np.repeat(self.ref_com[:1], n, axis=0)
         self.ref_head = np.repeat(self.ref_head[:1], n, axis=0)
+        self.ref_ff = np.zeros(self.ref_qpos.shape[:2] + (NU,))
         self.lengths = np.full(n, L)
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
@@ -115,7 +136,7 @@ class StreamEnv(_Core):
             extra = np.repeat(a[:, -1:], L - cur, axis=1)
             return np.concatenate([a, extra], axis=1)
 
-        self.ref_qpos, self.ref_qvel = pad(self.ref_qpos), pad(self.ref_qvel)
+        self.ref_qpos, self.ref_qvel, self.ref_ff = pad(self.ref_qpos), pad(self.ref_qvel), pad(self.ref_ff)
         self.ref_com, self.ref_head = pad(self.ref_com), pad(self.ref_head)
 
     def load(self, idx: Sequence[int], refs: Sequence[ReferenceTrajectory], ids: Sequence[int] | None = None) -> None:
@@ -138,8 +159,20 @@ class StreamEnv(_Core):
             self.ref_com[i, :T], self.ref_com[i, T:] = r.com, r.com[-1]
             head = r.xpos[:, _HEAD]
             self.ref_head[i, :T], self.ref_head[i, T:] = head, head[-1]
+            if self.feedforward:
+                ff = self._ff(r)
+                self.ref_ff[i, :T], self.ref_ff[i, T:] = ff, ff[-1]
             self.lengths[i] = T
             self.slot_id[i] = -1 if ids is None else int(ids[k])
+
+    def _ff(self, r: ReferenceTrajectory) -> np.ndarray:
+        key = (id(self.model), self.ff_clip, self.sim.dt)
+        per = _FF_CACHE.setdefault(r, {})  # a pooled motion is loaded many times: compute once
+        if key not in per:
+            from physaug.physics.correct.mpc import feedforward_targets
+
+            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.model.kd, self.ff_clip)
+        return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
         """Start episodes in slots ``idx`` from the reference state at ``start`` (default: random or 0)."""
@@ -165,6 +198,9 @@ class StreamEnv(_Core):
                 raise ValidationError("StreamEnv: non-finite action")
             self.sim.qfrc_root[:] = self.residual_scale * action[:, NU:]
             action = action[:, :NU]
+        if self.feedforward:
+            nxt = np.minimum(self.frame + 1, self.lengths - 1)
+            self.sim.ctrl_offset[:] = self.ref_ff[np.arange(self.n), nxt]
         return super().step(action)
 
     def close(self) -> None:

@@ -44,6 +44,8 @@ class TrainConfig:
     drift_tol: float = 0.5
     residual_force: bool = False
     residual_scale: float = 100.0
+    feedforward: bool = False  #: add the reference's inverse-dynamics feed-forward to the PD targets
+    ff_clip: float = 0.5
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -62,7 +64,7 @@ class TrainConfig:
     def env_dict(self) -> dict:
         return {"control_hz": self.control_hz, "sim_hz": self.sim_hz, "fall_tol": self.fall_tol,
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
-                "residual_scale": self.residual_scale}
+                "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -169,7 +171,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
     env = StreamEnv(hum, pool.refs[0], cfg.n_envs, control_hz=cfg.control_hz, sim_hz=cfg.sim_hz,
                     nthread=cfg.nthread, fall_tol=cfg.fall_tol, drift_tol=cfg.drift_tol,
-                    residual_force=cfg.residual_force, residual_scale=cfg.residual_scale)
+                    residual_force=cfg.residual_force, residual_scale=cfg.residual_scale,
+                    feedforward=cfg.feedforward, ff_clip=cfg.ff_clip)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam(ac.parameters(), lr=cfg.ppo.lr, eps=1e-5)
