@@ -140,8 +140,12 @@ def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
         if isinstance(default, list) and isinstance(value, str):
             return [v.strip() for v in value.split(",") if v.strip()]
         if isinstance(default, dict) and not isinstance(value, dict):
-            raise ValueError(value)
-    except (TypeError, ValueError):
+            import json
+
+            value = json.loads(value) if isinstance(value, str) else value
+            if not isinstance(value, dict):
+                raise ValueError(value)
+    except (TypeError, ValueError):  # json.JSONDecodeError is a ValueError
         raise ValidationError(f"{where}: {key} = {value!r} is not a {type(default).__name__}") from None
     return value
 

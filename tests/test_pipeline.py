@@ -1,0 +1,114 @@
+"""`physaug augment` end to end on a tiny config: determinism, and kill -9 then resume."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from physaug.pipeline import load_config, run
+
+ROOT = Path(__file__).resolve().parents[1]
+
+pytestmark = pytest.mark.slow
+
+OVERRIDES = {
+    "data.folder": str(ROOT / "data/sample/hdm05"), "data.classes": "kickLFront1Reps",
+    "data.max_sources_per_class": 1, "ik.n_per_source": 2, "cvae.preset": "tiny", "cvae.n_per_class": 1,
+    # mechanics, not quality: keep whatever the corrector returns so the export path is exercised
+    "filter.require_success": "false", "filter.min_reward": 0.0, "filter.recogniser": "false",
+    "report.examples": 1,
+}
+TIMING = ("wall_s", "wall_total_s", "realtime_factor", "curves")  # measured times, not results
+MPC = {"samples": 8, "horizon": 4, "knots": 2, "nthread": 1}
+
+
+def _cfg(out: Path):
+    cfg = load_config(ROOT / "configs/demo.toml", dict(OVERRIDES, out=str(out)))
+    cfg.correct.options = dict(MPC)
+    return cfg
+
+
+def _args(out: Path) -> list[str]:
+    a = [sys.executable, "-m", "physaug", "augment", "--config", str(ROOT / "configs/demo.toml"), "--out", str(out),
+         "--no-progress"]
+    for k, v in OVERRIDES.items():
+        a += ["--set", f"{k}={v}"]
+    return a
+
+
+def _digest(out: Path) -> dict[str, str]:
+    """Hashes of every motion file of the run, and the stable fields of every manifest row."""
+    d = {}
+    for p in sorted(out.rglob("*")):
+        if p.suffix in (".amc", ".asf", ".bvh", ".npz") and "model" not in p.parts:
+            d[str(p.relative_to(out))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    for m in sorted(out.rglob("manifest.jsonl")):
+        rows = [json.loads(l) for l in m.read_text().splitlines() if l.strip()]
+        keys = [r.get("output") or r.get("source") for r in rows]
+        assert len(keys) == len(set(keys)), f"duplicate rows in {m}"
+        stable = [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+        text = json.dumps(sorted(stable, key=str), sort_keys=True, default=str).replace(str(out), "<OUT>")
+        d[str(m.relative_to(out))] = text
+    return d
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref")
+    cfg = _cfg(out)
+    ctx = run(cfg, progress=False)
+    return out, ctx
+
+
+def _with_mpc_options(out: Path) -> list[str]:
+    return _args(out) + [f"--set=correct.options={json.dumps(MPC)}"]
+
+
+def test_pipeline_outputs(reference):
+    out, ctx = reference
+    assert ctx.stats["ik"]["written"] == 2 and ctx.stats["cvae"]["written"] == 1
+    assert ctx.stats["corrected"]["total"] == 3
+    kept = [json.loads(l) for l in (out / "dataset/manifest.jsonl").read_text().splitlines()]
+    assert len(kept) == 3 and all(r["kept"] for r in kept)
+    for r in kept:
+        assert (out / "dataset" / r["output"]).is_file()
+        assert r["method"] in ("ik", "cvae") and r["label"] == "kickLFront1Reps"
+    html = (out / "report/index.html").read_text()
+    assert "Motions per stage" in html and "kickLFront1Reps" in html
+    run_json = json.loads((out / "run.json").read_text())
+    assert run_json["config"]["seed"] == 0 and run_json["versions"]["mujoco"]
+    assert not list(out.rglob("*.tmp*"))
+
+
+def test_same_seed_same_dataset(reference, tmp_path):
+    out, _ = reference
+    run(_cfg(tmp_path / "again"), progress=False)
+    assert _digest(tmp_path / "again") == _digest(out)
+
+
+def test_kill_and_resume(reference, tmp_path):
+    out, _ = reference
+    b = tmp_path / "killed"
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    proc = subprocess.Popen(_with_mpc_options(b), env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    marker = b / "corrected" / "ik" / "manifest.jsonl"
+    t0 = time.time()
+    while time.time() - t0 < 300 and proc.poll() is None:
+        if marker.exists() and marker.stat().st_size > 0:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run finished before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (b / "dataset" / "manifest.jsonl").exists()
+    r = subprocess.run(_with_mpc_options(b), env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert _digest(b) == _digest(out)
+    assert not list(b.rglob("*.tmp*"))
