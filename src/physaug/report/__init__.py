@@ -158,9 +158,11 @@ def write_report(ctx: Any) -> Path:
                           ("skate_ratio", "skating ratio"), ("jerk", "jerk (m/s^3)")):
             b, a = _mean(rs, "metrics_before", key), _mean(rs, "metrics_after", key)
             if np.isfinite(b) or np.isfinite(a):
-                red = f"{100 * (1 - a / b):.0f}%" if b and np.isfinite(b) and np.isfinite(a) and b > 0 else "-"
+                # a reduction is only meaningful against a clearly non-zero input
+                meaningful = np.isfinite(a) and np.isfinite(b) and b > (0.5 if key.endswith("mm") else 1e-3)
+                red = f"{100 * (a / b - 1):+.0f}%" if meaningful else "n/a (input ~0)"
                 metric_rows.append([method, name, b, a, red])
-    metrics = _table(["input", "metric", "before", "after", "reduction"], metric_rows) if metric_rows else \
+    metrics = _table(["input", "metric", "before", "after", "change"], metric_rows) if metric_rows else \
         "<p class=small>no corrections yet</p>"
     reasons = ctx.stats.get("dataset", {}).get("reasons", {})
     reason_html = _table(["rejected because", "motions"], sorted(reasons.items())) if reasons else ""
