@@ -21,7 +21,8 @@ demo: $(STAMP)
 	$(VENV)/bin/physaug info data/sample/cmu/07_05-walk.amc data/sample/cmu/11_01-kick.amc data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc
 	$(VENV)/bin/physaug show data/sample/cmu/07_05-walk.amc data/sample/cmu/11_01-kick.amc --layout side --fps 30 --out $(OUT)/sample.gif
 	$(VENV)/bin/physaug show data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc --out $(OUT)/kick_sheet.png
-	@echo "demo outputs in $(OUT)/"
+	$(VENV)/bin/physaug augment --config configs/demo.toml --out $(OUT)/augment
+	@echo "demo outputs in $(OUT)/ (report: $(OUT)/augment/report/index.html)"
 
 test: $(STAMP)
 	$(PY) -m pytest
