@@ -183,13 +183,8 @@ def test_resume_after_a_kill(setup, tmp_path):
     hum, ref = setup
     train(ClipSource([ref]), tmp_path, _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
     p2 = _params(tmp_path / "ckpt.pt")
-    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=4 * 128), progress=False, tensorboard=False)
-    # the run's own config is kept on resume: total_steps=256 -> nothing more to do
-    assert s["iterations"] == 2
-    ck = torch.load(tmp_path / "ckpt.pt", map_location="cpu", weights_only=False)
-    ck["config"]["total_steps"] = 4 * 128  # extend the budget, as `train-policy --steps` does
-    torch.save(ck, tmp_path / "ckpt.pt")
-    s = train(ClipSource([ref]), tmp_path, _tiny(), progress=False, tensorboard=False)
+    # a rerun with a larger budget carries on from the checkpoint (the run's own config otherwise)
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=4 * 128, seed=99), progress=False, tensorboard=False)
     assert s["iterations"] == 4 and s["env_steps"] == 512
     p4 = _params(tmp_path / "ckpt.pt")
     assert any(not torch.equal(p2[k], p4[k]) for k in p2 if k.startswith("mu."))

@@ -34,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="seed (overrides the config)")
     p.add_argument("--residual-force", action="store_true",
                    help="MotionAug's residual force on the root (off by default: it makes motions less physical)")
+    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=None,
+                   help="add the reference's inverse-dynamics feed-forward to the PD targets (default: the config's)")
     p.add_argument("--skeleton", help="ASF file for AMC inputs (default: found beside each AMC)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint in --out")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -59,6 +61,8 @@ def run(args: argparse.Namespace) -> int:
         cfg.seed = args.seed
     if args.residual_force:
         cfg.residual_force = True
+    if args.feedforward is not None:
+        cfg.feedforward = bool(args.feedforward)
     hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
     motions = [load_motion(f, skeleton=args.skeleton) for f in args.files]
     if args.source == "clips":

@@ -34,7 +34,8 @@ class PPOConfig:
     clip: float = 0.2
     epochs: int = 4
     minibatch: int = 1024
-    lr: float = 2e-4
+    lr: float = 2e-4  #: policy (mean and log-std)
+    vf_lr: float | None = None  #: value function (default: lr)
     vf_coef: float = 0.5
     ent_coef: float = 0.0
     max_grad_norm: float = 1.0

@@ -162,7 +162,9 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     ck_path = out / "ckpt.pt"
     ck = torch.load(ck_path, map_location="cpu", weights_only=False) if (resume and ck_path.exists()) else None
     if ck is not None:
-        cfg = TrainConfig.from_dict(ck["config"])  # the run's own config wins over the caller's
+        budget = (cfg.total_steps, cfg.max_minutes)
+        cfg = TrainConfig.from_dict(ck["config"])  # the run's own config wins over the caller's, but for
+        cfg.total_steps, cfg.max_minutes = budget  # the budget (steps, minutes of training in total)
         if hasattr(source, "set_state") and ck.get("source_state"):
             source.set_state(ck["source_state"])
     write_run_info(out, {"command": "train-policy", "train": cfg.to_dict(), "source": describe or {},
@@ -175,7 +177,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     feedforward=cfg.feedforward, ff_clip=cfg.ff_clip)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
-    opt = torch.optim.Adam(ac.parameters(), lr=cfg.ppo.lr, eps=1e-5)
+    opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
+                            {"params": list(ac.v.parameters()), "lr": cfg.ppo.vf_lr or cfg.ppo.lr}], eps=1e-5)
     gen = torch.Generator().manual_seed(cfg.seed)
     it, steps, elapsed = 0, 0, 0.0
     best = -np.inf
