@@ -6,7 +6,9 @@ HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 
 
 Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
 body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
-process: mujoco.rollout on 2 threads), and skate/penetration/floating in -> out and their reduction (%).
+process: mujoco.rollout on 2 threads), and skate/penetration/floating in -> out and their reduction (%):
+"in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
+motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
 """
 from __future__ import annotations
 
@@ -58,17 +60,27 @@ def main(argv=None) -> int:
     ap.add_argument("--samples", type=int)
     ap.add_argument("--horizon", type=int)
     ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
+    ap.add_argument("--sets", help="comma-separated subset of kicks,walks,cartwheels,ik_kicks")
+    ap.add_argument("--config", help="JSON dict of MPCConfig overrides, e.g. '{\"samples\": 16}'")
     args = ap.parse_args(argv)
     from physaug.physics.correct import MPCConfig, correct_motion
 
+    import json
+
     kw = {k: v for k, v in {"samples": args.samples, "horizon": args.horizon}.items() if v is not None}
+    if args.config:
+        kw.update(json.loads(args.config))
     cfg = MPCConfig(**kw)
     seconds = args.seconds if args.seconds is not None else (4.0 if args.quick else None)
     t_all = time.perf_counter()
     print(f"loadavg_start: {os.getloadavg()[0]:.2f}")
     print(f"config: samples={cfg.samples} horizon={cfg.horizon} replan_every={cfg.replan_every} "
           f"knots={cfg.knots} nthread={cfg.nthread}")
+    print(f"config_overrides: {kw}")
+    want = set(args.sets.split(",")) if args.sets else None
     for name, motions in sets(args.quick, seconds).items():
+        if want is not None and name not in want:
+            continue
         rows, mp = [], []
         dur = wall = 0.0
         for i, m in enumerate(motions):
@@ -87,6 +99,7 @@ def main(argv=None) -> int:
                 save_motion(m, Path(args.save) / f"ik{i}_input.npz")
             print(f"  {name}[{i}] {m.source and Path(str(m.source)).name}: success={r['success']} "
                   f"failed_s={None if r['failed_frame'] is None else round(r['failed_frame'] / r['fps'], 2)} "
+                  f"({r.get('failure')}) "
                   f"err_cm={100 * r['body_error_mean_m']:.1f} mpjpe_cm={100 * r['mpjpe_m']:.1f} "
                   f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f}", flush=True)
         succ = np.mean([r["success"] for r in rows])

@@ -156,3 +156,35 @@ def test_ray_matches_local_bit_for_bit(tmp_path, clips):
         b = np.load(tmp_path / "ray" / name)
         for k in a.files:
             np.testing.assert_array_equal(a[k], b[k], err_msg=f"{name}:{k}")
+
+
+def test_contact_reference_puts_flat_stance_feet_on_the_floor():
+    """Oracle: numpy FK of the contact-aware reference. Stance foot boxes touch z = 0 and are flat
+    (corner heights span exactly the box height), no foot is below the floor, and every body but the
+    feet keeps the source rotation (the default map's)."""
+    from physaug import rotations as R
+    from physaug.humanoid import Retargeter, build_humanoid
+
+    m = load_motion(SAMPLE)
+    hum = build_humanoid(m.skeleton)
+    rt = Retargeter(hum, m.skeleton)
+    ref = rt.to_reference(m, fps=30.0, feet="contact")
+    src = rt.to_reference(m, fps=30.0)
+    w = ref.meta["contact"]
+    assert w.shape == (ref.n_frames, 2) and (w.max(axis=1) > 0.5).mean() > 0.9  # a kick: one foot always down
+    corners = hum.foot_corners(ref.qpos)
+    assert corners[..., 2].min() > -1e-6
+    for k, sl in enumerate((slice(0, 8), slice(8, 16))):
+        st = w[:, k] > 0.99
+        assert st.sum() >= 5
+        z = corners[st][:, sl, 2]
+        box_h = 2 * hum.foot_boxes[("l_foot", "r_foot")[k]][1][2]
+        np.testing.assert_allclose(z.max(axis=1) - z.min(axis=1), box_h, atol=1e-6)  # flat
+        assert np.median(z.min(axis=1)) < 0.005  # on the floor
+    _, xq = hum.fk(ref.qpos)
+    _, xq0 = hum.fk(src.qpos)
+    from physaug.humanoid.mjcf import BODY_NAMES
+
+    keep = [i for i, b in enumerate(BODY_NAMES) if not b.endswith("_foot")]
+    ang = R.angle_between(xq[:, keep], xq0[:, keep])
+    assert ang.max() < 1e-6

@@ -275,20 +275,32 @@ class Retargeter:
         return G
 
     def to_reference(self, motion: Motion, *, fps: float | None = None, floor_percentile: float = 1.0,
-                     floor: str = "feet") -> ReferenceTrajectory:
+                     floor: str = "feet", feet: str = "source") -> ReferenceTrajectory:
         """The humanoid's reference trajectory for ``motion``.
 
         Args:
             fps: resample first (e.g. the control rate); default: keep the motion's rate.
             floor_percentile: the clip is shifted vertically so that this percentile of the
                 per-frame lowest foot-box corner lies on the floor (z = 0).
+            feet: ``"source"`` (default): the feet follow the source's foot joints (twist
+                included) and one global vertical shift places the clip (the round-trip
+                map). ``"contact"``: a reference for physics tracking: each foot turns by
+                the source's heading and pitch only (no roll, no twist from the source
+                ankle joint), is flattened (sole parallel to the floor) while in contact,
+                and the clip gets a per-frame vertical shift so that the stance feet touch
+                the floor (:func:`stance_placement`); ``meta["contact"]`` holds the per-foot
+                contact weights ``[T, 2]`` (left, right) and ``offset`` the mean shift.
         """
         from physaug.kinematics.fk import resample
 
+        if feet not in ("source", "contact"):
+            raise ValidationError(f"to_reference: feet must be 'source' or 'contact', got {feet!r}")
         if fps is not None and abs(fps - motion.fps) > 1e-9:
             motion = resample(motion, fps)
         G = self.body_rotations(motion)
         T = motion.n_frames
+        if feet == "contact":
+            return self._contact_reference(motion, G)
         Gmj = to_mj_quat(G)
         qpos = np.zeros((T, NQ))
         qpos[:, 0:3] = to_mj_vec(motion.root_pos * self.scale)
@@ -310,6 +322,72 @@ class Retargeter:
         return ReferenceTrajectory(qpos=qpos, qvel=qvel, fps=motion.fps, com=com, xpos=xpos, xquat=xquat,
                                    scale=self.scale, offset=offset, label=motion.label, source=motion.source,
                                    meta={"convention": self.convention.name, "skeleton": self.skeleton.name})
+
+    def _qpos_from_rotations(self, motion: Motion, G: np.ndarray) -> np.ndarray:
+        T = motion.n_frames
+        Gmj = to_mj_quat(G)
+        qpos = np.zeros((T, NQ))
+        qpos[:, 0:3] = to_mj_vec(motion.root_pos * self.scale)
+        qpos[:, 3:7] = Gmj[:, 0]
+        for b in range(1, 16):
+            p = BODY_PARENTS[b]
+            qpos[:, 7 + 4 * (b - 1): 11 + 4 * (b - 1)] = R.mul(R.conj(Gmj[:, p]), Gmj[:, b])
+        quats = qpos[:, 3:].reshape(T, 16, 4)
+        quats = np.where(quats[..., :1] < 0, -quats, quats)
+        qpos[:, 3:] = quats.reshape(T, 64)
+        return qpos
+
+    def _contact_reference(self, motion: Motion, G: np.ndarray) -> ReferenceTrajectory:
+        """``to_reference(feet="contact")``: heading/pitch feet, flat in stance, per-frame stance placement."""
+        T = motion.n_frames
+        hum = self.model.keypoints
+        pos = motion.positions() * self.scale  # [T, J, 3] physaug frame (Y up)
+        up = np.array([0.0, 1.0, 0.0])
+        foot_ids = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
+        pitch = np.zeros((T, 2))
+        yawq = np.empty((T, 2, 4))
+        for k, s in enumerate("lr"):
+            v = hum[f"toe_{s}"] - hum[f"ankle_{s}"]
+            u = pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]
+            vh, uh = v * [1, 0, 1], u * [1, 0, 1]
+            psi = np.arctan2(uh[:, 0], uh[:, 2]) - np.arctan2(vh[0], vh[2])
+            yawq[:, k] = R.from_axis_angle(np.broadcast_to(up, (T, 3)), psi)
+            ev = np.arcsin(np.clip(v[1] / np.linalg.norm(v), -1, 1))
+            eu = np.arcsin(np.clip(u[:, 1] / np.maximum(np.linalg.norm(u, axis=-1), 1e-9), -1, 1))
+            pitch[:, k] = eu - ev  # > 0: toes up
+        lat = []
+        for s in "lr":
+            vh = (hum[f"toe_{s}"] - hum[f"ankle_{s}"]) * [1, 0, 1]
+            a = np.cross(vh, up)  # pitching about a by +angle lifts the toes
+            lat.append(a / np.linalg.norm(a))
+
+        def feet_rot(w):
+            Gf = G.copy()
+            for k in range(2):
+                pq = R.from_axis_angle(np.broadcast_to(lat[k], (T, 3)), pitch[:, k] * (1.0 - w[:, k]))
+                Gf[:, foot_ids[k]] = R.mul(yawq[:, k], pq)
+            return Gf
+
+        q0 = self._qpos_from_rotations(motion, feet_rot(np.zeros((T, 2))))
+        xpos, xmat = self.model.fk_mat(q0)
+        corners = self.model.foot_corners(q0, xpos, xmat)
+        low = np.stack([corners[:, :8, 2].min(-1), corners[:, 8:, 2].min(-1)], axis=-1)  # [T, 2]
+        w = stance_weights(low, corners[..., :2].reshape(T, 2, 8, 2), motion.fps)
+        qpos = self._qpos_from_rotations(motion, feet_rot(w))
+        xpos, xmat = self.model.fk_mat(qpos)
+        corners = self.model.foot_corners(qpos, xpos, xmat)
+        low = np.stack([corners[:, :8, 2].min(-1), corners[:, 8:, 2].min(-1)], axis=-1)
+        dz = stance_placement(low, w, motion.fps)
+        dz = np.maximum(dz, -low.min(axis=-1))  # and no foot below the floor (a swing foot may dip)
+        qpos[:, 2] += dz
+        qvel = qvel_from_qpos(qpos, motion.fps)
+        xpos, xquat = self.model.fk(qpos)
+        com = self.model.com(qpos)
+        offset = np.array([0.0, 0.0, float(np.mean(dz))])
+        return ReferenceTrajectory(qpos=qpos, qvel=qvel, fps=motion.fps, com=com, xpos=xpos, xquat=xquat,
+                                   scale=self.scale, offset=offset, label=motion.label, source=motion.source,
+                                   meta={"convention": self.convention.name, "skeleton": self.skeleton.name,
+                                         "feet": "contact", "contact": w, "dz": dz})
 
     def to_motion(self, qpos: np.ndarray, fps: float, *, offset: np.ndarray | None = None,
                   label: str | None = None, source: str | None = None) -> Motion:
@@ -346,6 +424,66 @@ class Retargeter:
     def mapped_positions(self, motion: Motion, keys=MAPPED_KEYPOINTS) -> np.ndarray:
         """``[T, K, 3]`` positions of ``keys`` (default :data:`MAPPED_KEYPOINTS`) in a motion on the source skeleton."""
         return motion.positions()[:, [self.mapped[k] for k in keys]]
+
+
+def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian smoothing along axis 0 (edge-padded), ``sigma`` in frames."""
+    if sigma <= 0 or x.shape[0] < 2:
+        return x.copy()
+    r = int(np.ceil(3 * sigma))
+    k = np.exp(-0.5 * (np.arange(-r, r + 1) / sigma) ** 2)
+    k /= k.sum()
+    xp = np.concatenate([np.repeat(x[:1], r, 0), x, np.repeat(x[-1:], r, 0)], axis=0)
+    out = np.zeros_like(x, dtype=float)
+    for i, kk in enumerate(k):
+        out += kk * xp[i:i + x.shape[0]]
+    return out
+
+
+def stance_weights(low: np.ndarray, corner_xy: np.ndarray, fps: float, *, height: float = 0.20,
+                   above_other: float = 0.06, speed: float = 0.5) -> np.ndarray:
+    """Per-foot contact weights ``[T, 2]`` in [0, 1] from the lowest box corner ``low [T, 2]`` (m, any common
+    vertical origin) and the horizontal positions of the foot-box corners ``[T, 2, C, 2]``.
+
+    A foot is in contact in a frame when its slowest corner (the pivot: a planted foot
+    rolling over heel or toes keeps one corner still) moves horizontally slower than
+    ``speed`` (m/s), its lowest corner is within ``height`` of the clip's floor (2nd
+    percentile of the lower foot) and no more than ``above_other`` above the other foot's.
+    (Retargeted stance feet float several cm, so the height test is loose and speed decides.)
+    Isolated single-frame contacts are dropped; the 0/1 flags are then ramped over ~2 frames."""
+    T = low.shape[0]
+    floor = float(np.percentile(low.min(axis=-1), 2.0))
+    v = np.zeros((T, 2))
+    if T > 1:
+        d = np.linalg.norm(np.diff(corner_xy, axis=0), axis=-1).min(axis=-1) * fps  # [T-1, 2]
+        v[1:-1] = 0.5 * (d[1:] + d[:-1]) if T > 2 else d[:1]
+        v[0], v[-1] = d[0], d[-1]
+    c = (v < speed) & (low - floor < height) & (low - low.min(axis=-1, keepdims=True) < above_other)
+    if T > 2:
+        prev = np.r_[c[:1] * False, c[:-1]]
+        nxt = np.r_[c[1:], c[:1] * False]
+        c &= prev | nxt
+    return np.clip(_smooth(c.astype(float), 0.8) * 1.5, 0.0, 1.0)
+
+
+def stance_placement(low: np.ndarray, w: np.ndarray, fps: float, *, max_shift: float = 0.15) -> np.ndarray:
+    """Per-frame vertical shift ``[T]`` putting the stance feet on the floor (z = 0).
+
+    In frames with a stance foot (weight > 0.5) the shift brings the lowest stance corner to
+    z = 0; between stance phases (flight) it is interpolated linearly, then smoothed (Gaussian,
+    1.5 frames at 30 Hz) and clamped to ``+-max_shift`` around its median. With no stance at
+    all: the clip's 1st percentile of the lowest corner goes to z = 0."""
+    T = low.shape[0]
+    st = w > 0.5
+    big = np.where(st, low, np.inf).min(axis=-1)
+    has = np.isfinite(big)
+    if not has.any():
+        return np.full(T, -float(np.percentile(low.min(axis=-1), 1.0)))
+    t = np.arange(T)
+    dz = np.interp(t, t[has], -big[has])
+    dz = _smooth(dz, 1.5 * fps / 30.0)
+    med = float(np.median(dz))
+    return np.clip(dz, med - max_shift, med + max_shift)
 
 
 def retarget(motion: Motion, model: HumanoidModel, **kw) -> ReferenceTrajectory:

@@ -62,18 +62,27 @@ class MPCConfig:
     feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
     ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
-    root_feedback: float = 0.5  #: gain in [0, 1]: hips keep the reference thigh orientation in the world
+    root_feedback: float = 0.5  #: swing hips: thighs keep (this fraction of) the reference world orientation
+    stance_gain: float = 0.0  #: stance hips: extra pelvis-orientation correction (SIMBICON torso control), x pelvis error
+    torso_world: float = 0.0  #: abdomen keeps (this fraction of) the reference world orientation of the torso
+    com_kp: float = 0.0  #: rad/m, swing-foot placement from the horizontal CoM error (SIMBICON c_d)
+    com_kd: float = 0.0  #: rad/(m/s), swing-foot placement from the horizontal root velocity error (SIMBICON c_v)
+    ankle_kp: float = 0.0  #: rad/m, stance ankles lean against the horizontal CoM error
+    ankle_kd: float = 0.0  #: rad/(m/s), stance ankles against the velocity error
     contact_timeconst: float | None = None  #: s, geom solref time constant (None: the model's, 0.02)
+    gain_scale: float = 1.0  #: servo kp and kv of the tracker's model scaled by this (torque limits unchanged)
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
-    w_body: float = 20.0  #: mean squared body-position error (m^2)
-    w_foot: float = 50.0  #: squared foot-position error summed over both feet (m^2)
+    w_body: float = 100.0  #: mean squared body-position error (m^2), world frame
+    w_foot: float = 0.0  #: squared foot-position error summed over both feet (m^2) (50 made walks fall: measured)
     w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
     w_height: float = 10.0  #: pelvis height error^2 (m^2)
     w_com: float = 50.0  #: horizontal CoM error^2 (m^2)
     w_ctrl: float = 0.01  #: mean squared offset (rad^2)
+    w_slip: float = 0.0  #: horizontal speed^2 (m^2/s^2) of the feet the reference has in contact (weighted by contact)
     w_terminal: float = 2.0  #: extra weight on the last step of the horizon
+    reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
     # failure
     fall_height: float = 0.35  #: m, pelvis height deviation from the reference that counts as a fall
@@ -169,6 +178,12 @@ class MPCTracker:
         self.m = humanoid.compile()
         self.m.opt.timestep = 1.0 / self.cfg.sim_hz
         self.nsub = int(round(self.cfg.sim_hz / self.cfg.control_hz))
+        if self.cfg.gain_scale != 1.0:
+            g = float(self.cfg.gain_scale)
+            self.m.actuator_gainprm[:, 0] *= g
+            self.m.actuator_biasprm[:, 1:3] *= g
+        self.kp = np.asarray(humanoid.kp, dtype=float) * self.cfg.gain_scale
+        self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
         self._mj = mujoco
@@ -180,6 +195,9 @@ class MPCTracker:
         self.sigma = np.repeat(scale, 3) * self.cfg.sigma  # [45]
         self._feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
         self._hips = [JOINT_BODIES.index("l_thigh"), JOINT_BODIES.index("r_thigh")]
+        self._knees = [JOINT_BODIES.index("l_shin"), JOINT_BODIES.index("r_shin")]
+        self._ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
+        self._abd = JOINT_BODIES.index("abdomen")
         H, nk = self.cfg.horizon, self.cfg.knots
         # linear interpolation matrix knots -> control steps [H, nk]
         if nk == 1:
@@ -211,28 +229,62 @@ class MPCTracker:
         s[1 + NQ:1 + NQ + NV] = qvel
         return s
 
-    def _rollout(self, state, base_q, ff, ref_root, S_buf):
+    def _feedback(self, st, q, fb, h):
+        """Balance feedback on the joint targets ``q [K, 15, 4]`` from the states ``st [K, nstate]`` (numpy,
+        vectorised over the samples, once per control step). ``fb``: per-step reference arrays."""
+        c = self.cfg
+        K = st.shape[0]
+        P = st[:, 4:8]
+        E = R.to_rotvec(R.mul(R.conj(P), fb["root"][h][None]))  # [K, 3] pelvis-frame rotvec of P^-1 P^
+        w = fb["contact"][h]  # [2] stance weights (left, right)
+        q = q.copy()
+        need_com = c.com_kp or c.com_kd or c.ankle_kp or c.ankle_kd
+        if need_com:
+            qp = st[:, 1:1 + NQ]
+            com = self.humanoid.com(qp)
+            dcom = com[:, :2] - fb["com"][h][None, :2]
+            dvel = st[:, 1 + NQ:1 + NQ + 2] - fb["vel"][h][None, :2]
+        z = np.array([0.0, 0.0, 1.0])
+        for k, hip in enumerate(self._hips):
+            a = (1.0 - w[k]) * c.root_feedback - w[k] * c.stance_gain
+            if a:
+                q[:, hip] = R.mul(R.from_rotvec(a * E), q[:, hip])
+            if need_com and (c.com_kp or c.com_kd) and w[k] < 1.0:
+                delta = np.zeros((K, 3))
+                delta[:, :2] = (1.0 - w[k]) * (c.com_kp * dcom + c.com_kd * dvel)
+                rw = np.cross(delta, z)  # world rotvec moving the swing foot along delta
+                rl = R.apply(R.conj(P), rw)  # in the pelvis frame
+                q[:, hip] = R.mul(R.from_rotvec(rl), q[:, hip])
+            if need_com and (c.ankle_kp or c.ankle_kd) and w[k] > 0.0:
+                delta = np.zeros((K, 3))
+                delta[:, :2] = w[k] * (c.ankle_kp * dcom + c.ankle_kd * dvel)
+                rw = -np.cross(delta, z)  # stance foot: push the body back (ankle torque against the error)
+                ank = self._ankles[k]
+                Sq = self._shin_world(st, k)
+                rl = R.apply(R.conj(Sq), rw)
+                q[:, ank] = R.mul(R.from_rotvec(rl), q[:, ank])
+        if c.torso_world:
+            q[:, self._abd] = R.mul(R.from_rotvec(c.torso_world * E), q[:, self._abd])
+        return q
+
+    def _shin_world(self, st, k):
+        qp = st[:, 1:1 + NQ]
+        P = qp[:, 3:7]
+        hip, knee = self._hips[k], self._knees[k]
+        return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
+
+    def _rollout(self, state, base_q, ff, fb, S_buf):
         """Roll ``K`` plans out for ``H`` control steps; returns states ``[K, H, nstate]`` at control steps.
 
         ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
-        ``ref_root [H, 4]`` reference pelvis orientations for the root feedback."""
-        c = self.cfg
+        ``fb``: reference arrays per step for the feedback (pelvis orientation, contacts, CoM, velocity)."""
         K, H = base_q.shape[:2]
         nsub = self.nsub
         st = np.ascontiguousarray(np.broadcast_to(state, (K, self.nstate)))
         ctrl = np.empty((K, 1, NU))
         out = np.empty((K, nsub, self.nstate))
-        hips = self._hips
         for h in range(H):
-            q = base_q[:, h]
-            if c.root_feedback > 0:
-                # hips hold the reference thigh orientation in the world: q_hip = P^-1 P^ q^_hip
-                P = st[:, 4:8]
-                corr = R.mul(R.conj(P), ref_root[h][None])  # [K, 4]
-                if c.root_feedback < 1:
-                    corr = R.slerp(R.identity((K,)), corr, c.root_feedback)
-                q = q.copy()
-                q[:, hips] = R.mul(corr[:, None], q[:, hips])
+            q = self._feedback(st, base_q[:, h], fb, h)
             ctrl[:, 0] = R.to_rotvec(q).reshape(K, NU) + ff[h]
             self._pool.rollout([self.m] * K, self._datas, st, ctrl, nstep=nsub, state=out)
             st = out[:, -1].copy()
@@ -240,7 +292,7 @@ class MPCTracker:
             S_buf[:, h] = st
         return S_buf
 
-    def _stage_cost(self, qpos, qvel, U, t_idx, refs):
+    def _stage_cost(self, qpos, qvel, U, t_idx, refs, feet0=None):
         """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames."""
         c = self.cfg
         hm = self.humanoid
@@ -255,8 +307,14 @@ class MPCTracker:
         e_h = (qpos[..., 2] - rq[..., 2]) ** 2
         e_com = np.sum((com[..., :2] - rc[..., :2]) ** 2, axis=-1)
         e_u = np.mean(U ** 2, axis=-1)
+        e_slip = 0.0
+        if c.w_slip and feet0 is not None:
+            f = xpos[..., self._feet, :2]  # [K, H, 2, 2]
+            prev = np.concatenate([np.broadcast_to(feet0, f.shape[:1] + (1,) + f.shape[2:]), f[:, :-1]], axis=1)
+            v2 = np.sum((f - prev) ** 2, axis=-1) * c.control_hz ** 2  # [K, H, 2]
+            e_slip = np.sum(v2 * refs["contact"][t_idx][None], axis=-1)
         cost = (-c.w_reward * r + c.w_body * e_body + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
-                + c.w_ctrl * e_u)
+                + c.w_ctrl * e_u + c.w_slip * e_slip)
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
 
@@ -278,8 +336,12 @@ class MPCTracker:
         refs = {"qpos": ref.qpos[pad], "qvel": ref.qvel[pad], "com": ref.com[pad], "xpos": ref.xpos[pad],
                 "up": rxmat[pad, 0, :, 2]}
         ref_jq = ref.qpos[pad, 7:].reshape(-1, 15, 4)
+        contact = ref.meta.get("contact") if isinstance(ref.meta, dict) or hasattr(ref.meta, "get") else None
+        contact = np.zeros((T, 2)) if contact is None else np.asarray(contact, dtype=float)
+        refs["contact"] = contact[pad]
+        fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
         if c.feedforward:
-            ff = feedforward_targets(self.m, ref, hm.kp, hm.kd, c.ff_clip)[pad]
+            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip)[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))
@@ -304,11 +366,12 @@ class MPCTracker:
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
-            S = self._rollout(state, base_q, ff[tf], refs["qpos"][tf, 3:7], S_buf)
+            S = self._rollout(state, base_q, ff[tf], {k: v[tf] for k, v in fbr.items()}, S_buf)
             steps += K * H * nsub
             qp = S[..., 1:1 + NQ]
             qv = S[..., 1 + NQ:1 + NQ + NV]
-            cost = self._stage_cost(qp, qv, U, tf, refs).sum(axis=1)
+            feet0 = hm.fk_mat(state[1:1 + NQ])[0][self._feet, :2]
+            cost = self._stage_cost(qp, qv, U, tf, refs, feet0).sum(axis=1)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             best = int(np.argmin(cost))
             n_exec = min(c.replan_every, T - 1 - t)
@@ -337,9 +400,10 @@ class MPCTracker:
         bad = fall_mask | (err > c.error_limit)
         failed = int(np.argmax(bad)) if bad.any() else None
         success = failed is None and Tn == T
+        kind = None if failed is None else ("fall" if fall_mask[failed] else "error")
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
-                           info={"frames": T, "simulated_frames": Tn})
+                           info={"frames": T, "simulated_frames": Tn, "failure": kind})
 
     def _failed(self, qpos, refs, k, cos_fall) -> bool:
         xpos, xmat = self.humanoid.fk_mat(qpos)

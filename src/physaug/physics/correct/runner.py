@@ -42,8 +42,9 @@ class Correction:
     mpjpe: np.ndarray  #: [T] m, root-aligned mean per-body position error
     before: dict  #: plausibility of the input (at the control rate)
     after: dict  #: plausibility of the corrected motion
-    floor: float
+    floor: float  #: the input's estimated floor (source units, physaug Y): ``before`` is scored on it
     row: dict = field(default_factory=dict)
+    floor_sim: float = float("nan")  #: the simulated floor plane in source units: ``after`` is scored on it
 
 
 def seed_for(seed: int, stem: str) -> int:
@@ -106,7 +107,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     cfg = config or MPCConfig()
     hum = humanoid or build_humanoid(motion.skeleton)
     rt = Retargeter(hum, motion.skeleton)
-    ref = rt.to_reference(motion, fps=cfg.control_hz)
+    ref = rt.to_reference(motion, fps=cfg.control_hz, feet=cfg.reference_feet)
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.control_hz:g} Hz)")
@@ -126,23 +127,41 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
     src_ctrl = resample(motion, cfg.control_hz)
     floor = float(estimate_floor(motion))
-    before = plausibility(src_ctrl, floor)
-    after = plausibility(out, floor)
+    floor_sim = simulated_floor(rt, ref)
+    before = plausibility(src_ctrl, floor)  # the input against its own estimated floor
+    after = plausibility(out, floor_sim)  # the corrected motion against the floor it was simulated on
     succ = np.asarray(tr.body_error)
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
+        "failure": tr.info.get("failure"),
         "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
         "duration_s": (ref.n_frames - 1) / ref.fps,
         "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
         "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
         "mpjpe_m": float(mpjpe.mean()), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
         "realtime_factor": ((len(tr.qpos) - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
-        "residual_forces": False, "floor_m": floor,
+        "residual_forces": False, "floor_m": floor, "floor_sim_m": floor_sim,
         "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
         "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
     }
     return Correction(motion=out, reference=ref, track=tr, mpjpe=mpjpe, before=before, after=after, floor=floor,
-                      row=row)
+                      row=row, floor_sim=floor_sim)
+
+
+def simulated_floor(rt, ref) -> float:
+    """The MuJoCo floor plane (z = 0) in the source's coordinates, at the level of the skeleton's lowest joint.
+
+    The back map puts the root at ``M^T (pelvis - offset) / scale``, so z = 0 is the source height
+    ``-offset_z / scale``; the skeleton's lowest joint (toe tip) sits above the sole of the
+    humanoid's foot box, so the floor a kinematic metric should use is raised by that height,
+    measured on the rest pose standing on z = 0 (flat feet: the same rule as ``estimate_floor``,
+    which puts the lowest joint of the input on its floor)."""
+    from physaug.conventions import UP_AXIS
+
+    rest = rt.model.rest_qpos()[None]
+    m = rt.to_motion(rest, ref.fps, offset=np.zeros(3))
+    lowest = float(m.positions()[0, :, UP_AXIS].min())
+    return float(-ref.offset[2] / rt.scale + lowest)
 
 
 # ---------------------------------------------------------------------------
