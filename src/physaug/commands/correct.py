@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--sigma", type=float, help="knot noise (rad)")
     p.add_argument("--threads", type=int, help="mujoco.rollout threads (default 2)")
     p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
+    p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
+                   help="reference feet: flattened and put on the floor in stance (contact, default) or as the "
+                        "source's foot joints with one global floor offset (source)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from physaug.physics.correct.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
-    kw = {"control_hz": args.fps, "sim_hz": args.sim_hz}
+    kw = {"control_hz": args.fps, "sim_hz": args.sim_hz, "reference_feet": args.reference_feet}
     for k in ("samples", "horizon", "replan_every", "sigma"):
         v = getattr(args, k)
         if v is not None:

@@ -111,6 +111,8 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: replan_every {self.replan_every} exceeds the horizon {self.horizon}")
         if self.sigma < 0:
             raise ValidationError("MPCConfig: sigma must be >= 0")
+        if self.reference_feet not in ("contact", "source"):
+            raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
 
 @dataclass
