@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     preset = args.preset or ("tiny" if args.quick else "fast")
     epochs = args.epochs or (2 if args.quick else None)
     n = args.n or (4 if args.quick else 50)
-    rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 60),
+    rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 12),
                                length=load_config(preset).length)
     clips = scan(data, classes=CLASSES)
     train_c, test_c = leave_one_actor_out(clips, HOLDOUT)

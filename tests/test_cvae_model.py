@@ -162,6 +162,9 @@ def test_same_seed_same_model_and_resume_after_kill(sample_clips, tmp_path):
     a = torch.load(tmp_path / "full" / "model.pt", weights_only=False)["cvae"]
     b = torch.load(tmp_path / "killed" / "model.pt", weights_only=False)["cvae"]
     assert all(torch.equal(a[k], b[k]) for k in a)
+    # raising the epochs trains on from the checkpoint
+    train(sample_clips, classes, _cfg(epochs=4, discriminators=True), tmp_path / "full", progress=False)
+    assert torch.load(tmp_path / "full" / "model.pt", weights_only=False)["epoch"] == 4
     # a checkpoint of another config is refused
     from physaug.errors import ValidationError
 

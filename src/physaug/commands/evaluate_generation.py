@@ -16,7 +16,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--generated", nargs="*", default=[], metavar="NAME=DIR",
                    help="generated sets: folders with a manifest.jsonl (NAME= optional)")
     p.add_argument("--recogniser", help="recogniser file: loaded if it exists, else trained and saved there")
-    p.add_argument("--epochs", type=int, help="recogniser training epochs (default 60)")
+    p.add_argument("--epochs", type=int, help="recogniser training epochs (default 12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="folder for metrics.json")
     p.add_argument("--quiet", action="store_true", help="no progress bars")

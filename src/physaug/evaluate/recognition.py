@@ -38,13 +38,13 @@ class RecogniserConfig:
     layers: int = 2
     feature_dim: int = 64
     dropout: float = 0.2
-    epochs: int = 60
+    epochs: int = 12
     batch_size: int = 32
     crops_per_clip: int = 4
     lr: float = 1e-3
     weight_decay: float = 1e-4
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
 
 def _torch_modules():

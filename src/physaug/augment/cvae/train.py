@@ -257,12 +257,22 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
     return out
 
 
+_DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators")
+
+
+def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The config fields a checkpoint must share to be resumed: all but ``epochs`` (which may
+    grow), and without discriminators none of the discriminators' settings."""
+    drop = {"epochs"} | (set(_DISCRIMINATOR_ONLY) if not cfg.get("discriminators", True) else set())
+    return {k: v for k, v in cfg.items() if k not in drop}
+
+
 def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir: str | os.PathLike, *,
           resume: bool = True, progress: bool = True, stop_after_epochs: int | None = None) -> Path:
     """Train on ``clips`` (dataset rows with ``path``, ``label``, ``actor``); returns ``model.pt``.
 
     With ``resume`` a ``checkpoint.pt`` in ``out_dir`` is continued (its config must
-    match). ``stop_after_epochs`` ends this call early (as if killed) after so many
+    match, except that ``epochs`` may be raised to train on). ``stop_after_epochs`` ends this call early (as if killed) after so many
     epochs of this call; the next call resumes."""
     import torch
     from tqdm import tqdm
@@ -303,9 +313,10 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
     log_path = out / "log.jsonl"
     if resume and ckpt_path.is_file():
         ck = torch.load(ckpt_path, weights_only=False)
-        if ck["config"] != cfg.to_dict() or ck["classes"] != classes:
-            raise ValidationError(f"{ckpt_path}: checkpoint was trained with another config or classes; "
-                                  "use a new --out or --no-resume")
+        same = _comparable(ck["config"]) == _comparable(cfg.to_dict())
+        if not same or ck["classes"] != classes or int(ck["epoch"]) > cfg.epochs:
+            raise ValidationError(f"{ckpt_path}: checkpoint was trained with another config or classes (or past "
+                                  f"{cfg.epochs} epochs); use a new --out or --no-resume (only 'epochs' may grow)")
         cvae.load_state_dict(ck["cvae"])
         opt_g.load_state_dict(ck["opt_g"])
         if disc is not None:
