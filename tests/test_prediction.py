@@ -310,6 +310,18 @@ def test_aggregate_mean_std_and_comparisons(tmp_path):
     json.loads((tmp_path / "prediction.json").read_text())
 
 
+def test_aim_line_for_physics_set():
+    from physaug.evaluate.prediction.report import aggregate, verdict_lines
+
+    runs = [dict(r, set="physics") for r in _fake_runs() if r["set"] == "ik"]  # 81 vs real 101, noise 96
+    runs += [r for r in _fake_runs() if r["set"] in ("real", "noise")]
+    lines = verdict_lines(aggregate(runs))
+    assert any(ln.startswith("- aim (residual GRU)") and ln.endswith(": MET") for ln in lines)
+    runs = [dict(r, mpjpe_mm=(np.asarray(r["mpjpe_mm"]) * 1.2).tolist()) if r["set"] == "physics" else r
+            for r in runs]  # 97.2 vs 101: only -3.8%
+    assert any(ln.endswith("NOT MET") for ln in verdict_lines(aggregate(runs)))
+
+
 def test_aggregate_over_folds_averages_each_seed_first():
     from physaug.evaluate.prediction.report import aggregate
 

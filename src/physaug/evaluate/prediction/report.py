@@ -184,6 +184,17 @@ def verdict_lines(results: dict[str, Any], fold: str | None = None) -> list[str]
                    f"{SET_LABELS.get(c['baseline'], c['baseline'])} at {c['horizon_ms']:.0f} ms: "
                    f"{c['set_mm']:.1f} vs {c['baseline_mm']:.1f} mm ({c['change_pct']:+.1f}%; per seed {per}; "
                    f"{'lower on every seed' if c['better_all_seeds'] else 'not lower on every seed'})")
+    # the aim: physics-corrected augmentation >= 10% below real-only at the longest horizon, and below noise
+    for p in results["predictors"]:
+        vs = {c["baseline"]: c for c in results["comparisons"]
+              if c["fold"] == fold and c["predictor"] == p and c["set"] == "physics"}
+        if "real" in vs:
+            ok_real = vs["real"]["change_pct"] <= -10.0
+            ok_noise = "noise" in vs and vs["noise"]["change_pct"] < 0
+            out.append(f"- aim ({PRED_LABELS.get(p, p)}): physics-corrected set {vs['real']['change_pct']:+.1f}% vs "
+                       f"real-only (needs <= -10%), "
+                       + (f"{vs['noise']['change_pct']:+.1f}% vs noise" if "noise" in vs else "no noise set")
+                       + f": {'MET' if ok_real and ok_noise else 'NOT MET'}")
     return out
 
 
