@@ -86,3 +86,27 @@ def test_small_recogniser_run(sample_dir, tmp_path):
     assert np.allclose(p, p2, atol=1e-6) and np.allclose(f, f2, atol=1e-5)
     again = train_recogniser(motions, labels, ["fwd", "back"], cfg, progress=False)
     assert np.allclose(again.predict(motions)[0], p, atol=1e-6)  # seeded: same recogniser
+
+
+def test_cli_evaluate_generation(sample_dir, tmp_path, capsys):
+    """End to end on the bundled sample: bd trains the recogniser, tr is held out, one 'generated'
+    set (two real takes written with a manifest)."""
+    pytest.importorskip("torch")
+    from physaug.cli import main
+    from physaug.io import load_motion, save_motion
+    from physaug.io.manifest import Manifest
+
+    gen = tmp_path / "gen"
+    man = Manifest(gen / "manifest.jsonl")
+    for p in sorted((sample_dir / "hdm05").glob("HDM_bd_*_001_120.amc")):
+        m = load_motion(p)
+        rel = f"{m.label}/{p.stem}.npz"
+        save_motion(m, gen / rel)
+        man.append({"id": rel, "path": rel, "label": m.label})
+    rc = main(["evaluate-generation", "--data", str(sample_dir / "hdm05"), "--classes", "kickLFront1Reps",
+               "grabHighR", "--holdout", "tr", "--generated", f"copies={gen}", "--epochs", "1", "--quiet",
+               "--out", str(tmp_path / "ev"), "--recogniser", str(tmp_path / "rec.pt")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "recog_acc_real_heldout: " in out or "real_heldout_accuracy: " in out
+    assert "copies_fid: " in out and (tmp_path / "ev" / "metrics.json").is_file() and (tmp_path / "rec.pt").is_file()
