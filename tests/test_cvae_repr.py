@@ -125,8 +125,6 @@ def test_projection_onto_dofs(hdm_kick):
     assert dof_projection_error(sk, q)["mean"] > 1e-3
 
 
-@pytest.mark.xfail(strict=False, reason="io.asfamc.local_to_dofs takes the principal Euler branch only and "
-                   "flips HDM05 rfoot (rx near -200 deg) on writing; reported to the lead")
 def test_decoded_motion_survives_amc(kick30, spec, tmp_path):
     from physaug.io import load_motion, save_motion
 

@@ -33,13 +33,31 @@ def test_amc_asf_units_and_tree(cmu_kick):
     assert cmu_kick.fps == 120 and cmu_kick.n_frames == 597
 
 
-def test_amc_write_read_exact(tmp_path, cmu_kick):
+@pytest.mark.parametrize("fixture", ["cmu_kick", "hdm_kick"])
+def test_amc_write_read_exact(tmp_path, request, fixture):
+    m = request.getfixturevalue(fixture)
     out = tmp_path / "k.amc"
-    save_motion(cmu_kick, out)
+    save_motion(m, out)
     back = load_motion(out)
-    assert back.skeleton.allclose(cmu_kick.skeleton, atol=1e-9)
-    np.testing.assert_allclose(back.root_pos, cmu_kick.root_pos, atol=1e-9)
-    np.testing.assert_allclose(R.angle_between(back.rotations, cmu_kick.rotations), 0, atol=1e-6)
+    assert back.skeleton.allclose(m.skeleton, atol=1e-9)
+    np.testing.assert_allclose(back.root_pos, m.root_pos, atol=1e-9)
+    np.testing.assert_allclose(R.angle_between(back.rotations, m.rotations), 0, atol=1e-6)
+    assert np.abs(back.positions() - m.positions()).max() < 1e-6
+
+
+def test_two_dof_joint_beyond_90_degrees():
+    """A 2-dof joint whose second angle is past 90 degrees (HDM05 ankles reach -200) writes exactly."""
+    from physaug.io.asfamc import local_to_dofs
+    from physaug.types import Skeleton
+
+    sk = Skeleton(("root", "foot"), (-1, 0), np.zeros((2, 3)), ("zyx", "zx"),
+                  axes=np.array([[1.0, 0, 0, 0], R.from_euler([0.3, -0.2, 0.1], "zyx")]))
+    ang = np.deg2rad(np.array([[10.0, -200.0], [-170.0, 95.0], [30.0, 20.0], [179.0, -91.0]]))
+    local = R.mul(R.mul(sk.axes[1], R.from_euler(ang, "zx")), R.conj(sk.axes[1]))
+    rot = np.stack([R.identity((4,)), local], axis=1)
+    got = local_to_dofs(sk, rot)[1]
+    back = R.mul(R.mul(sk.axes[1], R.from_euler(got, "zx")), R.conj(sk.axes[1]))
+    np.testing.assert_allclose(R.angle_between(back, local), 0, atol=1e-7)
 
 
 @pytest.mark.parametrize("fixture", ["cmu_kick", "hdm_kick"])

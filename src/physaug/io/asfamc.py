@@ -484,7 +484,10 @@ def local_to_dofs(skeleton: Skeleton, rotations: np.ndarray) -> dict[int, np.nda
     A joint with fewer than 3 dofs gets the projection onto its dofs: the
     Euler decomposition with the missing axes last, which is exact whenever
     the rotation lies in the joint's dof subspace (as every motion read from
-    an AMC does)."""
+    an AMC does). Of the two Euler solutions ``(a, b, c)`` and
+    ``(a + pi, pi - b, c + pi)`` the one whose dropped angles are smallest is
+    used, so a middle angle beyond 90 degrees (HDM05 has ankles near -200)
+    survives the projection."""
     out = {}
     for j, o in enumerate(skeleton.rot_orders):
         if not o:
@@ -492,7 +495,14 @@ def local_to_dofs(skeleton: Skeleton, rotations: np.ndarray) -> dict[int, np.nda
         c = skeleton.axes[j]
         m = R.mul(R.mul(R.conj(c), rotations[:, j]), c)
         full = o + "".join(a for a in "xyz" if a not in o)
-        out[j] = R.to_euler(m, full)[:, : len(o)]
+        e = R.to_euler(m, full)
+        if len(o) < 3:
+            alt = np.stack([e[:, 0] + np.pi, np.pi - e[:, 1], e[:, 2] + np.pi], axis=-1)
+            alt = np.angle(np.exp(1j * alt))  # wrap to (-pi, pi]
+            k = len(o)
+            use_alt = np.sum(np.abs(alt[:, k:]), axis=-1) < np.sum(np.abs(e[:, k:]), axis=-1) - 1e-12
+            e = np.where(use_alt[:, None], alt, e)
+        out[j] = e[:, : len(o)]
     return out
 
 
