@@ -365,3 +365,33 @@ def test_cli_quick_and_resume(shared_data, tmp_path):
     assert main(argv) == 0  # resumed: nothing retrained
     assert [p.stat().st_mtime_ns for p in runs] == mt
     assert (tmp_path / "prediction.png").is_file() and (tmp_path / "config.json").is_file()
+
+
+def test_run_benchmark_end_to_end_on_toy_data(tmp_path):
+    """Toy HDM05-named npz clips of two actors; an augmented-only set list (no 'real') still gets
+    the zero-velocity reference; a rerun is served from the cache."""
+    from physaug.evaluate.prediction.benchmark import BenchmarkConfig, run_benchmark
+    from physaug.evaluate.prediction.train import TrainConfig
+    from physaug.io import save_motion
+
+    data = tmp_path / "data"
+    k = 0
+    for actor in ("bd", "mm", "tr"):
+        for lab in CLASSES:
+            for i in range(1, 4 if actor != "tr" else 2):
+                k += 1
+                save_motion(_motion(T=161, seed=k, label=lab, actor=actor),
+                            data / f"HDM_{actor}_{lab}_{k:03d}_120.npz")
+    _write_aug(tmp_path / "aug", [{"label": "walk", "source": "HDM_bd_walk_001_120"},
+                                  {"label": "kick", "source": "HDM_mm_kick_010_120"}])
+    cfg = BenchmarkConfig(data=str(data), out=str(tmp_path / "out"), classes=list(CLASSES),
+                          sets={"aug": [str(tmp_path / "aug")]}, predictors=["mlp"], seeds=[0],
+                          train=TrainConfig(steps=3, batch=4, eval_every=1, mlp_blocks=1), val_every=3)
+    res = run_benchmark(cfg, progress=False)
+    assert {(r["set"], r["predictor"]) for r in res["rows"]} == {("aug", "mlp"), ("real", "zero")}
+    fold = res["fold_details"]["tr"]
+    assert fold["clips"]["test"] == 2 and fold["sets"]["aug"]["folders"][0]["motions"] == 2
+    before = (tmp_path / "out" / "runs" / "tr" / "aug" / "mlp_s0.json").read_text()
+    res2 = run_benchmark(cfg, progress=False)
+    assert (tmp_path / "out" / "runs" / "tr" / "aug" / "mlp_s0.json").read_text() == before
+    assert res2["rows"] == res["rows"]

@@ -208,7 +208,8 @@ def _do_run(job: tuple[str, str, int, str, str]) -> dict:
     fd, cfg = _FOLD, _CFG
     assert fd is not None and cfg is not None
     tcfg = cfg.train if cfg.jobs <= 1 else replace(cfg.train, threads=1)
-    model, tlog = train_predictor(predictor, fd.sets[set_name], fd.val, tcfg, seed, noise=(set_name == "noise"))
+    ws = fd.sets.get(set_name, fd.train_real)  # the zero-velocity reference runs even without a "real" set
+    model, tlog = train_predictor(predictor, ws, fd.val, tcfg, seed, noise=(set_name == "noise"))
     t0 = time.perf_counter()
     curve = evaluate(model, fd.test)
     res = {"fingerprint": fp, "heldout": fd.heldout, "set": set_name, "predictor": predictor, "seed": seed,
