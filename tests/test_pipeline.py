@@ -112,3 +112,16 @@ def test_kill_and_resume(reference, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert _digest(b) == _digest(out)
     assert not list(b.rglob("*.tmp*"))
+
+
+def test_changed_filters_rebuild_the_dataset(reference, tmp_path):
+    import shutil
+
+    out, _ = reference
+    c = tmp_path / "copy"
+    shutil.copytree(out, c)
+    cfg = _cfg(c)
+    cfg.filter.min_reward = 2.0  # nothing can pass
+    ctx = run(cfg, progress=False)
+    assert ctx.stats["dataset"]["kept"] == 0 and ctx.stats["dataset"]["rejected"] == 3
+    assert not list((c / "dataset").rglob("*.amc"))

@@ -431,8 +431,21 @@ def stage_filter_export(ctx: Context) -> None:
     """Keep corrected motions that pass the filters; export them with a manifest row each."""
     from physaug.io.manifest import Manifest, read_manifest
 
+    import json
+
+    from physaug.io.atomic import atomic_write_json
+
     cfg = ctx.cfg
     root = ctx.out / "dataset"
+    # the filters decide what is in the dataset: if they changed since the last run, rebuild this stage
+    fsig = {"filter": dataclasses.asdict(cfg.filter), "format": cfg.export.format}
+    sig_path = root / "filters.json"
+    old = json.loads(sig_path.read_text()) if sig_path.exists() else None
+    if (root / "manifest.jsonl").exists() and old != fsig:
+        log.info("dataset: the filters changed since the last run; rebuilding dataset/")
+        shutil.rmtree(root)
+    root.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(sig_path, fsig)
     man = Manifest(root / "manifest.jsonl", key="output")
     gen = {str(p): (stage, r) for stage, p, r in _generated(ctx)}
     rec = None

@@ -110,16 +110,20 @@ def _examples(ctx: Any, out: Path, kept: list[dict], n: int, fps: float) -> list
 
 
 def _prediction_section(ctx: Any, out: Path) -> str:
-    pred = ctx.out / "prediction"
-    table = pred / "table.md"
-    if not table.exists():
-        return ""
+    """The motion-prediction table and plot, when ``out/prediction`` holds a benchmark run
+    (``physaug benchmark-prediction --out OUT/prediction``)."""
     import shutil
 
-    parts = ["<h2>Motion prediction</h2>", "<pre>" + html.escape(table.read_text()) + "</pre>"]
-    for png in sorted(pred.glob("*.png")):
-        shutil.copyfile(png, out / f"prediction_{png.name}")
-        parts.append(f'<img src="prediction_{png.name}" alt="{png.stem}">')
+    from physaug.evaluate.prediction.report import report_section
+
+    pred = ctx.out / "prediction"
+    if not (pred / "prediction.md").exists():
+        return ""
+    sec = report_section(pred)
+    parts = ["<h2>Motion prediction</h2>", "<pre>" + html.escape(sec["markdown"]) + "</pre>"]
+    if Path(sec["plot"]).exists():
+        shutil.copyfile(sec["plot"], out / "prediction.png")
+        parts.append('<img src="prediction.png" alt="MPJPE against horizon">')
     return "\n".join(parts)
 
 
