@@ -114,12 +114,10 @@ def test_kill_and_resume(reference, tmp_path):
     assert not list(b.rglob("*.tmp*"))
 
 
-def test_changed_filters_rebuild_the_dataset(reference, tmp_path):
-    import shutil
-
-    out, _ = reference
-    c = tmp_path / "copy"
-    shutil.copytree(out, c)
+def test_changed_filters_rebuild_the_dataset(tmp_path):
+    c = tmp_path / "run"
+    first = run(_cfg(c), progress=False)
+    assert first.stats["dataset"]["kept"] == 3
     cfg = _cfg(c)
     cfg.filter.min_reward = 2.0  # nothing can pass
     ctx = run(cfg, progress=False)
