@@ -1,6 +1,7 @@
 """Benchmark: PPO training throughput (this lean batched PPO vs stable-baselines3) and a kick policy.
 
 Prints ``name: value`` lines:
+  physics_only_env_steps_per_s the ceiling: 64 humanoids, 4 substeps, mujoco.rollout on 2 threads, no numpy/policy
   train_env_steps_per_s        lean batched PPO (physaug.physics.ppo), whole training loop (motion
                                generation + rollout + update), 2 physics threads, 64 envs
   rollout_env_steps_per_s      the same run, the rollout phase alone
@@ -128,16 +129,33 @@ def main() -> None:
     from physaug.augment.ik import load_spec
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.sources import ClipSource, IKSource
-    from physaug.physics.ppo.train import TrainConfig, load_config, train
+    from physaug.physics.ppo.train import load_config, train
 
     train_m, held_m = kick_sets()
     hum = build_humanoid(None)
     held = ClipSource.from_motions(hum, held_m).refs
     spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
 
+    # the ceiling: physics alone (64 humanoids, 4 substeps, one mujoco.rollout per control step, 2 threads)
+    from physaug.physics.ppo.stream import StreamEnv
+
+    env = StreamEnv(hum, held[0], 64, nthread=2, sim_hz=120.0)
+    env.load(np.arange(64), [held[i % len(held)] for i in range(64)])
+    env.reset_idx(np.arange(64))
+    from physaug.physics.env import pd_targets
+
+    ctrl = pd_targets(env.ref_qpos[np.arange(64), env.frame], np.zeros((64, 45)))
+    reps = 20 if args.quick else 60
+    t = time.perf_counter()
+    for _ in range(reps):
+        env.sim.step(ctrl, env.nsub)
+    print(f"physics_only_env_steps_per_s: {64 * reps / (time.perf_counter() - t):.0f}")
+    env.close()
+
     # throughput of the lean batched PPO (a fresh short run)
     steps = 8 * 4096 if args.quick else 32 * 4096
-    cfg = TrainConfig(total_steps=steps, eval_every=10 ** 9, ckpt_every=10 ** 9, nthread=2)
+    cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")  # the kick run's settings
+    cfg.total_steps, cfg.eval_every, cfg.ckpt_every, cfg.nthread = steps, 10 ** 9, 10 ** 9, 2
     src = IKSource(hum, train_m, spec, seed=0)
     out = args.out / "throughput"
     import shutil
