@@ -264,6 +264,7 @@ class PPOTracker:
                               failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
                               physics_steps=int((len(tr.qpos) - 1) * nsub), wall_s=time.perf_counter() - t0,
                               info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
+                                    "failure": None if failed is None else ("fall" if fall_mask[failed] else "error"),
                                     "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
                                     "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
                                     "residual_force": bool(self.policy.env.get("residual_force", False)),
