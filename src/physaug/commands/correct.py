@@ -17,7 +17,9 @@ ORDER = 60
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("files", nargs="+", metavar="FILE", help="motions (.amc, .bvh, .npz)")
     p.add_argument("--out", required=True, help="output folder")
-    p.add_argument("--method", choices=["mpc"], default="mpc", help="corrector")
+    p.add_argument("--method", choices=["mpc", "ppo"], default="mpc",
+                   help="corrector: mpc (sampling, no training) or ppo (a policy from physaug train-policy)")
+    p.add_argument("--policy", metavar="CKPT", help="trained policy for --method ppo (DIR/policy.pt, best.pt, ...)")
     p.add_argument("--ray-address", metavar="ADDR",
                    help="spread the clips over a Ray cluster (ADDR, 'auto', or 'local' for a local Ray)")
     p.add_argument("--workers", type=int, default=1,
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, policy=args.policy)
     n_ok = sum(r["success"] for r in res["rows"])
     print(f"correct: {res['written']} written ({n_ok} successes), {res['skipped']} already done, "
           f"{res['rejected']} rejected -> {args.out}/ (report.md)")

@@ -29,7 +29,7 @@ from physaug.errors import PhysaugError, ValidationError
 
 log = logging.getLogger("physaug.correct")
 
-METHODS = ("mpc",)  #: pluggable: a method maps (humanoid, reference, config, seed) -> TrackResult
+METHODS = ("mpc", "ppo")  #: pluggable: a method maps (humanoid, reference, config, seed) -> TrackResult
 
 
 @dataclass
@@ -94,7 +94,7 @@ def full_dof_skeleton(skeleton, joints: Sequence[int]):
 
 
 def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
-                   humanoid=None) -> Correction:
+                   humanoid=None, policy=None) -> Correction:
     """Correct one Motion by physics (see docs/correct.md)."""
     from physaug.evaluate.plausibility import estimate_floor, plausibility
     from physaug.humanoid import Retargeter, build_humanoid
@@ -105,13 +105,28 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     if method not in METHODS:
         raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
     cfg = config or MPCConfig()
-    hum = humanoid or build_humanoid(motion.skeleton)
+    bundle = None
+    if method == "ppo":  # a trained policy (physaug train-policy): its own humanoid and rates
+        from physaug.physics.ppo.correct import load_policy
+
+        if policy is None:
+            raise ValidationError("correct --method ppo needs --policy CKPT")
+        bundle = policy if not isinstance(policy, (str, os.PathLike)) else load_policy(policy)
+        cfg = dataclasses.replace(cfg, control_hz=float(bundle.env["control_hz"]), sim_hz=float(bundle.env["sim_hz"]))
+        hum = humanoid or bundle.build_humanoid()
+    else:
+        hum = humanoid or build_humanoid(motion.skeleton)
     rt = Retargeter(hum, motion.skeleton)
     ref = rt.to_reference(motion, fps=cfg.control_hz, feet=cfg.reference_feet)
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.control_hz:g} Hz)")
-    tracker = MPCTracker(hum, cfg)
+    if bundle is not None:
+        from physaug.physics.ppo.correct import PPOTracker
+
+        tracker = PPOTracker(bundle, hum, mpc_config=cfg, nthread=cfg.nthread)
+    else:
+        tracker = MPCTracker(hum, cfg)
     try:
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
@@ -140,10 +155,13 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
         "mpjpe_m": float(mpjpe.mean()), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
         "realtime_factor": ((len(tr.qpos) - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
-        "residual_forces": False, "floor_m": floor, "floor_sim_m": floor_sim,
+        "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": floor, "floor_sim_m": floor_sim,
         "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
         "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
     }
+    if bundle is not None:
+        row.update({"policy": bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
+                    "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
     return Correction(motion=out, reference=ref, track=tr, mpjpe=mpjpe, before=before, after=after, floor=floor,
                       row=row, floor_sim=floor_sim)
 
@@ -176,7 +194,7 @@ def _compute(task: dict) -> dict:
     try:
         cfg = MPCConfig.from_dict(task["config"])
         m = load_input(path, skeleton=task.get("skeleton"), drop_first=task.get("drop_first"))
-        c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"])
+        c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"], policy=task.get("policy"))
     except (PhysaugError, ValueError, OSError) as e:
         return {"status": "rejected", "error": f"{type(e).__name__}: {e}", "path": path}
     mo = c.motion
@@ -189,6 +207,14 @@ def _compute(task: dict) -> dict:
 
 def _compute_ray(task: dict) -> dict:  # pragma: no cover - wrapped by ray.remote
     return _compute(task)
+
+
+def _policy_residual(policy) -> bool:
+    if policy is None:
+        raise ValidationError("correct --method ppo needs --policy CKPT")
+    from physaug.physics.ppo.correct import load_policy
+
+    return bool(load_policy(policy).env.get("residual_force", False))
 
 
 def output_name(path: str | Path, fmt: str) -> str:
@@ -220,7 +246,7 @@ def _write(out: Path, name: str, res: dict, man) -> dict:
 
 def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, seed: int = 0, method: str = "mpc",
                   fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
-                  drop_first: bool | None = None, progress: bool = True, report: bool = True) -> dict:
+                  drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None) -> dict:
     """Correct ``files`` into ``out`` (resumable). Returns counts and the rows of this run."""
     from tqdm import tqdm
 
@@ -238,7 +264,8 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     write_run_info(out, {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
                          "files": [str(f) for f in files], "format": fmt, "workers": workers,
                          "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
-                         "drop_first": drop_first, "residual_forces": False})
+                         "drop_first": drop_first, "policy": str(policy) if policy else None,
+                         "residual_forces": _policy_residual(policy) if method == "ppo" else False})
     man = Manifest(out / "manifest.jsonl", key="source")
     by_source = {r["source"]: r for r in man.rows}
     tasks, skipped = [], 0
@@ -249,7 +276,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
             skipped += 1
             continue
         tasks.append({"path": str(f), "name": name, "config": cfg.to_dict(), "seed": seed_for(seed, Path(f).stem),
-                      "method": method, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first})
+                      "method": method, "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first})
     done_rows, rejected = [], 0
     bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
 
