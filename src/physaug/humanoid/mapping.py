@@ -298,20 +298,9 @@ class Retargeter:
         if fps is not None and abs(fps - motion.fps) > 1e-9:
             motion = resample(motion, fps)
         G = self.body_rotations(motion)
-        T = motion.n_frames
         if feet == "contact":
             return self._contact_reference(motion, G)
-        Gmj = to_mj_quat(G)
-        qpos = np.zeros((T, NQ))
-        qpos[:, 0:3] = to_mj_vec(motion.root_pos * self.scale)
-        qpos[:, 3:7] = Gmj[:, 0]
-        for b in range(1, 16):
-            p = BODY_PARENTS[b]
-            qpos[:, 7 + 4 * (b - 1): 11 + 4 * (b - 1)] = R.mul(R.conj(Gmj[:, p]), Gmj[:, b])
-        # canonical sign (w >= 0) for determinism of downstream differences
-        quats = qpos[:, 3:].reshape(T, 16, 4)
-        quats = np.where(quats[..., :1] < 0, -quats, quats)
-        qpos[:, 3:] = quats.reshape(T, 64)
+        qpos = self._qpos_from_rotations(motion, G)  # canonical quaternion sign (w >= 0)
         low = self.model.foot_corners(qpos)[..., 2].min(axis=-1)
         dz = -float(np.percentile(low, floor_percentile))
         offset = np.array([0.0, 0.0, dz])
