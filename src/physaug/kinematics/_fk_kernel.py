@@ -5,7 +5,6 @@ path computes (tested against the slow 4x4-matrix reference)."""
 from __future__ import annotations
 
 import numba
-import numpy as np
 
 
 @numba.njit(cache=True, fastmath=False, nogil=True)

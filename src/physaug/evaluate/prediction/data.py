@@ -31,7 +31,6 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from physaug import rotations as R
 from physaug.conventions import UP_AXIS
 from physaug.errors import ValidationError
 
@@ -336,7 +335,6 @@ def read_augmented(folder: str | Path, classes: Sequence[str]) -> list[AugItem]:
     ``source``/``source_actor``/``actor``/``holdout`` ... and from HDM05-style file names
     (``HDM_bd_kick_001_120_ik003``: made from take ``HDM_bd_kick_001_120`` of actor ``bd``).
     The class is the row's label, else the file name's, the source's, or a parent folder's."""
-    import json
 
     from physaug.io.datasets import MOTION_SUFFIXES
 
