@@ -45,7 +45,7 @@ def _mean(rows: list[dict], key: str, sub: str) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
-def _plots(out: Path, corrected: list[dict]) -> list[str]:
+def _plots(out: Path, corrected: list[dict], threshold: float) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -59,7 +59,7 @@ def _plots(out: Path, corrected: list[dict]) -> list[str]:
             v = [x for x in v if np.isfinite(x)]
             if v:
                 ax.hist(v, bins=np.linspace(0, 1, 21), alpha=0.6, color=color, label=f"{method} (n={len(v)})")
-        ax.axvline(0.7, color="k", ls="--", lw=1, label="keep threshold 0.7")
+        ax.axvline(threshold, color="k", ls="--", lw=1, label=f"keep threshold {threshold:g}")
         ax.set_xlabel("mean per-step reward of the correction")
         ax.set_ylabel("motions")
         ax.legend(fontsize=8)
@@ -170,7 +170,7 @@ def write_report(ctx: Any) -> Path:
         "<p class=small>no corrections yet</p>"
     reasons = ctx.stats.get("dataset", {}).get("reasons", {})
     reason_html = _table(["rejected because", "motions"], sorted(reasons.items())) if reasons else ""
-    imgs = _plots(out, cor)
+    imgs = _plots(out, cor, ctx.cfg.filter.min_reward)
     kept_rows = [r for r in ds if r.get("kept")]
     # show kept motions; with none kept, show corrected ones anyway (the report says which)
     ex = _examples(ctx, out, kept_rows or cor, ctx.cfg.report.examples, ctx.cfg.report.fps)
