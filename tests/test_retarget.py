@@ -74,8 +74,9 @@ def test_conventions(hdm_kick, shared_data):
     bvh = load_motion(shared_data / "cmu" / "bvh_cgspeed" / "02_05.bvh").slice(0, 240)
     assert detect_convention(bvh.skeleton).name == "cgspeed_bvh"
     err, rt, _ = _round_trip_error(bvh, build_humanoid(bvh.skeleton))
-    # cgspeed folds LeftShoulder/RightShoulder (clavicles) into the chest: shoulders move up to ~1.5 cm
-    assert err.max() < 0.02
+    # chest = Spine1 (ASF thorax): on all 17 cgspeed clips the mapped joints come back within 2.8 mm
+    # (with chest = Spine, the upper-back bone, they were off by up to 23 mm)
+    assert err.max() < 0.01
     legs = [MAPPED_KEYPOINTS.index(k) for k in ("ankle_l", "ankle_r", "knee_l", "knee_r", "toe_l", "toe_r")]
     assert err[:, legs].max() < 1e-3
 
@@ -128,3 +129,18 @@ def test_simulated_trajectory_maps_back_to_source_format(tmp_path, hdm_kick):
     # legs survive the AMC's dof restrictions (knee x only, ankle zx) to within a few mm
     legs = [again.skeleton.index(n) for n in ("lfemur", "ltibia", "lfoot", "rtibia", "rfoot")]
     assert np.abs(again.positions()[:, legs] - back.positions()[:, legs]).max() < 0.02
+
+
+@pytest.mark.shared
+def test_round_trip_every_cgspeed_clip(shared_data):
+    """Every cgspeed BVH clip (CMU on its BVH rig): the mapped joints come back within 1 cm."""
+    from physaug.io import load_motion
+
+    files = sorted((shared_data / "cmu" / "bvh_cgspeed").glob("*.bvh"))
+    assert len(files) == 17
+    worst = 0.0
+    for f in files:
+        m = load_motion(f).slice(1, 361)  # drop the converter's T-pose frame
+        err, _, _ = _round_trip_error(m, build_humanoid(m.skeleton))
+        worst = max(worst, float(err.max()))
+    assert worst < 0.01, worst

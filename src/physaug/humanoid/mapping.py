@@ -60,7 +60,7 @@ ASF = Convention("asf", {
              "l", "r"),
 })
 CGSPEED = Convention("cgspeed_bvh", {
-    "pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine", "neck": "Neck", "head_top": "Head_end",
+    "pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine1", "neck": "Neck", "head_top": "Head_end",
     **_sided({"hip": "{s}UpLeg", "knee": "{s}Leg", "ankle": "{s}Foot", "toe": "{s}ToeBase",
               "toe_end": "{s}ToeBase_end", "shoulder": "{s}Arm", "elbow": "{s}ForeArm", "wrist": "{s}Hand",
               "hand_end": "{s}HandIndex1_end"}, "Left", "Right"),
