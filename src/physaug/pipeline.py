@@ -455,7 +455,7 @@ def stage_filter_export(ctx: Context) -> None:
     for stage in ("ik", "cvae"):
         cdir = ctx.out / "corrected" / stage
         for r in read_manifest(cdir / "manifest.jsonl"):
-            stage_, g = gen.get(str(r.get("source")), (stage, {}))
+            _, g = gen.get(str(r.get("source")), (stage, {}))
             label = g.get("label")
             cid = f"{label}/{r['output']}" if r.get("output") else f"{label}/{Path(str(r.get('source'))).name}"
             if cid in man:
@@ -500,7 +500,7 @@ def run(cfg: PipelineConfig, *, progress: bool = True, stop_after: str | None = 
     """Run (or resume) the pipeline; returns the context with per-stage statistics."""
     from physaug.io.manifest import write_run_info
 
-    out = Path(cfg.out) if Path(cfg.out).is_absolute() else Path(cfg.out)
+    out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     write_run_info(out, cfg.to_dict())
     ctx = Context(cfg, out, progress)

@@ -120,15 +120,10 @@ def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) ->
 
 
 def versions() -> dict[str, str]:
-    import platform
-    import sys
+    """Versions beside every output (one definition: :func:`physaug.io.manifest.versions`)."""
+    from physaug.io.manifest import versions as _versions
 
-    import torch
-
-    import physaug
-
-    return {"physaug": physaug.__version__, "torch": torch.__version__, "numpy": np.__version__,
-            "python": sys.version.split()[0], "platform": platform.platform()}
+    return _versions()
 
 
 # ---------------------------------------------------------------------------

@@ -11,7 +11,6 @@ import hashlib
 import json
 import logging
 import os
-import platform
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -84,14 +83,12 @@ class BenchmarkConfig:
 
 
 def versions() -> dict[str, Any]:
+    """:func:`physaug.io.manifest.versions` plus the git commit of the checkout."""
     import subprocess
 
-    import torch
+    from physaug.io.manifest import versions as _versions
 
-    import physaug
-
-    v = {"physaug": physaug.__version__, "python": platform.python_version(), "numpy": np.__version__,
-         "torch": torch.__version__, "platform": platform.platform()}
+    v = _versions()
     try:
         root = Path(__file__).resolve().parents[4]
         v["git"] = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
