@@ -95,12 +95,61 @@ def test_round_trip_shared_clips(shared_data):
             actor = p.name.split("_")[1]
             asf = f"hdm05/asf/HDM_{actor}.asf"
         m = load_motion(p, skeleton=shared_data / asf).slice(0, 480)
-        err, _, _ = _round_trip_error(m, build_humanoid(m.skeleton))
+        err, rt, ref = _round_trip_error(m, build_humanoid(m.skeleton))
+        # given the source, every joint comes back
+        back = rt.to_motion(ref.qpos, m.fps, offset=ref.offset, like=m)
+        assert np.abs(back.positions() - m.positions()).max() < 1e-6, path
         legs = [MAPPED_KEYPOINTS.index(k) for k in MAPPED_KEYPOINTS if k[:3] in ("hip", "kne", "ank", "toe", "pel")]
         assert err[:, legs].max() < 1e-3, path
         # torso joints: the folded spine bones (lowerback+upperback) and clavicles move them up to ~1.3 cm
         assert err.max() < 0.015, (path, float(err.max()))
         assert np.median(err.max(axis=0)) < 0.01, path
+
+
+@pytest.mark.parametrize("clip", ["hdm_kick", "cmu_walk", "cmu_kick"])
+def test_round_trip_with_source_is_exact(clip, request):
+    """Given the source (``like``), every joint comes back, the ones the humanoid lacks included."""
+    motion = request.getfixturevalue(clip)
+    for hum in (build_humanoid(motion.skeleton), build_humanoid()):
+        rt = Retargeter(hum, motion.skeleton)
+        ref = rt.to_reference(motion)
+        back = rt.to_motion(ref.qpos, motion.fps, offset=ref.offset, like=motion)
+        assert np.abs(back.positions() - motion.positions()).max() < 1e-6
+        # without it the clavicles, second spine bone and toes are lost: not exact
+        plain = rt.to_motion(ref.qpos, motion.fps, offset=ref.offset)
+        assert np.abs(plain.positions() - motion.positions()).max() > 1e-3
+
+
+def test_back_map_with_source_follows_the_humanoid(hdm_kick):
+    """A trajectory that is not the reference (joint rotations perturbed): the source joints at the
+    humanoid's joints land where MuJoCo puts the bodies, and the legs agree with the plain map."""
+    from physaug.humanoid.mjcf import BODY_NAMES, from_mj_vec
+
+    m = hdm_kick.slice(0, 120)
+    hum = build_humanoid(m.skeleton)
+    rt = Retargeter(hum, m.skeleton)
+    ref = rt.to_reference(m)
+    rng = np.random.default_rng(0)
+    q = ref.qpos.copy()
+    q[:, 7:] += rng.normal(0.0, 0.05, q[:, 7:].shape)
+    for k in range(16):
+        sl = slice(3 + 4 * k, 7 + 4 * k)
+        q[:, sl] /= np.linalg.norm(q[:, sl], axis=1, keepdims=True)
+    back = rt.to_motion(q, m.fps, offset=ref.offset, like=m)
+    xpos, _ = hum.fk(q)
+    pos = back.positions()
+    # legs hang from the pelvis exactly; the elbows hang from the source's clavicles (kept from the
+    # source) rather than from the humanoid's rigid chest, so they are off by a few mm
+    for body, joint, tol in (("l_shin", "ltibia", 1e-3), ("r_shin", "rtibia", 1e-3), ("l_foot", "lfoot", 1e-3),
+                             ("r_foot", "rfoot", 1e-3), ("l_forearm", "lradius", 5e-3),
+                             ("r_forearm", "rradius", 5e-3)):
+        sim = from_mj_vec(xpos[:, BODY_NAMES.index(body)] - ref.offset) / rt.scale
+        assert np.abs(pos[:, m.skeleton.index(joint)] - sim).max() < tol, body
+    plain = rt.to_motion(q, m.fps, offset=ref.offset)
+    legs = [m.skeleton.index(n) for n in ("lfemur", "ltibia", "lfoot", "rfemur", "rtibia", "rfoot")]
+    assert np.abs(plain.positions()[:, legs] - pos[:, legs]).max() < 1e-3
+    with pytest.raises(Exception, match="frames"):
+        rt.to_motion(np.concatenate([q, q]), m.fps, offset=ref.offset, like=m)
 
 
 def test_reference_save_load(tmp_path, cmu_walk):

@@ -18,7 +18,11 @@ global rotation; for the multi-bone torso segments (abdomen = lowerback +
 upperback, chest = thorax + clavicles, head = neck bones + head) it is the best
 rigid fit. Backward map: each body's rotation goes to its *primary* source joint
 (the one at the body's joint); other joints inside the segment get the identity
-local rotation; joints beyond the humanoid (toes, fingers, thumbs) too.
+local rotation; joints beyond the humanoid (toes, fingers, thumbs) too. Given the
+source motion the humanoid imitated (``to_motion(..., like=motion)``, what the
+correctors do), those joints keep the source's local rotations instead and each
+primary joint turns by its body's change, so the map back is exact on the source's
+own reference and keeps clavicle, toe and finger motion in corrected clips.
 """
 from __future__ import annotations
 
@@ -379,11 +383,22 @@ class Retargeter:
                                          "feet": "contact", "contact": w, "dz": dz})
 
     def to_motion(self, qpos: np.ndarray, fps: float, *, offset: np.ndarray | None = None,
-                  label: str | None = None, source: str | None = None) -> Motion:
+                  label: str | None = None, source: str | None = None, like: Motion | None = None) -> Motion:
         """A humanoid trajectory ``[T, 67]`` as a Motion on the source skeleton.
 
         ``offset`` (default: none) is the translation :meth:`to_reference` added; the
         root position is ``M^T (pelvis - offset) / scale``.
+
+        ``like`` (optional): the source motion the humanoid imitated, at the trajectory's
+        frame rate (at least ``T`` frames; the first ``T`` are used). Without it, each
+        humanoid body's rotation goes to its primary source joint and every other joint
+        (the second spine bone, clavicles, neck bones, toes, fingers) gets the identity
+        local rotation. With it, those joints keep ``like``'s local rotations, and each
+        primary joint turns by the body's change against ``like``: its global rotation
+        is ``G_sim G_like^-1 glob_like``, where ``G_like`` is the body rotation
+        :meth:`body_rotations` fits to ``like``. So a trajectory equal to ``like``'s
+        reference maps back to ``like`` itself, and a corrected motion keeps the
+        clavicle, toe and finger motion of its source.
         """
         qpos = np.asarray(qpos, dtype=float)
         if qpos.ndim != 2 or qpos.shape[1] != NQ:
@@ -391,15 +406,30 @@ class Retargeter:
         T = qpos.shape[0]
         _, xquat = self.model.fk(qpos)
         G = from_mj_quat(xquat)  # [T, 16, 4] physaug frame
-        Rseg = R.mul(G, R.conj(np.stack([bd["C"] for bd in self.bodies]))[None])
         sk = self.skeleton
         J = sk.n_joints
         glob = np.empty((T, J, 4))
-        for j in range(J):
-            if j in self.primary:
-                glob[:, j] = Rseg[:, self.primary[j]]
-            else:
-                glob[:, j] = glob[:, sk.parents[j]]
+        if like is not None:
+            if like.n_frames < T:
+                raise ValidationError(f"to_motion: 'like' has {like.n_frames} frames, fewer than the trajectory's {T}")
+            if abs(like.fps - fps) > 1e-6:
+                raise ValidationError(f"to_motion: 'like' is at {like.fps:g} fps, the trajectory at {fps:g}")
+            like = like.slice(0, T)
+            G_like = self.body_rotations(like)
+            _, glob_like = fk(sk, like.rotations, like.root_pos)
+            delta = R.mul(G, R.conj(G_like))  # [T, 16, 4] each body's change against like
+            for j in range(J):
+                if j in self.primary:
+                    glob[:, j] = R.mul(delta[:, self.primary[j]], glob_like[:, j])
+                else:
+                    glob[:, j] = R.mul(glob[:, sk.parents[j]], like.rotations[:, j]) if j else glob_like[:, 0]
+        else:
+            Rseg = R.mul(G, R.conj(np.stack([bd["C"] for bd in self.bodies]))[None])
+            for j in range(J):
+                if j in self.primary:
+                    glob[:, j] = Rseg[:, self.primary[j]]
+                else:
+                    glob[:, j] = glob[:, sk.parents[j]]
         local = np.empty((T, J, 4))
         local[:, 0] = glob[:, 0]
         par = np.array(sk.parents[1:])

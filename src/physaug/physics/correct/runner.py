@@ -131,7 +131,10 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
         tracker.close()
-    back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source)
+    src_ctrl = resample(motion, cfg.control_hz)  # the frames to_reference tracked
+    # joints the humanoid lacks (clavicles, second spine bone, toes, fingers) keep the source's motion
+    back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
+                        like=src_ctrl)
     sk3 = full_dof_skeleton(motion.skeleton, sorted(rt.primary))
     meta = dict(back.meta)
     meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
@@ -140,7 +143,6 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     xpos, _ = hum.fk_mat(tr.qpos)
     rx = ref.xpos[:len(tr.qpos)]
     mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
-    src_ctrl = resample(motion, cfg.control_hz)
     floor = float(estimate_floor(motion))
     floor_sim = simulated_floor(rt, ref)
     before = plausibility(src_ctrl, floor)  # the input against its own estimated floor

@@ -196,6 +196,7 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     skeleton. ``meta`` records the method, the checkpoint and ``residual_force``.
     """
     from physaug.humanoid.mapping import Retargeter
+    from physaug.kinematics.fk import resample
 
     if not isinstance(policy, PolicyBundle):
         policy = load_policy(policy)
@@ -211,7 +212,8 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
     for m, rt, ref, tr in zip(motions, rts, refs, results):
-        mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source)
+        like = resample(m, fps) if abs(m.fps - fps) > 1e-9 else m
+        mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source, like=like)
         meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.get("residual_force")),
                 "feedforward": bool(policy.env.get("feedforward", False)),
                 "control_hz": fps, "sim_hz": float(policy.env.get("sim_hz", 120.0)), "threshold": threshold}
