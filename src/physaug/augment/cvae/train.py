@@ -60,6 +60,8 @@ class CVAEConfig:
     w_adv_seq: float = 1.0
     w_adv_frame: float = 1.0
     adv_form: str = "minimax"
+    #: epochs trained as a plain CVAE before the discriminators join (0: from the start)
+    adv_start_epoch: int = 0
     # bookkeeping
     seed: int = 0
     threads: int = 2
@@ -74,6 +76,8 @@ class CVAEConfig:
                   "checkpoint_every"):
             if int(getattr(self, k)) < 1:
                 raise ValidationError(f"cvae config: {k} must be >= 1, got {getattr(self, k)}")
+        if self.adv_start_epoch < 0:
+            raise ValidationError(f"cvae config: adv_start_epoch must be >= 0, got {self.adv_start_epoch}")
         if self.lr <= 0 or self.lr_discriminator <= 0:
             raise ValidationError("cvae config: learning rates must be positive")
         self.betas = tuple(float(b) for b in self.betas)  # type: ignore[assignment]
@@ -252,7 +256,8 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
     return out
 
 
-_DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators")
+_DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators",
+                       "adv_start_epoch")
 
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -350,7 +355,7 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
         for s in range(0, len(y_all), cfg.batch_size):
             x = torch.from_numpy(x_all[s:s + cfg.batch_size])
             y = torch.from_numpy(y_all[s:s + cfg.batch_size])
-            r = train_step(cvae, disc, opt_g, opt_d, x, y, cfg, gen)
+            r = train_step(cvae, disc if epoch >= cfg.adv_start_epoch else None, opt_g, opt_d, x, y, cfg, gen)
             for k, v in r.items():
                 sums[k] = sums.get(k, 0.0) + v
             nb += 1
@@ -359,7 +364,7 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
         with open(log_path, "a") as f:
             f.write(json.dumps(row) + "\n")
         bar.set_postfix(recon=f"{row['recon']:.3f}", kl=f"{row['kl']:.1f}",
-                        **({"d_s": f"{row['d_seq']:.2f}", "d_f": f"{row['d_frame']:.2f}"} if disc else {}))
+                        **({"d_s": f"{row['d_seq']:.2f}", "d_f": f"{row['d_frame']:.2f}"} if "d_seq" in row else {}))
         done_here += 1
         last = epoch + 1 == cfg.epochs
         if (epoch + 1) % cfg.checkpoint_every == 0 or last or (stop_after_epochs and done_here >= stop_after_epochs):
