@@ -256,6 +256,20 @@ def test_jsonl_manifest_and_generated_file_names(tmp_path):
         check_leakage(items, "tr", "ik")
 
 
+def test_cvae_sample_names_are_not_source_takes(tmp_path):
+    """``HDM_bd_walk_006_120_cvae`` is CVAE sample 6 on bd's skeleton, not made from take 006."""
+    from physaug.io import save_motion
+
+    joints = select_joints(_skeleton())
+    save_motion(_motion(label="walk", actor="bd"), tmp_path / "cvae" / "HDM_bd_walk_006_120_cvae.npz")
+    save_motion(_motion(label="walk", actor="bd"), tmp_path / "cvae" / "HDM_bd_walk_006_120_ik000.npz")
+    items = read_augmented(tmp_path / "cvae", CLASSES)
+    assert [(i.path.name, i.sources, i.actors) for i in items] == [
+        ("HDM_bd_walk_006_120_cvae.npz", [], ["bd"]), ("HDM_bd_walk_006_120_ik000.npz", ["HDM_bd_walk_006_120"], ["bd"])]
+    clips, info = load_augmented(tmp_path / "cvae", joints, CLASSES, "tr", exclude_sources={"HDM_bd_walk_006_120"})
+    assert len(clips) == 1 and clips[0].name == "HDM_bd_walk_006_120_cvae" and info["dropped_validation_sources"] == 1
+
+
 def test_folder_without_manifest_labels_from_class_folder(tmp_path):
     from physaug.io import save_motion
 

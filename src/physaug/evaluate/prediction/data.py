@@ -310,13 +310,20 @@ def _row_item(folder: Path, r: dict, classes: Sequence[str]) -> AugItem | None:
 
 
 def _name_provenance(it: AugItem) -> AugItem:
-    """A generated file named after its source take (``HDM_bd_kick_001_120_ik003``) names its source and actor."""
+    """A generated file named after its source take (``HDM_bd_kick_001_120_ik003``) names its source and actor.
+
+    A CVAE sample (tag ``cvae``: ``HDM_bd_kick_007_120_cvae``, as the pipeline names them) is named
+    after its reference skeleton's actor and a sample index, not a take: it gets the actor but no
+    source take (so it is not dropped as if made from validation take 007)."""
     from physaug.io.datasets import parse_name
 
     info = parse_name(it.path)
     if info.get("dataset") == "hdm05" and info.get("actor"):
         it.actors = sorted(set(it.actors) | {str(info["actor"])})
         tag = info.get("tag")
+        if tag and str(tag).startswith("cvae"):
+            it.actors = sorted(set(it.actors) | {a for a in (_actor_of(s) for s in it.sources) if a})
+            return it
         stem = it.path.stem
         src = stem[: -len(tag) - 1] if tag and stem.endswith("_" + str(tag)) else stem
         if src not in it.sources:
