@@ -7,8 +7,8 @@ Setting: the six MotionAug classes in ../shared/data, train on actors bd, bk, dg
 2. generate ``--n`` motions per class from each (seed 0), decoded onto the reference skeleton (bd);
 3. IK-augmented motions too, when ``physaug.augment.ik`` offers a generator (else the row is pending);
 4. train the GRU recogniser on real clips of the training actors; score real held-out clips and
-   every generated set: recognition accuracy, FID (vs real training-actor clips), diversity,
-   multimodality.
+   every generated set: recognition accuracy, FID (vs real training-actor clips; ``fid_heldout_*``:
+   vs the held-out actor's real clips, ACTOR's FID_test), diversity, multimodality.
 
 Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
 run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
@@ -134,6 +134,9 @@ def main(argv=None) -> int:
         "fid_real_heldout": res["real_heldout"]["fid"],
         "fid_full": g["fid"],
         "fid_no_discriminators": a["fid"],
+        "fid_heldout_real_train": res["real_train"]["fid_heldout"],
+        "fid_heldout_full": g["fid_heldout"],
+        "fid_heldout_no_discriminators": a["fid_heldout"],
         "diversity_real_train": res["real_train"]["diversity"],
         "diversity": g["diversity"],
         "diversity_no_discriminators": a["diversity"],
@@ -150,6 +153,7 @@ def main(argv=None) -> int:
         gi = res["generated_ik_classes"]
         lines.update({"ik_classes": len(res["ik"]["classes"]),
                       "recog_acc_ik": res["ik"]["accuracy"], "fid_ik": res["ik"]["fid"],
+                      "fid_heldout_ik": res["ik"]["fid_heldout"],
                       "diversity_ik": res["ik"]["diversity"], "multimodality_ik": res["ik"]["multimodality"],
                       "recog_acc_generated_ik_classes": gi["accuracy"], "fid_full_ik_classes": gi["fid"],
                       "diversity_ik_classes": gi["diversity"]})

@@ -184,6 +184,35 @@ def test_ablation_without_discriminators(sample_clips, tmp_path):
     assert "adv_seq" not in row and "recon" in row
 
 
+def test_adversarial_warm_up(sample_clips, tmp_path):
+    """adv_start_epoch = 2: epochs 0-1 train the plain CVAE (the discriminators stay at their
+    initial weights), epoch 2 on trains them too."""
+    import json
+
+    from physaug.augment.cvae.train import train
+
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2, adv_start_epoch=2), tmp_path / "w", progress=False)
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2, discriminators=False), tmp_path / "p", progress=False)
+    a = torch.load(tmp_path / "w" / "model.pt", weights_only=False)
+    b = torch.load(tmp_path / "p" / "model.pt", weights_only=False)
+    rows = [json.loads(r) for r in (tmp_path / "w" / "log.jsonl").read_text().splitlines()]
+    assert all("d_seq" not in r for r in rows)
+    # the warm-up is the plain CVAE: the same losses epoch for epoch
+    rows_p = [json.loads(r) for r in (tmp_path / "p" / "log.jsonl").read_text().splitlines()]
+    assert [r["recon"] for r in rows] == pytest.approx([r["recon"] for r in rows_p], rel=1e-6)
+    d0 = {k: v.clone() for k, v in a["disc"].items()}
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=3, adv_start_epoch=2), tmp_path / "w", progress=False)
+    c = torch.load(tmp_path / "w" / "model.pt", weights_only=False)
+    rows = [json.loads(r) for r in (tmp_path / "w" / "log.jsonl").read_text().splitlines()]
+    assert "d_seq" in rows[2] and np.isfinite(rows[2]["adv_seq"])
+    assert any(not torch.equal(d0[k], c["disc"][k]) for k in d0)
+    assert b["disc"] is None
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError):
+        _cfg(adv_start_epoch=-1)
+
+
 def test_cli_train_and_augment(sample_dir, tmp_path):
     from physaug.cli import main
     from physaug.evaluate.recognition import read_manifest

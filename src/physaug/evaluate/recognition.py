@@ -319,7 +319,8 @@ def evaluate_generation(data: str | Path, classes: Sequence[str], holdout: str,
     """The whole protocol: recogniser on real clips of every actor but ``holdout``; its accuracy on
     the held-out actor; for each named set accuracy, FID against the training actors' real clips
     (of the classes the set holds),
-    diversity and multimodality. Real sets are scored the same way as references."""
+    diversity and multimodality, and ``fid_heldout``: FID against the held-out actor's real clips
+    (ACTOR's FID_test). Real sets are scored the same way as references."""
     from physaug.io import load_motion
     from physaug.io.atomic import atomic_write_json
     from physaug.io.datasets import leave_one_actor_out, scan
@@ -350,6 +351,7 @@ def evaluate_generation(data: str | Path, classes: Sequence[str], holdout: str,
         if isinstance(recogniser, (str, Path)):
             rec.save(recogniser)
     p_tr, f_tr = rec.predict(train_m)
+    _, f_te = rec.predict(test_m) if test_m else (None, np.zeros((0, 1)))
     res: dict[str, Any] = {"classes": classes, "holdout": holdout, "n_train_clips": len(train_m),
                            "n_heldout_clips": len(test_m), "recogniser": asdict(rec.config)}
     all_sets = {"real_train": (train_m, train_l), "real_heldout": (test_m, test_l), **sets}
@@ -361,6 +363,9 @@ def evaluate_generation(data: str | Path, classes: Sequence[str], holdout: str,
         present = set(ls)
         ref = f_tr[[l in present for l in train_l]]
         r = evaluate_set(rec, ms, ls, ref, seed=seed)
+        # and against the held-out actor's real clips (ACTOR's FID_test)
+        ref_te = f_te[[l in present for l in test_l]] if test_m else f_te
+        r["fid_heldout"] = fid(r["features"], ref_te) if len(ref_te) >= 2 else float("nan")
         r["classes"] = [c for c in classes if c in present]
         r.pop("features")
         res[name] = r

@@ -262,8 +262,9 @@ _DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
     """The config fields a checkpoint must share to be resumed: all but ``epochs`` (which may
-    grow), and without discriminators none of the discriminators' settings."""
-    drop = {"epochs"} | (set(_DISCRIMINATOR_ONLY) if not cfg.get("discriminators", True) else set())
+    grow) and ``preset`` (a name, not a setting), and without discriminators none of the
+    discriminators' settings."""
+    drop = {"epochs", "preset"} | (set(_DISCRIMINATOR_ONLY) if not cfg.get("discriminators", True) else set())
     return {k: v for k, v in cfg.items() if k not in drop}
 
 
