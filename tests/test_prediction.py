@@ -248,6 +248,12 @@ def test_jsonl_manifest_and_generated_file_names(tmp_path):
     items = read_augmented(tmp_path / "ik", CLASSES)
     assert [(i.path.name, i.label, i.sources, i.actors) for i in items] == \
         [("HDM_bd_walk_001_120_ik000.npz", "walk", ["HDM_bd_walk_001_120"], ["bd"])]
+    # a pipeline dataset manifest: rows of rejected motions (kept: false, no file) are skipped
+    rows = [dict(rows[0], kept=True), {"output": "walk/missing.npz", "label": "walk", "kept": False}]
+    (tmp_path / "ik" / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert [i.path.name for i in read_augmented(tmp_path / "ik", CLASSES)] == ["HDM_bd_walk_001_120_ik000.npz"]
+    rows = [{"output": "HDM_bd_walk_001_120_ik000.npz", "source": "/d/HDM_bd_walk_001_120.amc"}]
+    (tmp_path / "ik" / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     # without a manifest, every file counts, and its name tells its source actor
     (tmp_path / "ik" / "manifest.jsonl").unlink()
     items = read_augmented(tmp_path / "ik", CLASSES)

@@ -337,7 +337,8 @@ def read_augmented(folder: str | Path, classes: Sequence[str]) -> list[AugItem]:
 
     Rows of ``folder/manifest.tsv`` (``path`` + ``label``/``class`` columns, as ``augment-cvae``
     writes) or ``folder/manifest.jsonl`` (``output``/``path`` + ``source`` ..., as ``augment-ik``
-    writes), paths relative to the folder; else every motion file below the folder. Provenance
+    and ``physaug augment``'s ``dataset/`` write; rows with ``kept: false`` are skipped), paths
+    relative to the folder; else every motion file below the folder. Provenance
     (source take, actors, the generator's held-out actors) comes from the columns
     ``source``/``source_actor``/``actor``/``holdout`` ... and from HDM05-style file names
     (``HDM_bd_kick_001_120_ik003``: made from take ``HDM_bd_kick_001_120`` of actor ``bd``).
@@ -368,6 +369,8 @@ def read_augmented(folder: str | Path, classes: Sequence[str]) -> list[AugItem]:
                 if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()]
     seen = set()
     for r in rows:
+        if r.get("kept") is False:  # a pipeline dataset manifest also lists the rejected motions
+            continue
         it = _row_item(folder, r, classes)
         if it is None or str(it.path) in seen:
             continue
