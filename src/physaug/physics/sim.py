@@ -19,7 +19,24 @@ import numpy as np
 from physaug.errors import ValidationError
 
 
-class Simulator:
+class RolloutPoolOwner:
+    """Owns a ``mujoco.rollout.Rollout`` thread pool in ``self._pool`` (or None) and closes it."""
+
+    _pool = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def __del__(self):  # pragma: no cover
+        try:
+            self.close()
+        except Exception:
+            pass
+
+
+class Simulator(RolloutPoolOwner):
     """``n`` humanoids (or any MuJoCo model) stepped with held controls.
 
     Args:
@@ -110,14 +127,3 @@ class Simulator:
             self._out = np.empty((self.n, nsub, self.nstate))
         self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl, nstep=nsub, state=self._out)
         self.state[:] = self._out[:, -1]
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
-
-    def __del__(self):  # pragma: no cover
-        try:
-            self.close()
-        except Exception:
-            pass

@@ -36,6 +36,7 @@ from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, JOINT_BODIES, NQ, NU, NV, HumanoidModel
+from physaug.physics.sim import RolloutPoolOwner
 from physaug.physics.rewards import humanoid_reward
 
 _GROUP = {"abdomen": "torso", "chest": "torso", "head": "head", "upper_arm": "arm", "forearm": "arm",
@@ -167,7 +168,7 @@ def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray
     return R.to_rotvec(R.mul(ref_quats, R.from_rotvec(a))).reshape(lead + (45,))
 
 
-class MPCTracker:
+class MPCTracker(RolloutPoolOwner):
     """Predictive-sampling tracking controller for one humanoid (reuse it across clips)."""
 
     def __init__(self, humanoid: HumanoidModel, config: MPCConfig | None = None):
@@ -212,17 +213,6 @@ class MPCTracker:
                 f = x - i
                 W[h, i], W[h, i + 1] = 1.0 - f, f
             self.interp = W
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
-
-    def __del__(self):  # pragma: no cover
-        try:
-            self.close()
-        except Exception:
-            pass
 
     # ------------------------------------------------------------------
     def _state(self, qpos, qvel) -> np.ndarray:
