@@ -204,12 +204,9 @@ def test_correct_with_policy(setup, tmp_path, hdm_kick):
     assert r.meta["method"] == "ppo" and r.meta["residual_force"] is False
     assert 0.0 <= r.track.mean_reward <= 1.0 and np.isfinite(r.track.mpjpe_mm)
     np.testing.assert_array_equal(res[0].track.qpos, res[1].track.qpos)  # deterministic, batch rows agree
-    # frame 0 is the reference's first state: the back-mapped motion starts where the input does
-    from physaug.humanoid.mapping import Retargeter as RT
-
-    rt = RT(hum, hdm_kick.skeleton)
-    np.testing.assert_allclose(rt.mapped_positions(r.motion)[0], rt.mapped_positions(
-        rt.to_motion(r.reference.qpos[:1], 30.0, offset=r.reference.offset))[0], atol=1e-9)
+    # frame 0 is the reference's first state: the back-mapped motion starts where the input does,
+    # every joint (the back map keeps the source's clavicles, toes and fingers)
+    np.testing.assert_allclose(r.motion.positions()[0], hdm_kick.positions()[0], atol=1e-6)
 
 
 def test_load_policy_rejects_other_files(tmp_path):

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import shutil
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -155,13 +154,10 @@ def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | N
     raw: dict[str, Any] = {}
     base = ""
     if path is not None:
+        from physaug.io.tomlfile import read_toml
+
         p = Path(path)
-        try:
-            raw = tomllib.loads(p.read_text(encoding="utf-8"))
-        except FileNotFoundError:
-            raise ValidationError(f"config {p} not found") from None
-        except tomllib.TOMLDecodeError as e:
-            raise ValidationError(f"config {p}: {e}") from None
+        raw = read_toml(p, "pipeline config")
         base = str(p.resolve().parent.parent if p.resolve().parent.name == "configs" else p.resolve().parent)
     cfg = PipelineConfig(base_dir=base)
     for k, v in raw.items():

@@ -32,7 +32,6 @@ is flagged (``clamped``) and both the drawn and the used target are reported.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -423,14 +422,10 @@ def spec_from_dict(d: Mapping[str, Any], where: str = "IK spec", path: str | Non
 
 def load_spec(path: str | Path) -> IKSpec:
     """Read an IK class spec (TOML). Raises :class:`ValidationError` naming the file and key."""
+    from physaug.io.tomlfile import read_toml
+
     p = Path(path)
-    try:
-        d = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValidationError(f"{p}: IK spec not found") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ValidationError(f"{p}: not valid TOML: {e}") from None
-    return spec_from_dict(d, where=str(p), path=str(p))
+    return spec_from_dict(read_toml(p, "IK spec"), where=str(p), path=str(p))
 
 
 # ---------------------------------------------------------------------------

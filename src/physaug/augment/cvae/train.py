@@ -101,7 +101,7 @@ def find_config_dir() -> Path | None:
 
 def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) -> CVAEConfig:
     """A preset name (``paper``, ``fast``, ``tiny``) or a TOML file, then ``overrides`` (None ignored)."""
-    import tomllib
+    from physaug.io.tomlfile import read_toml
 
     p = Path(preset_or_path)
     if not p.suffix:
@@ -110,10 +110,7 @@ def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) ->
             avail = sorted(x.stem for x in d.glob("*.toml")) if d else []
             raise ValidationError(f"cvae preset {str(preset_or_path)!r} not found (available: {avail})")
         p = d / f"{p.name}.toml"
-    if not p.is_file():
-        raise ValidationError(f"cvae config file {str(p)!r} does not exist")
-    with open(p, "rb") as f:
-        raw = tomllib.load(f)
+    raw = read_toml(p, "cvae config")
     known = {f.name for f in dataclasses.fields(CVAEConfig)}
     unknown = sorted(set(raw) - known)
     if unknown:

@@ -84,16 +84,9 @@ class TrainConfig:
 
 
 def load_config(path) -> TrainConfig:
-    import tomllib
+    from physaug.io.tomlfile import read_toml
 
-    from physaug.errors import FormatError
-
-    try:
-        with open(path, "rb") as f:
-            d = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise FormatError(str(path), str(e)) from e
-    return TrainConfig.from_dict(d)
+    return TrainConfig.from_dict(read_toml(path, "PPO config"))
 
 
 class _Logger:
