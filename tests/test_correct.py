@@ -188,3 +188,30 @@ def test_contact_reference_puts_flat_stance_feet_on_the_floor():
     keep = [i for i, b in enumerate(BODY_NAMES) if not b.endswith("_foot")]
     ang = R.angle_between(xq[:, keep], xq0[:, keep])
     assert ang.max() < 1e-6
+
+
+def test_stance_noise_scales_the_planted_leg_only():
+    from physaug.humanoid import build_humanoid
+    from physaug.humanoid.mjcf import JOINT_BODIES
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid()
+    leg = lambda s: np.concatenate([np.arange(3 * JOINT_BODIES.index(f"{s}_{b}"), 3 * JOINT_BODIES.index(f"{s}_{b}") + 3)
+                                    for b in ("thigh", "shin", "foot")])  # noqa: E731
+    plain = MPCTracker(hum, MPCConfig(samples=64, knots=3))
+    half = MPCTracker(hum, MPCConfig(samples=64, knots=3, stance_noise=0.25))
+    try:
+        a = plain.sample_noise(np.random.default_rng(0), np.array([1.0, 0.0]))
+        b = half.sample_noise(np.random.default_rng(0), np.array([1.0, 0.0]))
+        c = half.sample_noise(np.random.default_rng(0), np.array([0.5, 0.0]))
+        assert not a[0].any() and not b[0].any()  # sample 0 is the nominal plan
+        np.testing.assert_allclose(b[..., leg("l")], 0.25 * a[..., leg("l")])  # left foot planted
+        np.testing.assert_allclose(c[..., leg("l")], 0.625 * a[..., leg("l")])  # half in contact
+        rest = np.setdiff1d(np.arange(45), leg("l"))
+        np.testing.assert_array_equal(b[..., rest], a[..., rest])  # swing leg, torso, arms unchanged
+        np.testing.assert_array_equal(half.sample_noise(np.random.default_rng(0), None), a)
+    finally:
+        plain.close()
+        half.close()
+    with pytest.raises(Exception, match="stance_noise"):
+        MPCConfig(stance_noise=1.5).validate()

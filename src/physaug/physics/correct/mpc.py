@@ -60,6 +60,9 @@ class MPCConfig:
     sigma: float = 0.12  #: rad, noise on the knots (times the group scale)
     sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
                                                        "head": 0.2, "hand": 0.1})
+    #: noise on a leg the reference has in contact is scaled by ``1 - (1 - stance_noise) * contact``
+    #: (1: the same noise on every leg; < 1: the planner moves planted feet less)
+    stance_noise: float = 1.0
     feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
     ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
@@ -112,6 +115,8 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: replan_every {self.replan_every} exceeds the horizon {self.horizon}")
         if self.sigma < 0:
             raise ValidationError("MPCConfig: sigma must be >= 0")
+        if not 0.0 <= self.stance_noise <= 1.0:
+            raise ValidationError(f"MPCConfig: stance_noise must be in [0, 1], got {self.stance_noise}")
         if self.reference_feet not in ("contact", "source"):
             raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
@@ -201,6 +206,9 @@ class MPCTracker(RolloutPoolOwner):
         self._knees = [JOINT_BODIES.index("l_shin"), JOINT_BODIES.index("r_shin")]
         self._ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
         self._abd = JOINT_BODIES.index("abdomen")
+        # action dims of each leg (thigh, shin, foot), for the stance-leg noise scaling
+        self._leg_dims = [np.concatenate([np.arange(3 * JOINT_BODIES.index(f"{s}_{b}"), 3 * JOINT_BODIES.index(f"{s}_{b}") + 3)
+                                          for b in ("thigh", "shin", "foot")]) for s in ("l", "r")]
         H, nk = self.cfg.horizon, self.cfg.knots
         # linear interpolation matrix knots -> control steps [H, nk]
         if nk == 1:
@@ -284,6 +292,18 @@ class MPCTracker(RolloutPoolOwner):
             S_buf[:, h] = st
         return S_buf
 
+    def sample_noise(self, rng: np.random.Generator, contact=None) -> np.ndarray:
+        """``[K, knots, 45]`` knot offsets for one replanning: Gaussian, ``sigma`` per joint group,
+        sample 0 zero (the nominal plan); a leg whose foot the reference has in contact
+        (``contact [2]``, left and right, in [0, 1]) gets ``1 - (1 - stance_noise) * contact`` of it."""
+        c = self.cfg
+        noise = rng.standard_normal((c.samples, c.knots, NU)) * self.sigma
+        if c.stance_noise != 1.0 and contact is not None:
+            for side, dims in enumerate(self._leg_dims):
+                noise[..., dims] *= 1.0 - (1.0 - c.stance_noise) * float(contact[side])
+        noise[0] = 0.0
+        return noise
+
     def _stage_cost(self, qpos, qvel, U, t_idx, refs, feet0=None):
         """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames."""
         c = self.cfg
@@ -353,8 +373,7 @@ class MPCTracker(RolloutPoolOwner):
         fell = False
         while t < T - 1:
             # samples: nominal + perturbed knots
-            noise = rng.standard_normal((K, c.knots, NU)) * self.sigma
-            noise[0] = 0.0
+            noise = self.sample_noise(rng, refs["contact"][min(t + 1, len(pad) - 1)])
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
