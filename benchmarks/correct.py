@@ -6,7 +6,8 @@ HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 
 
 Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
 body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
-process: mujoco.rollout on 2 threads), and skate/penetration/floating in -> out and their reduction (%):
+process: mujoco.rollout on 2 threads; with --batch: the whole set through correct_files with 2 worker processes,
+as `physaug correct` runs), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
 """
@@ -53,6 +54,29 @@ def sets(quick: bool, seconds):
     return {k: [_clip(m, seconds) for m in v] for k, v in out.items() if v}
 
 
+def _batch(name, motions, cfg):
+    """The set through ``correct_files`` (2 workers): its manifest rows and the wall seconds."""
+    import tempfile
+
+    from physaug.io import save_motion
+    from physaug.io.manifest import read_manifest
+    from physaug.physics.correct import correct_files
+
+    with tempfile.TemporaryDirectory() as tmp:
+        files = []
+        for i, m in enumerate(motions):
+            files.append(Path(tmp) / "in" / f"{name}{i:02d}.npz")
+            save_motion(m.replace(meta={}), files[-1])
+        t0 = time.perf_counter()
+        correct_files(files, Path(tmp) / "out", config=cfg, seed=0, workers=2, progress=False, report=False)
+        wall = time.perf_counter() - t0
+        rows = [r for r in read_manifest(Path(tmp) / "out" / "manifest.jsonl") if r.get("status") == "ok"]
+    for r in rows:
+        print(f"  {name} {Path(str(r['source'])).name}: success={r['success']} "
+              f"mpjpe_cm={100 * r['mpjpe_m']:.1f} reward={r['reward_mean']:.3f}", flush=True)
+    return rows, wall
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small sets, 4-s clips (< 5 min)")
@@ -62,6 +86,9 @@ def main(argv=None) -> int:
     ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
     ap.add_argument("--sets", help="comma-separated subset of kicks,walks,cartwheels,ik_kicks")
     ap.add_argument("--config", help="JSON dict of MPCConfig overrides, e.g. '{\"samples\": 16}'")
+    ap.add_argument("--batch", action="store_true",
+                    help="correct each set as `physaug correct` does: correct_files with 2 worker processes of one "
+                         "rollout thread each; realtime_factor = seconds of motion / wall seconds of the whole set")
     args = ap.parse_args(argv)
     from physaug.physics.correct import MPCConfig, correct_motion
 
@@ -83,6 +110,13 @@ def main(argv=None) -> int:
             continue
         rows, mp = [], []
         dur = wall = 0.0
+        if args.batch:
+            rows, wall = _batch(name, motions, cfg)
+            motions = []
+        for r in rows:
+            dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
+            if r["success"]:
+                mp.append(r["mpjpe_m"])
         for i, m in enumerate(motions):
             c = correct_motion(m, config=cfg, seed=i)
             r = c.row

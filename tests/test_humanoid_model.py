@@ -30,8 +30,13 @@ def _geom_height(m, d):
     return top - bot
 
 
-@pytest.fixture(scope="module", params=["default", "hdm05"])
+@pytest.fixture(scope="module", params=["default", "hdm05", "cgspeed_bvh"])
 def humanoid(request, hdm_kick):
+    if request.param == "cgspeed_bvh":  # its chest joint (Spine1) sits on the neck base: a zero-length chest
+        from physaug.io import load_motion
+
+        shared = request.getfixturevalue("shared_data")
+        return build_humanoid(load_motion(shared / "cmu" / "bvh_cgspeed" / "49_06.bvh").skeleton)
     return build_humanoid() if request.param == "default" else build_humanoid(hdm_kick.skeleton, mass=62.0)
 
 

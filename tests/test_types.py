@@ -62,3 +62,17 @@ def test_motion_allclose_and_slice():
     s = m.slice(0, None, 2)
     assert s.n_frames == 3 and s.fps == 60
     assert not m.rotations.flags.writeable
+
+
+def test_pickle_round_trip(hdm_kick):
+    """Skeleton and Motion cross process boundaries (worker pools): equal, frozen and validated again."""
+    import pickle
+
+    m = hdm_kick.replace(meta={"format": "amc", "note": [1, 2]})
+    again = pickle.loads(pickle.dumps(m))
+    assert again.allclose(m, atol=0) and again.skeleton.allclose(m.skeleton, atol=0)
+    assert dict(again.meta) == dict(m.meta) and dict(again.skeleton.meta) == dict(m.skeleton.meta)
+    assert again.label == m.label and again.source == m.source and again.fps == m.fps
+    assert not again.rotations.flags.writeable and not again.skeleton.offsets.flags.writeable
+    with pytest.raises(TypeError):
+        again.meta["x"] = 1  # still read-only

@@ -29,6 +29,20 @@ def _freeze(m: Mapping[str, Any] | None) -> Mapping[str, Any]:
     return MappingProxyType(dict(m or {}))
 
 
+def _rebuild(cls, kwargs: dict[str, Any]):
+    return cls(**kwargs)
+
+
+def _reduce(obj):
+    """Pickle support for the frozen types (their read-only ``meta`` mapping cannot be pickled):
+    rebuild through the constructor, so an unpickled object is validated and frozen again."""
+    import dataclasses
+
+    kw = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+    kw["meta"] = dict(obj.meta)
+    return _rebuild, (type(obj), kw)
+
+
 @dataclass(frozen=True, eq=False)
 class Skeleton:
     """A kinematic tree in its rest pose.
@@ -114,6 +128,8 @@ class Skeleton:
         object.__setattr__(self, "axes", _readonly(R.normalize(axes)))
         object.__setattr__(self, "limits", tuple(limits))
         object.__setattr__(self, "meta", _freeze(self.meta))
+
+    __reduce__ = _reduce
 
     # -- queries -----------------------------------------------------------
     @property
@@ -233,6 +249,8 @@ class Motion:
             rot = rot / norms[..., None]
         object.__setattr__(self, "rotations", _readonly(rot))
         object.__setattr__(self, "meta", _freeze(self.meta))
+
+    __reduce__ = _reduce
 
     @property
     def n_frames(self) -> int:

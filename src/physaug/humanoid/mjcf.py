@@ -351,6 +351,9 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         elif b == "chest":
             c = 0.70 * (kp["neck"] - o)
             axis, L = kp["neck"] - o, np.linalg.norm(kp["neck"] - o)
+            if L < 1e-3:  # chest joint at the neck base (cgspeed BVH): de Leva's length, mass below the joint
+                L = seg.length * sH
+                axis, c = np.array([0.0, 1.0, 0.0]), np.array([0.0, -0.35 * L, 0.0])
         elif b == "head":
             c = (1.0 - seg.com) * (kp["head_top"] - o)
             axis, L = kp["head_top"] - o, np.linalg.norm(kp["head_top"] - o)
@@ -457,7 +460,10 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         elif b in ("abdomen", "chest"):
             v = to_mj_vec(kp[dist] - o)
             r = (0.10 if b == "abdomen" else 0.11) * u
-            out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(v)}" size="{r:.5g}"/>')
+            if np.linalg.norm(v) > 1e-3:
+                out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(v)}" size="{r:.5g}"/>')
+            else:  # the segment has no length (cgspeed BVH: Spine1 and Neck coincide): a ball at the joint
+                out.append(f'<geom name="{b}" type="sphere" size="{r:.5g}"/>')
             if b == "chest":
                 a = to_mj_vec(kp["shoulder_l"] - o)
                 c = to_mj_vec(kp["shoulder_r"] - o)
