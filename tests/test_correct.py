@@ -112,6 +112,21 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     assert len(read_manifest(out / "manifest.jsonl")) == 4
 
 
+def test_worker_processes_match_one_process(tmp_path, clips):
+    """--workers 2 (a process pool: motions and skeletons are pickled) gives the same files as one process."""
+    paths, bad = clips
+    files = [paths[0], bad, paths[1]]
+    one = correct_files(files, tmp_path / "one", config=FAST, progress=False, report=False)
+    two = correct_files(files, tmp_path / "two", config=FAST, workers=2, progress=False, report=False)
+    assert (one["written"], one["rejected"]) == (two["written"], two["rejected"]) == (2, 1)
+    for name in ("clip0.npz", "clip1.npz"):
+        a, b = load_motion(tmp_path / "one" / name), load_motion(tmp_path / "two" / name)
+        assert a.allclose(b, atol=0)
+    ra = {r["source"]: r for r in read_manifest(tmp_path / "one" / "manifest.jsonl")}
+    rb = {r["source"]: r for r in read_manifest(tmp_path / "two" / "manifest.jsonl")}
+    assert all(ra[k].get("reward_mean") == rb[k].get("reward_mean") for k in ra)
+
+
 def test_killed_run_leaves_only_complete_files(tmp_path, clips):
     paths, _ = clips
     out = tmp_path / "out"

@@ -97,7 +97,8 @@ def aggregate(runs: Sequence[dict], cfg: Any = None) -> dict[str, Any]:
 
 
 SET_LABELS = {"real": "real only", "noise": "real + noise (1% std)", "ik": "real + IK", "cvae": "real + CVAE",
-              "ikcvae": "real + IK + CVAE", "physics": "real + IK + CVAE, physics-corrected"}
+              "ikcvae": "real + IK + CVAE", "physics": "real + IK + CVAE, physics-corrected",
+              "kept_uncorrected": "real + the same kept motions, uncorrected"}
 PRED_LABELS = {"gru": "residual GRU", "mlp": "siMLPe MLP", "zero": "zero velocity"}
 
 
