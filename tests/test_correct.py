@@ -54,9 +54,17 @@ def test_short_clip_succeeds_and_is_deterministic():
     np.testing.assert_array_equal(a.track.qpos, c.track.qpos)  # thread count does not matter
     d = correct_motion(m, config=FAST, seed=4)
     assert not np.array_equal(a.track.qpos[1:], d.track.qpos[1:])  # the seed does
-    # the corrected motion is on the source skeleton, at the control rate, and its errors are finite
+    # the corrected motion is on the source skeleton, at the source's frame rate (120 Hz: 12 control
+    # steps of 1/30 s = 49 frames, as the input), and its errors are finite
     assert a.motion.skeleton.joint_names == m.skeleton.joint_names
-    assert a.motion.fps == 30.0 and a.motion.n_frames == 13
+    assert a.motion.fps == m.fps == 120.0 and a.motion.n_frames == m.n_frames == 49
+    assert a.row["output_fps"] == 120.0 and a.row["output_frames"] == 49
+    # at the control steps it is the simulated (back-mapped) pose: every 4th frame
+    from physaug.humanoid import Retargeter, build_humanoid
+
+    rt = Retargeter(build_humanoid(m.skeleton), m.skeleton)
+    sim = rt.to_motion(a.track.qpos, 30.0, offset=a.reference.offset, like=m.slice(0, None, 4))
+    np.testing.assert_allclose(a.motion.positions()[::4], sim.positions(), atol=1e-9)
     assert np.all(a.track.body_error < 0.5) and np.isfinite(a.row["mpjpe_m"])
     assert set(a.before) == set(a.after) and "skate_mm_per_frame" in a.after
     assert a.row["residual_forces"] is False
@@ -101,7 +109,8 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     for r in rows:
         if r["status"] == "ok":
             back = load_motion(out / r["output"])
-            assert back.n_frames == r["simulated_frames"]
+            assert back.n_frames == r["output_frames"] == (r["simulated_frames"] - 1) * 4 + 1  # at 120 Hz, as read
+            assert back.fps == 120.0
             assert (out / r["curves"]).exists()
     assert (out / "report.md").exists() and (out / "run.json").exists()
     assert (out / "curves" / "clip0.png").exists()

@@ -109,6 +109,48 @@ def _examples(ctx: Any, out: Path, kept: list[dict], n: int, fps: float) -> list
     return shown
 
 
+def _markdown_html(md: str) -> str:
+    """The benchmark's markdown (headings, pipe tables, bullet lists, paragraphs) as HTML; images
+    are left out (the report embeds the plot itself)."""
+    out: list[str] = []
+    table: list[list[str]] = []
+    items: list[str] = []
+
+    def flush() -> None:
+        if table:
+            head, body = table[0], [r for r in table[1:] if not all(set(c) <= set("-: ") for c in r)]
+            out.append("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"
+                       + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
+                       + "</table>")
+            table.clear()
+        if items:
+            out.append("<ul>" + "".join(f"<li>{html.escape(x)}</li>" for x in items) + "</ul>")
+            items.clear()
+
+    for line in md.splitlines():
+        t = line.strip()
+        if t.startswith("|"):
+            if items:
+                flush()
+            table.append([c.strip() for c in t.strip("|").split("|")])
+            continue
+        if t.startswith("- "):
+            if table:
+                flush()
+            items.append(t[2:])
+            continue
+        flush()
+        if not t or t.startswith("!["):
+            continue
+        if t.startswith("#"):
+            level = min(6, len(t) - len(t.lstrip("#")) + 2)  # '# x' -> h3 under the report's h2
+            out.append(f"<h{level}>{html.escape(t.lstrip('#').strip())}</h{level}>")
+        else:
+            out.append(f"<p>{html.escape(t)}</p>")
+    flush()
+    return "\n".join(out)
+
+
 def _prediction_section(ctx: Any, out: Path) -> str:
     """The motion-prediction table and plot, when ``out/prediction`` holds a benchmark run
     (``physaug benchmark-prediction --out OUT/prediction``)."""
@@ -120,7 +162,7 @@ def _prediction_section(ctx: Any, out: Path) -> str:
     if not (pred / "prediction.md").exists():
         return ""
     sec = report_section(pred)
-    parts = ["<h2>Motion prediction</h2>", "<pre>" + html.escape(sec["markdown"]) + "</pre>"]
+    parts = ["<h2>Motion prediction</h2>", _markdown_html(sec["markdown"])]
     if Path(sec["plot"]).exists():
         shutil.copyfile(sec["plot"], out / "prediction.png")
         parts.append('<img src="prediction.png" alt="MPJPE against horizon">')

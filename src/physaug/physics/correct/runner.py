@@ -161,6 +161,10 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
         "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
     }
+    # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
+    if abs(out.fps - motion.fps) > 1e-9:
+        out = resample(out, motion.fps)
+    row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames)})
     if bundle is not None:
         row.update({"policy": bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
                     "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
