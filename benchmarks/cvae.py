@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
-    ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae"))
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_prior"))
     ap.add_argument("--preset", default=None)
     ap.add_argument("--epochs", type=int)
     ap.add_argument("--n", type=int, default=None, help="generated motions per class (default 50)")

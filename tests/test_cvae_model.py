@@ -213,6 +213,27 @@ def test_adversarial_warm_up(sample_clips, tmp_path):
         _cfg(adv_start_epoch=-1)
 
 
+def test_discriminators_on_prior_samples_only(sample_clips, tmp_path):
+    """adv_fakes = "prior": the discriminators train and the generator gets their gradient;
+    a checkpoint of the other setting is not resumed."""
+    import json
+
+    from physaug.augment.cvae.train import train
+    from physaug.errors import ValidationError
+
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2, adv_fakes="prior"), tmp_path / "p", progress=False)
+    rows = [json.loads(r) for r in (tmp_path / "p" / "log.jsonl").read_text().splitlines()]
+    assert all(np.isfinite(r["d_seq"]) and np.isfinite(r["adv_frame"]) for r in rows)
+    both = torch.load(tmp_path / "p" / "model.pt", weights_only=False)
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2), tmp_path / "b", progress=False)
+    other = torch.load(tmp_path / "b" / "model.pt", weights_only=False)
+    assert any(not torch.equal(both["cvae"][k], other["cvae"][k]) for k in both["cvae"])
+    with pytest.raises(ValidationError):
+        train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=3), tmp_path / "p", progress=False)
+    with pytest.raises(ValidationError):
+        _cfg(adv_fakes="recon")
+
+
 def test_cli_train_and_augment(sample_dir, tmp_path):
     from physaug.cli import main
     from physaug.evaluate.recognition import read_manifest

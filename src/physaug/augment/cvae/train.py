@@ -62,6 +62,8 @@ class CVAEConfig:
     adv_form: str = "minimax"
     #: epochs trained as a plain CVAE before the discriminators join (0: from the start)
     adv_start_epoch: int = 0
+    #: the discriminators' fakes: "both" (reconstructions and prior samples) or "prior" (prior samples only)
+    adv_fakes: str = "both"
     # bookkeeping
     seed: int = 0
     threads: int = 2
@@ -76,6 +78,8 @@ class CVAEConfig:
                   "checkpoint_every"):
             if int(getattr(self, k)) < 1:
                 raise ValidationError(f"cvae config: {k} must be >= 1, got {getattr(self, k)}")
+        if self.adv_fakes not in ("both", "prior"):
+            raise ValidationError(f"cvae config: adv_fakes must be 'both' or 'prior', got {self.adv_fakes!r}")
         if self.adv_start_epoch < 0:
             raise ValidationError(f"cvae config: adv_start_epoch must be >= 0, got {self.adv_start_epoch}")
         if self.lr <= 0 or self.lr_discriminator <= 0:
@@ -216,9 +220,10 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
     z = torch.randn(mu.shape, generator=gen)
     x_prior = cvae.decoder(z, c, T)
     out: dict[str, float] = {}
+    prior_only = cfg.adv_fakes == "prior"
     if disc is not None:
-        fake = torch.cat([x_hat, x_prior]).detach()
-        cc = torch.cat([c, c])
+        fake = (x_prior if prior_only else torch.cat([x_hat, x_prior])).detach()
+        cc = c if prior_only else torch.cat([c, c])
         d_loss_s = M.discriminator_loss(disc.seq(x, c), disc.seq(fake, cc))
         d_loss_f = M.discriminator_loss(disc.frame(x, c), disc.frame(fake, cc))
         opt_d.zero_grad(set_to_none=True)
@@ -234,8 +239,8 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
     out["prior"] = float(l_pri.detach())
     out["kl"] = float(M.kl_divergence(mu, logvar).mean().detach())
     if disc is not None:
-        fake = torch.cat([x_hat, x_prior])
-        cc = torch.cat([c, c])
+        fake = x_prior if prior_only else torch.cat([x_hat, x_prior])
+        cc = c if prior_only else torch.cat([c, c])
         for p in disc.parameters():
             p.requires_grad_(False)
         a_s = M.generator_adv_loss(disc.seq(fake, cc), cfg.adv_form)
@@ -254,7 +259,7 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
 
 
 _DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators",
-                       "adv_start_epoch")
+                       "adv_start_epoch", "adv_fakes")
 
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
