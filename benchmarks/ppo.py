@@ -120,6 +120,7 @@ def report_run(run: Path, held_refs, hum) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="short throughput runs, no kick training")
+    ap.add_argument("--torch-threads", type=int, help="torch threads of the update (default: the config's)")
     ap.add_argument("--sb3", action="store_true", help="also measure stable-baselines3")
     ap.add_argument("--run", type=Path, help="report a finished train-policy run instead of training")
     ap.add_argument("--minutes", type=float, default=60.0, help="training budget for the kick policy")
@@ -156,6 +157,9 @@ def main() -> None:
     steps = 8 * 4096 if args.quick else 32 * 4096
     cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")  # the kick run's settings
     cfg.total_steps, cfg.eval_every, cfg.ckpt_every, cfg.nthread = steps, 10 ** 9, 10 ** 9, 2
+    if args.torch_threads:
+        cfg.torch_threads = args.torch_threads
+    print(f"torch_threads: {cfg.torch_threads}")
     src = IKSource(hum, train_m, spec, seed=0)
     out = args.out / "throughput"
     import shutil

@@ -36,7 +36,7 @@ class TrainConfig:
     n_envs: int = 64
     n_steps: int = 64
     nthread: int = 2
-    torch_threads: int = 1  #: the update is faster on one thread than on two contended ones (measured)
+    torch_threads: int = 1  #: threads of the update (the rollout uses one); 2 pays only on an idle machine
     control_hz: float = 30.0
     sim_hz: float = 120.0
     fall_tol: float = 0.5
@@ -237,6 +237,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
             ep_returns, ep_lens, ep_means = [], [], []
+            torch.set_num_threads(1)  # the rollout's small forwards: one thread (the physics has the cores)
             for t in range(T):
                 x = torch.as_tensor(obs, dtype=torch.float32)
                 with torch.no_grad():
@@ -265,6 +266,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     nxt = env.obs()
                 obs = nxt
             t_roll = time.perf_counter() - t0 - t_gen
+            torch.set_num_threads(max(1, cfg.torch_threads))  # the update: the physics is idle now
             with torch.no_grad():
                 raw_next = torch.as_tensor(buf_next.reshape(T * n, -1))
                 nv = ac.value(ac.norm(raw_next)).numpy().reshape(T, n)
