@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="local worker processes (the physics threads are split among them); with "
                         "--ray-address local: Ray CPUs")
     p.add_argument("--seed", type=int, default=0, help="random seed (clip seeds mix it with the file name)")
-    p.add_argument("--fps", type=float, default=30.0, help="control rate = output frame rate (Hz)")
+    p.add_argument("--fps", type=float, default=30.0, help="control rate (Hz); the corrected motions are written at the source's frame rate")
     p.add_argument("--sim-hz", type=float, default=240.0, help="physics rate (Hz)")
     p.add_argument("--format", choices=["same", "amc", "bvh", "npz"], default="same", help="output format")
     p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
