@@ -233,18 +233,19 @@ class Retargeter:
         self.mapped = {k: self.kp_index[k] for k in MAPPED_KEYPOINTS + END_KEYPOINTS}
 
     # ------------------------------------------------------------------
-    def body_rotations(self, motion: Motion) -> np.ndarray:
+    def body_rotations(self, motion: Motion, *, fk_result: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """``[T, 16, 4]`` humanoid body world rotations (physaug frame) for ``motion``.
 
         Bodies are fitted root to leaves: each body's joint sits where its parent
         put it, and the body turns (weighted Kabsch) so that its rest keypoints
         point at the scaled source keypoints (when the humanoid has the source's
         proportions; otherwise along the source's segment directions), with the
-        twist taken from the source frame joint (three axis points of small weight)."""
+        twist taken from the source frame joint (three axis points of small weight).
+        ``fk_result``: the motion's ``fk`` (positions, global rotations) when the caller has it."""
         if motion.skeleton is not self.skeleton and not motion.skeleton.allclose(self.skeleton, atol=1e-6):
             raise ValidationError("Retargeter: the motion's skeleton differs from the bound skeleton "
                                   f"({motion.skeleton.name!r} vs {self.skeleton.name!r})")
-        pos, grot = fk(self.skeleton, motion.rotations, motion.root_pos)
+        pos, grot = fk(self.skeleton, motion.rotations, motion.root_pos) if fk_result is None else fk_result
         pos = pos * self.scale
         T = motion.n_frames
         hum = self.model.keypoints
@@ -415,8 +416,8 @@ class Retargeter:
             if abs(like.fps - fps) > 1e-6:
                 raise ValidationError(f"to_motion: 'like' is at {like.fps:g} fps, the trajectory at {fps:g}")
             like = like.slice(0, T)
-            G_like = self.body_rotations(like)
-            _, glob_like = fk(sk, like.rotations, like.root_pos)
+            pos_like, glob_like = fk(sk, like.rotations, like.root_pos)
+            G_like = self.body_rotations(like, fk_result=(pos_like, glob_like))
             delta = R.mul(G, R.conj(G_like))  # [T, 16, 4] each body's change against like
             for j in range(J):
                 if j in self.primary:

@@ -321,13 +321,11 @@ def _name_provenance(it: AugItem) -> AugItem:
     if info.get("dataset") == "hdm05" and info.get("actor"):
         it.actors = sorted(set(it.actors) | {str(info["actor"])})
         tag = info.get("tag")
-        if tag and str(tag).startswith("cvae"):
-            it.actors = sorted(set(it.actors) | {a for a in (_actor_of(s) for s in it.sources) if a})
-            return it
-        stem = it.path.stem
-        src = stem[: -len(tag) - 1] if tag and stem.endswith("_" + str(tag)) else stem
-        if src not in it.sources:
-            it.sources.append(src)
+        if not (tag and str(tag).startswith("cvae")):
+            stem = it.path.stem
+            src = stem[: -len(tag) - 1] if tag and stem.endswith("_" + str(tag)) else stem
+            if src not in it.sources:
+                it.sources.append(src)
     it.actors = sorted(set(it.actors) | {a for a in (_actor_of(s) for s in it.sources) if a})
     return it
 

@@ -117,7 +117,8 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     else:
         hum = humanoid or build_humanoid(motion.skeleton)
     rt = Retargeter(hum, motion.skeleton)
-    ref = rt.to_reference(motion, fps=cfg.control_hz, feet=cfg.reference_feet)
+    src_ctrl = resample(motion, cfg.control_hz)  # the frames the humanoid tracks
+    ref = rt.to_reference(src_ctrl, feet=cfg.reference_feet)
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.control_hz:g} Hz)")
@@ -131,7 +132,6 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
         tracker.close()
-    src_ctrl = resample(motion, cfg.control_hz)  # the frames to_reference tracked
     # joints the humanoid lacks (clavicles, second spine bone, toes, fingers) keep the source's motion
     back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
                         like=src_ctrl)

@@ -204,15 +204,15 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     motions = [motions] if single else list(motions)
     hum = humanoid if humanoid is not None else policy.build_humanoid()
     fps = float(policy.env.get("control_hz", 30.0))
-    rts, refs = [], []
+    rts, refs, likes = [], [], []
     for m in motions:
         rt = Retargeter(hum, m.skeleton)
         rts.append(rt)
-        refs.append(rt.to_reference(m, fps=fps))
+        likes.append(resample(m, fps) if abs(m.fps - fps) > 1e-9 else m)  # the frames the policy tracks
+        refs.append(rt.to_reference(likes[-1]))
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
-    for m, rt, ref, tr in zip(motions, rts, refs, results):
-        like = resample(m, fps) if abs(m.fps - fps) > 1e-9 else m
+    for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):
         mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source, like=like)
         meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.get("residual_force")),
                 "feedforward": bool(policy.env.get("feedforward", False)),
