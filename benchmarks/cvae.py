@@ -10,6 +10,10 @@ Setting: the six MotionAug classes in ../shared/data, train on actors bd, bk, dg
    every generated set: recognition accuracy, FID (vs real training-actor clips; ``fid_heldout_*``:
    vs the held-out actor's real clips, ACTOR's FID_test), diversity, multimodality.
 
+``--seeds 0 1 ...``: also train full and ablation with each further training seed (in
+``--out/seed<k>/``) and print ``fid_full_mean`` / ``fid_no_discriminators_mean`` (and the accuracies)
+over all seeds, with per-seed lines; one run's FID moves by ~0.5-1 between training seeds.
+
 Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
 run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
 """
@@ -59,12 +63,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
-    ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_prior"))
+    ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_proj"))
     ap.add_argument("--preset", default=None)
     ap.add_argument("--epochs", type=int)
     ap.add_argument("--n", type=int, default=None, help="generated motions per class (default 50)")
     ap.add_argument("--recogniser-epochs", type=int, default=None)
     ap.add_argument("--gif", action="store_true")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0],
+                    help="training seeds of full and ablation (the first gives the headline lines)")
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -91,8 +97,9 @@ def main(argv=None) -> int:
     assert sorted({c.actor for c in train_c}) == TRAIN_ACTORS, sorted({c.actor for c in train_c})
 
     models, minutes = {}, {}
+    seed0, more = args.seeds[0], args.seeds[1:]
     for name, disc in (("full", True), ("no_discriminators", False)):
-        cfg = load_config(preset, epochs=epochs, discriminators=disc)
+        cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=seed0)
         t0 = time.perf_counter()
         path = train(train_c, CLASSES, cfg, out / name, progress=not args.quick)
         b = load_model(path)
@@ -115,6 +122,16 @@ def main(argv=None) -> int:
         raw = [decode(f, b.spec, b.reference, project_dofs=False) for f in sample_features(b, CLASSES[0], 8, 0)]
         proj[name] = dof_projection_error(b.reference, np.concatenate([m.rotations for m in raw]))
         sets["generated" if name == "full" else name] = (ms, ls)
+    for k in more:  # further training seeds: the same protocol, scored beside the headline sets
+        for name, disc in (("full", True), ("no_discriminators", False)):
+            cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=k)
+            b = load_model(train(train_c, CLASSES, cfg, out / f"seed{k}" / name, progress=not args.quick))
+            ms, ls = [], []
+            for j, c in enumerate(CLASSES):
+                g = generate(b, c, n, seed=j)
+                ms += g
+                ls += [c] * len(g)
+            sets[f"seed{k}_{name}"] = (ms, ls)
     ik, ik_note = ik_set(train_c, CLASSES, n, 0)
     if ik is not None:
         sets["ik"] = ik
@@ -149,6 +166,16 @@ def main(argv=None) -> int:
         "epochs": models["full"].epoch,
         "generated_per_class": n,
     }
+    if more:
+        for name, key in (("full", "generated"), ("no_discriminators", "no_discriminators")):
+            runs = [res[key]] + [res[f"seed{k}_{name}"] for k in more]
+            for k, r in zip(args.seeds, runs):
+                lines[f"fid_{name}_seed{k}"] = r["fid"]
+                lines[f"recog_acc_{name}_seed{k}"] = r["accuracy"]
+            lines[f"fid_{name}_mean"] = float(np.mean([r["fid"] for r in runs]))
+            lines[f"recog_acc_{name}_mean"] = float(np.mean([r["accuracy"] for r in runs]))
+            lines[f"multimodality_{name}_mean"] = float(np.mean([r["multimodality"] for r in runs]))
+        lines["seeds"] = len(args.seeds)
     if "ik" in res:
         gi = res["generated_ik_classes"]
         lines.update({"ik_classes": len(res["ik"]["classes"]),

@@ -67,6 +67,71 @@ def test_minimax_gradient_pushes_fakes_up():
     assert logit.grad.item() == pytest.approx(-torch.sigmoid(torch.tensor(0.3)).item())
 
 
+def test_feature_matching_by_hand():
+    real = torch.tensor([[1.0, 0.0], [3.0, 2.0]])  # mean (2, 1)
+    fake = torch.tensor([[0.0, 0.0], [0.0, 4.0]], requires_grad=True)  # mean (0, 2)
+    loss = M.feature_matching_loss(real, fake)
+    assert loss.item() == pytest.approx(4.0 + 1.0)
+    loss.backward()
+    # d/d fake_ij of sum_j (r_j - mean_i f_ij)^2 = -2 (r_j - m_j) / n: each fake row moves towards the real mean
+    assert torch.allclose(fake.grad, torch.tensor([[-2.0, 1.0], [-2.0, 1.0]]))
+    # frames of a frame discriminator are pooled with the batch: [B, T, H] as [B*T, H]
+    r3, f3 = torch.randn(2, 3, 4), torch.randn(2, 3, 4)
+    assert M.feature_matching_loss(r3, f3).item() == pytest.approx(
+        float(torch.sum((r3.mean((0, 1)) - f3.mean((0, 1))) ** 2)), rel=1e-6)
+    assert M.feature_matching_loss(r3, r3.clone()).item() == 0.0
+
+
+def test_discriminator_features_feed_their_heads():
+    torch.manual_seed(0)
+    d = M.Discriminators(5, 3, 8)
+    x, c = torch.randn(2, 7, 5), torch.eye(3)[[0, 2]]
+    assert d.seq.features(x, c).shape == (2, 8) and d.frame.features(x, c).shape == (2, 7, 8)
+    assert torch.allclose(d.seq.head(d.seq.features(x, c))[:, 0], d.seq(x, c))
+    assert torch.allclose(d.frame.net[-1](d.frame.features(x, c))[..., 0], d.frame(x, c))
+
+
+def test_r1_penalty_closed_form():
+    """Linear discriminators: the gradient of the logit is the weight, so R1 = |w|^2 (per frame)
+    or T |w|^2 (a sequence logit summing T frames)."""
+    w = torch.tensor([1.0, -2.0, 0.5])
+
+    class Frame(torch.nn.Module):
+        def forward(self, x, c):
+            return (x * w).sum(-1)  # [B, T]
+
+    class Seq(torch.nn.Module):
+        def forward(self, x, c):
+            return (x * w).sum((-1, -2))  # [B]
+
+    x, c = torch.randn(4, 6, 3), torch.zeros(4, 2)
+    assert M.r1_penalty(Frame(), x, c).item() == pytest.approx(5.25)
+    assert M.r1_penalty(Seq(), x, c).item() == pytest.approx(6 * 5.25)
+    assert not x.requires_grad  # the caller's tensor is left alone
+
+
+def test_projection_discriminators_by_hand():
+    """conditioning = "projection": logit = psi(phi(x)) + <W c, phi(x)>, the class is not in the input."""
+    torch.manual_seed(0)
+    d = M.Discriminators(5, 3, 8, conditioning="projection")
+    assert d.seq.lstm.input_size == 5 and d.frame.net[0].in_features == 5
+    x, c = torch.randn(2, 7, 5), torch.eye(3)[[0, 2]]
+    h_s, h_f = d.seq.features(x, c), d.frame.features(x, c)
+    # the embedding starts at zero: the class changes nothing yet
+    assert torch.allclose(d.seq(x, c), d.seq.head(h_s)[:, 0])
+    with torch.no_grad():
+        d.seq.embed.weight.copy_(torch.arange(24.0).reshape(8, 3) / 10)
+        d.frame.embed.weight.copy_(-torch.arange(24.0).reshape(8, 3) / 10)
+    e = torch.arange(24.0).reshape(8, 3).T / 10  # row k: the embedding of class k
+    want_s = d.seq.head(h_s)[:, 0] + (h_s * e[[0, 2]]).sum(-1)
+    want_f = d.frame.net[-1](h_f)[..., 0] - (h_f * e[[0, 2]][:, None]).sum(-1)
+    assert torch.allclose(d.seq(x, c), want_s, atol=1e-6)
+    assert torch.allclose(d.frame(x, c), want_f, atol=1e-6)
+    assert not torch.allclose(d.seq(x, torch.eye(3)[[1, 1]]), d.seq(x, c))
+    with pytest.raises(ValueError):
+        M.Discriminators(5, 3, 8, conditioning="film")
+
+
 def test_shapes():
     torch.manual_seed(0)
     B, T, F, C = 3, 10, 22, 4
@@ -232,6 +297,24 @@ def test_discriminators_on_prior_samples_only(sample_clips, tmp_path):
         train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=3), tmp_path / "p", progress=False)
     with pytest.raises(ValidationError):
         _cfg(adv_fakes="recon")
+
+
+@pytest.mark.parametrize("fakes", ["prior", "both"])
+def test_feature_matching_generator_term(sample_clips, tmp_path, fakes):
+    """adv_form = "feature_matching": finite, non-negative generator terms; the discriminators
+    still train on the GAN value; the weights differ from the non-saturating run."""
+    import json
+
+    from physaug.augment.cvae.train import train
+
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2, adv_fakes=fakes, adv_form="feature_matching"),
+          tmp_path / "fm", progress=False)
+    rows = [json.loads(r) for r in (tmp_path / "fm" / "log.jsonl").read_text().splitlines()]
+    assert all(r["adv_seq"] >= 0 and r["adv_frame"] >= 0 and np.isfinite(r["d_seq"]) for r in rows)
+    train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=2, adv_fakes=fakes), tmp_path / "ns", progress=False)
+    a = torch.load(tmp_path / "fm" / "model.pt", weights_only=False)["cvae"]
+    b = torch.load(tmp_path / "ns" / "model.pt", weights_only=False)["cvae"]
+    assert any(not torch.equal(a[k], b[k]) for k in a)
 
 
 def test_cli_train_and_augment(sample_dir, tmp_path):

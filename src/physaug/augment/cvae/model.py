@@ -78,35 +78,76 @@ class Decoder(nn.Module):
         return self.out(y)
 
 
-class SequenceDiscriminator(nn.Module):
+#: how a discriminator reads the class: appended to its input ("concat"), or as a projection
+#: term ``<embed(c), phi(x)>`` added to its logit (Miyato & Koyama 2018's projection discriminator)
+CONDITIONINGS = ("concat", "projection")
+
+
+class _Conditioned(nn.Module):
+    """Shared class conditioning of the discriminators: ``conditional`` and ``conditioning``."""
+
+    def _setup(self, n_classes: int, hidden: int, conditional: bool, conditioning: str) -> int:
+        if conditioning not in CONDITIONINGS:
+            raise ValueError(f"conditioning must be one of {CONDITIONINGS}, got {conditioning!r}")
+        self.conditional, self.conditioning = bool(conditional), conditioning
+        self.concat = self.conditional and conditioning == "concat"
+        self.embed = None
+        if self.conditional and not self.concat:
+            self.embed = nn.Linear(n_classes, hidden, bias=False)
+            nn.init.zeros_(self.embed.weight)  # starts unconditional; the class term is learnt
+        return n_classes if self.concat else 0
+
+    def _input(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        if self.concat:
+            return torch.cat([x, c[:, None].expand(x.shape[0], x.shape[1], c.shape[-1])], dim=-1)
+        return x
+
+    def _logit(self, out: torch.Tensor, h: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """``out [B, ..., 1]`` the unconditional head's output; ``h [B, ..., H]`` its input."""
+        logit = out[..., 0]
+        if self.embed is not None:
+            e = self.embed(c)
+            logit = logit + (h * (e[:, None] if h.dim() == 3 else e)).sum(-1)
+        return logit
+
+
+class SequenceDiscriminator(_Conditioned):
     """``Dis^s``: LSTM over the whole window (and the class), a logit per window."""
 
-    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True):
+    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True,
+                 conditioning: str = "concat"):
         super().__init__()
-        self.conditional = conditional
-        self.lstm = nn.LSTM(n_features + (n_classes if conditional else 0), hidden, batch_first=True)
+        extra = self._setup(n_classes, hidden, conditional, conditioning)
+        self.lstm = nn.LSTM(n_features + extra, hidden, batch_first=True)
         self.head = nn.Linear(hidden, 1)
 
+    def features(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """``[B, hidden]`` the last hidden state (the head's input)."""
+        _, (h, _) = self.lstm(self._input(x, c))
+        return h[-1]
+
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        if self.conditional:
-            x = torch.cat([x, c[:, None].expand(x.shape[0], x.shape[1], c.shape[-1])], dim=-1)
-        _, (h, _) = self.lstm(x)
-        return self.head(h[-1])[:, 0]
+        h = self.features(x, c)
+        return self._logit(self.head(h), h, c)
 
 
-class FrameDiscriminator(nn.Module):
+class FrameDiscriminator(_Conditioned):
     """``Dis^f``: MLP over single poses (and the class), a logit per frame."""
 
-    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True):
+    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True,
+                 conditioning: str = "concat"):
         super().__init__()
-        self.conditional = conditional
-        self.net = nn.Sequential(nn.Linear(n_features + (n_classes if conditional else 0), hidden), nn.LeakyReLU(0.2),
+        extra = self._setup(n_classes, hidden, conditional, conditioning)
+        self.net = nn.Sequential(nn.Linear(n_features + extra, hidden), nn.LeakyReLU(0.2),
                                  nn.Linear(hidden, hidden), nn.LeakyReLU(0.2), nn.Linear(hidden, 1))
 
+    def features(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """``[B, T, hidden]`` the last hidden layer's activations (the output layer's input)."""
+        return self.net[:-1](self._input(x, c))
+
     def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-        if self.conditional:
-            x = torch.cat([x, c[:, None].expand(x.shape[0], x.shape[1], c.shape[-1])], dim=-1)
-        return self.net(x)[..., 0]  # [B, T]
+        h = self.features(x, c)
+        return self._logit(self.net[-1](h), h, c)  # [B, T]
 
 
 class CVAE(nn.Module):
@@ -135,10 +176,11 @@ class CVAE(nn.Module):
 
 
 class Discriminators(nn.Module):
-    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True):
+    def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True,
+                 conditioning: str = "concat"):
         super().__init__()
-        self.seq = SequenceDiscriminator(n_features, n_classes, hidden, conditional)
-        self.frame = FrameDiscriminator(n_features, n_classes, hidden, conditional)
+        self.seq = SequenceDiscriminator(n_features, n_classes, hidden, conditional, conditioning)
+        self.frame = FrameDiscriminator(n_features, n_classes, hidden, conditional, conditioning)
 
 
 # ---------------------------------------------------------------------------
@@ -177,3 +219,22 @@ def generator_adv_loss(fake_logits: torch.Tensor, form: str = "minimax") -> torc
     if form == "nonsaturating":
         return -torch.mean(F.logsigmoid(fake_logits))
     raise ValueError(f"adv_form must be 'minimax' or 'nonsaturating', got {form!r}")
+
+
+def r1_penalty(disc: nn.Module, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    """Mescheder et al. (2018)'s R1 term ``E ||grad_x D(x)||^2`` on real inputs ``x [B, T, F]``
+    (the logit's gradient; for a frame discriminator per frame, then averaged over frames)."""
+    x = x.detach().requires_grad_(True)
+    logits = disc(x, c)
+    (g,) = torch.autograd.grad(logits.sum(), x, create_graph=True)
+    per = g.pow(2).sum(-1)  # [B, T]: a sequence logit's gradient spreads over the frames
+    return per.sum(-1).mean() if logits.dim() == 1 else per.mean()
+
+
+def feature_matching_loss(real_features: torch.Tensor, fake_features: torch.Tensor) -> torch.Tensor:
+    """Salimans et al. (2016)'s generator term: ``|| E[f(x)] - E[f(G(z))] ||^2`` of a discriminator's
+    last hidden features ``f`` (batch means; a frame discriminator's frames are pooled with its
+    batch). The real side is a constant target (no gradient)."""
+    r = real_features.detach().reshape(-1, real_features.shape[-1]).mean(0)
+    f = fake_features.reshape(-1, fake_features.shape[-1]).mean(0)
+    return torch.sum((r - f) ** 2)

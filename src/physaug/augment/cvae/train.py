@@ -30,6 +30,9 @@ from physaug.errors import ValidationError
 log = logging.getLogger("physaug.cvae")
 
 CONFIG_DIR_CANDIDATES = ("configs/cvae",)
+#: the generator's adversarial term: the GAN value's fake part log(1 - D) (the paper), its
+#: non-saturating form -log D, or feature matching on the discriminators' last hidden layers
+ADV_FORMS = ("minimax", "nonsaturating", "feature_matching")
 
 
 @dataclass
@@ -46,6 +49,8 @@ class CVAEConfig:
     layers: int = 1
     discriminators: bool = True
     conditional_discriminators: bool = True
+    #: how they read the class: "concat" (appended to the input) or "projection" (Miyato & Koyama 2018)
+    discriminator_conditioning: str = "concat"
     # optimisation
     epochs: int = 150
     batch_size: int = 32
@@ -60,6 +65,8 @@ class CVAEConfig:
     w_adv_seq: float = 1.0
     w_adv_frame: float = 1.0
     adv_form: str = "minimax"
+    #: weight gamma of the discriminators' R1 gradient penalty gamma/2 E||grad D(x_real)||^2 (0: none)
+    r1_gamma: float = 0.0
     #: epochs trained as a plain CVAE before the discriminators join (0: from the start)
     adv_start_epoch: int = 0
     #: the discriminators' fakes: "both" (reconstructions and prior samples) or "prior" (prior samples only)
@@ -72,16 +79,21 @@ class CVAEConfig:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def validate(self) -> "CVAEConfig":
-        if self.adv_form not in ("minimax", "nonsaturating"):
-            raise ValidationError(f"cvae config: adv_form must be 'minimax' or 'nonsaturating', got {self.adv_form!r}")
+        if self.adv_form not in ADV_FORMS:
+            raise ValidationError(f"cvae config: adv_form must be one of {list(ADV_FORMS)}, got {self.adv_form!r}")
         for k in ("epochs", "batch_size", "crops_per_clip", "length", "latent", "hidden", "layers", "threads",
                   "checkpoint_every"):
             if int(getattr(self, k)) < 1:
                 raise ValidationError(f"cvae config: {k} must be >= 1, got {getattr(self, k)}")
+        if self.discriminator_conditioning not in ("concat", "projection"):
+            raise ValidationError("cvae config: discriminator_conditioning must be 'concat' or 'projection', got "
+                                  f"{self.discriminator_conditioning!r}")
         if self.adv_fakes not in ("both", "prior"):
             raise ValidationError(f"cvae config: adv_fakes must be 'both' or 'prior', got {self.adv_fakes!r}")
         if self.adv_start_epoch < 0:
             raise ValidationError(f"cvae config: adv_start_epoch must be >= 0, got {self.adv_start_epoch}")
+        if self.r1_gamma < 0:
+            raise ValidationError(f"cvae config: r1_gamma must be >= 0, got {self.r1_gamma}")
         if self.lr <= 0 or self.lr_discriminator <= 0:
             raise ValidationError("cvae config: learning rates must be positive")
         self.betas = tuple(float(b) for b in self.betas)  # type: ignore[assignment]
@@ -202,7 +214,8 @@ def build(cfg: CVAEConfig, n_features: int, n_classes: int):
 
     torch.manual_seed(cfg.seed)
     cvae = CVAE(n_features, n_classes, cfg.latent, cfg.hidden, cfg.layers)
-    disc = Discriminators(n_features, n_classes, cfg.hidden, cfg.conditional_discriminators) if cfg.discriminators else None
+    disc = (Discriminators(n_features, n_classes, cfg.hidden, cfg.conditional_discriminators,
+                           cfg.discriminator_conditioning) if cfg.discriminators else None)
     opt_g = torch.optim.Adam(cvae.parameters(), lr=cfg.lr, betas=tuple(cfg.betas))
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.lr_discriminator, betas=tuple(cfg.betas)) if disc else None
     return cvae, disc, opt_g, opt_d
@@ -226,8 +239,13 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
         cc = c if prior_only else torch.cat([c, c])
         d_loss_s = M.discriminator_loss(disc.seq(x, c), disc.seq(fake, cc))
         d_loss_f = M.discriminator_loss(disc.frame(x, c), disc.frame(fake, cc))
+        d_total = d_loss_s + d_loss_f
+        if cfg.r1_gamma > 0:
+            r1 = M.r1_penalty(disc.seq, x, c) + M.r1_penalty(disc.frame, x, c)
+            d_total = d_total + 0.5 * cfg.r1_gamma * r1
+            out["r1"] = float(r1.detach())
         opt_d.zero_grad(set_to_none=True)
-        (d_loss_s + d_loss_f).backward()
+        d_total.backward()
         torch.nn.utils.clip_grad_norm_(disc.parameters(), cfg.grad_clip)
         opt_d.step()
         out["d_seq"] = float(d_loss_s.detach())
@@ -243,8 +261,21 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
         cc = c if prior_only else torch.cat([c, c])
         for p in disc.parameters():
             p.requires_grad_(False)
-        a_s = M.generator_adv_loss(disc.seq(fake, cc), cfg.adv_form)
-        a_f = M.generator_adv_loss(disc.frame(fake, cc), cfg.adv_form)
+        if cfg.adv_form == "feature_matching":
+            # real and fake batches hold the same classes (prior samples use the real batch's labels)
+            with torch.no_grad():
+                fs_real, ff_real = disc.seq.features(x, c), disc.frame.features(x, c)
+            ff_fake = disc.frame.features(fake, cc)
+            if not prior_only:  # reconstructions and prior samples: each against the real batch
+                fs_fake = disc.seq.features(fake, cc)
+                a_s = sum(M.feature_matching_loss(fs_real, h) for h in fs_fake.chunk(2))
+                a_f = sum(M.feature_matching_loss(ff_real, h) for h in ff_fake.chunk(2))
+            else:
+                a_s = M.feature_matching_loss(fs_real, disc.seq.features(fake, cc))
+                a_f = M.feature_matching_loss(ff_real, ff_fake)
+        else:
+            a_s = M.generator_adv_loss(disc.seq(fake, cc), cfg.adv_form)
+            a_f = M.generator_adv_loss(disc.frame(fake, cc), cfg.adv_form)
         for p in disc.parameters():
             p.requires_grad_(True)
         loss = loss + cfg.w_adv_seq * a_s + cfg.w_adv_frame * a_f
@@ -259,13 +290,14 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
 
 
 _DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators",
-                       "adv_start_epoch", "adv_fakes")
+                       "adv_start_epoch", "adv_fakes", "discriminator_conditioning", "r1_gamma")
 
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
     """The config fields a checkpoint must share to be resumed: all but ``epochs`` (which may
     grow) and ``preset`` (a name, not a setting), and without discriminators none of the
     discriminators' settings."""
+    cfg = {**CVAEConfig().to_dict(), **cfg}  # a setting added since the checkpoint: its default then
     drop = {"epochs", "preset"} | (set(_DISCRIMINATOR_ONLY) if not cfg.get("discriminators", True) else set())
     return {k: v for k, v in cfg.items() if k not in drop}
 
