@@ -135,7 +135,8 @@ def main(argv=None) -> int:
                   f"failed_s={None if r['failed_frame'] is None else round(r['failed_frame'] / r['fps'], 2)} "
                   f"({r.get('failure')}) "
                   f"err_cm={100 * r['body_error_mean_m']:.1f} mpjpe_cm={100 * r['mpjpe_m']:.1f} "
-                  f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f}", flush=True)
+                  f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f} retries={r.get('retries', 0)}",
+                  flush=True)
         succ = np.mean([r["success"] for r in rows])
 
         ok = [r for r in rows if r["success"]]
@@ -148,6 +149,7 @@ def main(argv=None) -> int:
 
         print(f"{name}_clips: {len(rows)}")
         print(f"{name}_success_rate: {succ:.3f}")
+        print(f"{name}_clips_retried: {sum(1 for r in rows if r.get('retries', 0))}")
         print(f"{name}_mpjpe_cm: {100 * np.mean(mp):.2f}" if mp else f"{name}_mpjpe_cm: nan")
         print(f"{name}_body_err_cm: {100 * np.mean([r['body_error_mean_m'] for r in rows]):.2f}")
         print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")

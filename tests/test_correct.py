@@ -88,12 +88,45 @@ def test_no_ground_penetration_beyond_tolerance():
 def test_failure_is_flagged_honestly():
     """A horizon-1, 1-sample controller (pure PD on the reference) cannot hold a 1.3 s kick."""
     m = load_motion(SAMPLE)
-    c = correct_motion(m, config=MPCConfig(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0),
-                       seed=0)
+    c = correct_motion(m, config=MPCConfig(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0,
+                                           retries=0), seed=0)
     bad = (c.track.body_error > 0.5)
     assert not c.row["success"]
     assert c.row["failed_frame"] is not None
     assert bad.any() or c.row["fell"]
+
+
+def test_retries_back_up_and_replan_only_after_the_failure():
+    """retries: after a failure the tracker goes back backtrack_s and replans with fresh noise. The
+    frames before the back-up point are the no-retry run's, bit for bit; what is reported is one
+    continuous trajectory; the same seed gives the same result; a clip that does not fail is the
+    same with or without retries."""
+    m = load_motion(SAMPLE)
+    base = dict(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0)
+    a = correct_motion(m, config=MPCConfig(**base, retries=0), seed=0)
+    cfg = MPCConfig(**base, retries=1, retry_samples=16, backtrack_s=0.5)
+    b = correct_motion(m, config=cfg, seed=0)
+    b2 = correct_motion(m, config=cfg, seed=0)
+    f0 = a.row["failed_frame"]
+    assert f0 is not None and f0 > 15 and a.track.info["retries"] == 0
+    assert b.track.info["retries"] == 1
+    tb = f0 - 15  # 0.5 s at 30 Hz before the first failure
+    np.testing.assert_array_equal(a.track.qpos[:tb + 1], b.track.qpos[:tb + 1])
+    assert not np.array_equal(a.track.qpos[tb + 1:tb + 5], b.track.qpos[tb + 1:tb + 5])
+    np.testing.assert_array_equal(b.track.qpos, b2.track.qpos)
+    # the reported errors are those of the kept trajectory
+    assert b.row["failed_frame"] == int(np.argmax(b.track.body_error > 0.5)) or b.row["fell"]
+    short = _short()
+    c0 = correct_motion(short, config=MPCConfig(samples=8, horizon=4, knots=2, retries=0), seed=3)
+    c3 = correct_motion(short, config=MPCConfig(samples=8, horizon=4, knots=2, retries=3), seed=3)
+    assert c0.row["success"] and c3.track.info["retries"] == 0
+    np.testing.assert_array_equal(c0.track.qpos, c3.track.qpos)
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError):
+        MPCConfig(retries=-1).validate()
+    with pytest.raises(ValidationError):
+        MPCConfig(retry_samples=0).validate()
 
 
 def test_batch_resume_and_rejection(tmp_path, clips):
@@ -140,7 +173,7 @@ def test_killed_run_leaves_only_complete_files(tmp_path, clips):
     paths, _ = clips
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "physaug.cli", "correct", *map(str, paths), "--out", str(out), "--samples", "8",
-           "--horizon", "4", "--no-progress"]
+           "--horizon", "4", "--retries", "1", "--no-progress"]
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
     p = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     man = out / "manifest.jsonl"
@@ -161,6 +194,8 @@ def test_killed_run_leaves_only_complete_files(tmp_path, clips):
     assert r.returncode == 0, r.stderr
     rows = read_manifest(man)
     assert sorted(x["output"] for x in rows) == ["clip0.npz", "clip1.npz", "clip2.npz"]
+    assert json.loads((out / "run.json").read_text())["config"]["config"]["retries"] == 1  # the CLI flag
+    assert all("retries" in x for x in rows)
 
 
 @pytest.mark.slow

@@ -36,6 +36,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--horizon", type=int, help="MPC horizon (control steps)")
     p.add_argument("--replan-every", type=int, help="control steps executed per plan")
     p.add_argument("--sigma", type=float, help="knot noise (rad)")
+    p.add_argument("--retries", type=int,
+                   help="after a failure, go back 1 s and replan with fresh noise and 64 samples, at most this many "
+                        "times per clip (default 3; 0: never)")
     p.add_argument("--threads", type=int, help="mujoco.rollout threads (default 2)")
     p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
     p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
@@ -49,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from physaug.physics.correct.runner import correct_files
 
     kw = {"control_hz": args.fps, "sim_hz": args.sim_hz, "reference_feet": args.reference_feet}
-    for k in ("samples", "horizon", "replan_every", "sigma"):
+    for k in ("samples", "horizon", "replan_every", "sigma", "retries"):
         v = getattr(args, k)
         if v is not None:
             kw[k] = v

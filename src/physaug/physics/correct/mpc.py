@@ -93,6 +93,10 @@ class MPCConfig:
     fall_angle_deg: float = 60.0  #: pelvis up-vector deviation from the reference's that counts as a fall
     error_limit: float = 0.5  #: m, mean body-position error above which the clip fails
     stop_on_failure: bool = True  #: stop simulating a clip once it has failed
+    # recovery: on a failure, go back ``backtrack_s`` and plan that stretch again with fresh noise
+    retries: int = 3  #: how many times a clip may back up and replan after a failure (0: never)
+    backtrack_s: float = 1.0  #: s of motion discarded before the failed frame on each retry
+    retry_samples: int | None = 64  #: K on a retried stretch (None: ``samples``)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -117,6 +121,10 @@ class MPCConfig:
             raise ValidationError("MPCConfig: sigma must be >= 0")
         if not 0.0 <= self.stance_noise <= 1.0:
             raise ValidationError(f"MPCConfig: stance_noise must be in [0, 1], got {self.stance_noise}")
+        if self.retries < 0 or self.backtrack_s <= 0:
+            raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
+        if self.retry_samples is not None and self.retry_samples < 1:
+            raise ValidationError("MPCConfig: retry_samples must be >= 1")
         if self.reference_feet not in ("contact", "source"):
             raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
@@ -292,12 +300,13 @@ class MPCTracker(RolloutPoolOwner):
             S_buf[:, h] = st
         return S_buf
 
-    def sample_noise(self, rng: np.random.Generator, contact=None) -> np.ndarray:
-        """``[K, knots, 45]`` knot offsets for one replanning: Gaussian, ``sigma`` per joint group,
-        sample 0 zero (the nominal plan); a leg whose foot the reference has in contact
-        (``contact [2]``, left and right, in [0, 1]) gets ``1 - (1 - stance_noise) * contact`` of it."""
+    def sample_noise(self, rng: np.random.Generator, contact=None, samples: int | None = None) -> np.ndarray:
+        """``[K, knots, 45]`` knot offsets for one replanning (``K = samples``, default the config's):
+        Gaussian, ``sigma`` per joint group, sample 0 zero (the nominal plan); a leg whose foot the
+        reference has in contact (``contact [2]``, left and right, in [0, 1]) gets
+        ``1 - (1 - stance_noise) * contact`` of it."""
         c = self.cfg
-        noise = rng.standard_normal((c.samples, c.knots, NU)) * self.sigma
+        noise = rng.standard_normal((samples or c.samples, c.knots, NU)) * self.sigma
         if c.stance_noise != 1.0 and contact is not None:
             for side, dims in enumerate(self._leg_dims):
                 noise[..., dims] *= 1.0 - (1.0 - c.stance_noise) * float(contact[side])
@@ -367,13 +376,20 @@ class MPCTracker(RolloutPoolOwner):
         plan = np.zeros((H, NU))
         steps = 0
         t = 0
-        S_buf = np.empty((K, H, self.nstate))
+        bufs = {K: np.empty((K, H, self.nstate))}
         cos_fall = np.cos(np.deg2rad(c.fall_angle_deg))
         failed = None
         fell = False
+        # recovery: the planner's (state, plan) at every replanning, to back up to after a failure
+        saved: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        retries, retry_until = 0, -1
+        back = max(1, int(round(c.backtrack_s * c.control_hz)))
         while t < T - 1:
+            saved[t] = (state.copy(), plan.copy())
+            K = (c.retry_samples or c.samples) if t < retry_until else c.samples
+            S_buf = bufs.setdefault(K, np.empty((K, H, self.nstate)))
             # samples: nominal + perturbed knots
-            noise = self.sample_noise(rng, refs["contact"][min(t + 1, len(pad) - 1)])
+            noise = self.sample_noise(rng, refs["contact"][min(t + 1, len(pad) - 1)], samples=K)
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
@@ -402,6 +418,18 @@ class MPCTracker(RolloutPoolOwner):
             t += n_exec
             if progress is not None:
                 progress(n_exec)
+            if failed is not None and retries < c.retries:
+                # back up: the latest replanning at least `back` frames before the failure, fresh noise
+                retries += 1
+                tb = max(k for k in saved if k <= max(0, failed - back))
+                state, plan = (a.copy() for a in saved[tb])
+                saved = {k: v for k, v in saved.items() if k <= tb}
+                if progress is not None:
+                    progress(tb - t)
+                retry_until = failed + 1
+                t, failed = tb, None
+                rng = np.random.default_rng([seed, retries])
+                continue
             if failed is not None and c.stop_on_failure:
                 break
         Tn = t + 1
@@ -414,7 +442,7 @@ class MPCTracker(RolloutPoolOwner):
         kind = None if failed is None else ("fall" if fall_mask[failed] else "error")
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
-                           info={"frames": T, "simulated_frames": Tn, "failure": kind})
+                           info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries})
 
     def _failed(self, qpos, refs, k, cos_fall) -> bool:
         xpos, xmat = self.humanoid.fk_mat(qpos)
