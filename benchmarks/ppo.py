@@ -1,9 +1,10 @@
 """Benchmark: PPO training throughput (this lean batched PPO vs stable-baselines3) and a kick policy.
 
 Prints ``name: value`` lines:
-  physics_only_env_steps_per_s the ceiling: 64 humanoids, 4 substeps, mujoco.rollout on 2 threads, no numpy/policy
+  physics_only_env_steps_per_s the ceiling: the config's humanoids (n_envs), 4 substeps, mujoco.rollout on
+                               2 threads, no numpy/policy
   train_env_steps_per_s        lean batched PPO (physaug.physics.ppo), whole training loop (motion
-                               generation + rollout + update), 2 physics threads, 64 envs
+                               generation + rollout + update), 2 physics threads, the kick config's envs
   rollout_env_steps_per_s      the same run, the rollout phase alone
   sb3_train_env_steps_per_s    stable-baselines3 PPO, SubprocVecEnv of 2 ImitationEnv (--sb3; needs
                                `pip install stable-baselines3`, not a dependency of physaug)
@@ -137,25 +138,28 @@ def main() -> None:
     held = ClipSource.from_motions(hum, held_m).refs
     spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
 
-    # the ceiling: physics alone (64 humanoids, 4 substeps, one mujoco.rollout per control step, 2 threads)
+    # the ceiling: physics alone (the config's humanoids, 4 substeps, one mujoco.rollout per control step,
+    # 2 threads)
     from physaug.physics.ppo.stream import StreamEnv
 
-    env = StreamEnv(hum, held[0], 64, nthread=2, sim_hz=120.0)
-    env.load(np.arange(64), [held[i % len(held)] for i in range(64)])
-    env.reset_idx(np.arange(64))
+    ne = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml").n_envs
+    env = StreamEnv(hum, held[0], ne, nthread=2, sim_hz=120.0)
+    env.load(np.arange(ne), [held[i % len(held)] for i in range(ne)])
+    env.reset_idx(np.arange(ne))
     from physaug.physics.env import pd_targets
 
-    ctrl = pd_targets(env.ref_qpos[np.arange(64), env.frame], np.zeros((64, 45)))
+    ctrl = pd_targets(env.ref_qpos[np.arange(ne), env.frame], np.zeros((ne, 45)))
     reps = 20 if args.quick else 60
     t = time.perf_counter()
     for _ in range(reps):
         env.sim.step(ctrl, env.nsub)
-    print(f"physics_only_env_steps_per_s: {64 * reps / (time.perf_counter() - t):.0f}")
+    print(f"physics_only_env_steps_per_s: {ne * reps / (time.perf_counter() - t):.0f}")
+    print(f"n_envs: {ne}")
     env.close()
 
     # throughput of the lean batched PPO (a fresh short run)
-    steps = 8 * 4096 if args.quick else 32 * 4096
     cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")  # the kick run's settings
+    steps = (8 if args.quick else 32) * cfg.n_envs * cfg.n_steps  # iterations of the config's batch
     cfg.total_steps, cfg.eval_every, cfg.ckpt_every, cfg.nthread = steps, 10 ** 9, 10 ** 9, 2
     if args.torch_threads:
         cfg.torch_threads = args.torch_threads
