@@ -59,6 +59,18 @@ def ik_set(train_clips, classes, n_per_class, seed):
     return ((ms, ls) if ms else None), note
 
 
+def generated_set(bundle, n_per_class: int):
+    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``."""
+    from physaug.augment.cvae.sample import generate
+
+    ms, ls = [], []
+    for k, c in enumerate(CLASSES):
+        g = generate(bundle, c, n_per_class, seed=k)
+        ms += g
+        ls += [c] * len(g)
+    return ms, ls
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
@@ -76,7 +88,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     from physaug.augment.cvae.representation import dof_projection_error
-    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.augment.cvae.sample import load_model
     from physaug.augment.cvae.train import load_config, train
     from physaug.evaluate.recognition import RecogniserConfig, evaluate_generation
     from physaug.io.atomic import atomic_write_json
@@ -110,11 +122,7 @@ def main(argv=None) -> int:
 
     sets, proj = {}, {}
     for name, b in models.items():
-        ms, ls = [], []
-        for k, c in enumerate(CLASSES):
-            g = generate(b, c, n, seed=k)
-            ms += g
-            ls += [c] * len(g)
+        ms, ls = generated_set(b, n)
         # the dof projection that decoding made (knees, feet, wrists...): measured on the raw decode
         from physaug.augment.cvae.representation import decode
         from physaug.augment.cvae.sample import sample_features
@@ -126,12 +134,7 @@ def main(argv=None) -> int:
         for name, disc in (("full", True), ("no_discriminators", False)):
             cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=k)
             b = load_model(train(train_c, CLASSES, cfg, out / f"seed{k}" / name, progress=not args.quick))
-            ms, ls = [], []
-            for j, c in enumerate(CLASSES):
-                g = generate(b, c, n, seed=j)
-                ms += g
-                ls += [c] * len(g)
-            sets[f"seed{k}_{name}"] = (ms, ls)
+            sets[f"seed{k}_{name}"] = generated_set(b, n)
     ik, ik_note = ik_set(train_c, CLASSES, n, 0)
     if ik is not None:
         sets["ik"] = ik

@@ -89,6 +89,23 @@ def sb3_rate(hum, refs, steps: int) -> float:
     return steps / dt
 
 
+def loop_rates(progress_csv: Path) -> dict:
+    """Throughput of a training run from its ``progress.csv``, the first (warm-up) iteration left
+    out, held-out evaluation excluded: env steps per second of the loop (generation + rollout +
+    update) and of the rollout, and the update's and generation's shares."""
+    import csv
+
+    rows = list(csv.DictReader(open(progress_csv)))
+    body = rows[1:]
+    roll = sum(float(r["rollout_s"]) for r in body)
+    upd = sum(float(r["update_s"]) for r in body)
+    gen = sum(float(r["gen_s"]) for r in body)
+    n = float(rows[-1]["env_steps"]) - float(rows[0]["env_steps"])
+    tot = roll + upd + gen
+    return {"train_env_steps_per_s": n / tot, "rollout_env_steps_per_s": n / roll, "update_share": upd / tot,
+            "motion_generation_share": gen / tot, "env_steps": int(float(rows[-1]["env_steps"])), "rows": rows}
+
+
 def report_run(run: Path, held_refs, hum) -> None:
     import csv
 
@@ -169,16 +186,12 @@ def main() -> None:
     import shutil
 
     shutil.rmtree(out, ignore_errors=True)
-    s = train(src, out, cfg, resume=False, progress=False, tensorboard=False)
-    import csv
-
-    rows = list(csv.DictReader(open(out / "progress.csv")))[1:]  # the first iteration warms up
-    tot = sum(float(r["rollout_s"]) + float(r["update_s"]) + float(r["gen_s"]) for r in rows)
-    n = sum(cfg.n_steps * cfg.n_envs for _ in rows)
-    print(f"train_env_steps_per_s: {n / tot:.0f}")
-    print(f"rollout_env_steps_per_s: {n / sum(float(r['rollout_s']) for r in rows):.0f}")
-    print(f"update_share: {sum(float(r['update_s']) for r in rows) / tot:.3f}")
-    print(f"motion_generation_share: {sum(float(r['gen_s']) for r in rows) / tot:.3f}")
+    train(src, out, cfg, resume=False, progress=False, tensorboard=False)
+    rate = loop_rates(out / "progress.csv")
+    for k in ("train_env_steps_per_s", "rollout_env_steps_per_s"):
+        print(f"{k}: {rate[k]:.0f}")
+    for k in ("update_share", "motion_generation_share"):
+        print(f"{k}: {rate[k]:.3f}")
     if args.sb3:
         print(f"sb3_train_env_steps_per_s: {sb3_rate(hum, held, 2048 if args.quick else 8192):.0f}")
     if args.quick:

@@ -13,12 +13,14 @@ Trains the kick policy (configs/ppo/hdm05_kick.toml, IK kicks from the bd, bk, d
 
 Both shapes use 4 epochs of 1024-sample minibatches (so the same gradient steps per sample); the
 old shape runs the update on 1 torch thread, the new on 2.
-Usage: python benchmarks/ppo_batch.py [--minutes 10] [--out DIR]
+
+``--sweep``: throughput only, 8 iterations of each shape in ``SWEEP`` (n_envs x n_steps, minibatch,
+update threads), no held-out evaluation: ``sweep_<shape>_train_env_steps_per_s`` and its update share.
+Usage: python benchmarks/ppo_batch.py [--minutes 10] [--sweep] [--out DIR]
 """
 from __future__ import annotations
 
 import argparse
-import csv
 import shutil
 import sys
 from pathlib import Path
@@ -27,11 +29,23 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 SHAPES = {"envs64x64": (64, 64, 1), "envs256x32": (256, 32, 2)}  # n_envs, n_steps, torch threads
+SWEEP = [(64, 64, 1024, 1), (128, 32, 1024, 1), (256, 16, 1024, 1), (128, 64, 2048, 1), (256, 32, 1024, 1),
+         (256, 32, 1024, 2), (256, 32, 2048, 2)]  # n_envs, n_steps, minibatch, torch threads
+
+
+def _config(n_envs, n_steps, minibatch, threads):
+    from physaug.physics.ppo.train import load_config
+
+    cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")
+    cfg.n_envs, cfg.n_steps, cfg.torch_threads = n_envs, n_steps, threads
+    cfg.ppo.minibatch = minibatch
+    return cfg
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--sweep", action="store_true", help="throughput of the SWEEP shapes only (8 iterations each)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/physaug_ppo_batch"))
     args = ap.parse_args()
 
@@ -40,31 +54,38 @@ def main() -> None:
     from physaug.augment.ik import load_spec
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.sources import ClipSource, IKSource
-    from physaug.physics.ppo.train import load_config, train
+    from physaug.physics.ppo.train import train
 
     train_m, held_m = B.kick_sets()
     hum = build_humanoid(None)
-    held = ClipSource.from_motions(hum, held_m).refs
     spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+    if args.sweep:
+        for n_envs, n_steps, mb, threads in SWEEP:
+            cfg = _config(n_envs, n_steps, mb, threads)
+            cfg.total_steps, cfg.eval_every, cfg.ckpt_every = 8 * n_envs * n_steps, 10 ** 9, 10 ** 9
+            out = args.out / "sweep"
+            shutil.rmtree(out, ignore_errors=True)
+            train(IKSource(hum, train_m, spec, seed=0), out, cfg, resume=False, progress=False, tensorboard=False)
+            rate = B.loop_rates(out / "progress.csv")
+            name = f"sweep_{n_envs}x{n_steps}_mb{mb}_threads{threads}"
+            print(f"{name}_train_env_steps_per_s: {rate['train_env_steps_per_s']:.0f}")
+            print(f"{name}_update_share: {rate['update_share']:.3f}", flush=True)
+        return
+    held = ClipSource.from_motions(hum, held_m).refs
     for name, (n_envs, n_steps, threads) in SHAPES.items():
-        cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")
-        cfg.n_envs, cfg.n_steps, cfg.torch_threads = n_envs, n_steps, threads
-        cfg.ppo.minibatch = 1024
+        cfg = _config(n_envs, n_steps, 1024, threads)
         cfg.max_minutes = args.minutes
         cfg.eval_every = max(1, int(5 * 4096 / (n_envs * n_steps) + 0.5))  # about every 20 k steps
         out = args.out / name
         shutil.rmtree(out, ignore_errors=True)
         train(IKSource(hum, train_m, spec, seed=cfg.seed), out, cfg, eval_refs=held, progress=False,
               tensorboard=False)
-        rows = list(csv.DictReader(open(out / "progress.csv")))
-        body = rows[1:]  # the first iteration warms up
-        tot = sum(float(r["rollout_s"]) + float(r["update_s"]) + float(r["gen_s"]) for r in body)
-        n = float(rows[-1]["env_steps"]) - float(rows[0]["env_steps"])
-        ev = [(float(r["wall_s"]), float(r["eval/mean_reward"])) for r in rows
+        rate = B.loop_rates(out / "progress.csv")
+        ev = [(float(r["wall_s"]), float(r["eval/mean_reward"])) for r in rate["rows"]
               if r["eval/mean_reward"] not in ("", "nan")]
-        print(f"{name}_train_env_steps_per_s: {n / tot:.0f}")
-        print(f"{name}_update_share: {sum(float(r['update_s']) for r in body) / tot:.3f}")
-        print(f"{name}_env_steps: {rows[-1]['env_steps']}")
+        print(f"{name}_train_env_steps_per_s: {rate['train_env_steps_per_s']:.0f}")
+        print(f"{name}_update_share: {rate['update_share']:.3f}")
+        print(f"{name}_env_steps: {rate['env_steps']}")
         if ev:
             w, m = max(ev, key=lambda x: x[1])
             print(f"{name}_best_heldout_mean_reward: {m:.4f}")
