@@ -59,6 +59,13 @@ def test_gan_terms_by_hand():
         M.generator_adv_loss(fake, "wasserstein")
 
 
+def test_mismatch_loss_by_hand():
+    """Real windows shown with a wrong class are fakes: the discriminator minimises -log(1 - D)."""
+    assert M.mismatch_loss(torch.zeros(3)).item() == pytest.approx(-math.log(0.5))
+    assert M.mismatch_loss(torch.full((2,), math.log(0.2 / 0.8))).item() == pytest.approx(-math.log(0.8))
+    assert M.mismatch_loss(torch.full((2,), -50.0)).item() < 1e-12  # a wrong class told apart: no loss
+
+
 def test_minimax_gradient_pushes_fakes_up():
     """Minimising log(1 - D(fake)) raises the fake logit (the generator fools D)."""
     logit = torch.tensor([0.3], requires_grad=True)
@@ -297,6 +304,30 @@ def test_discriminators_on_prior_samples_only(sample_clips, tmp_path):
         train(sample_clips, ["kickLFront1Reps"], _cfg(epochs=3), tmp_path / "p", progress=False)
     with pytest.raises(ValidationError):
         _cfg(adv_fakes="recon")
+
+
+def test_mismatched_class_negatives(sample_dir, tmp_path):
+    """mismatch_weight > 0 (GAN-CLS): two classes, the mismatch term is logged and finite, the weights
+    differ from the run without it; unconditional discriminators cannot use it."""
+    import json
+
+    from physaug.augment.cvae.train import train
+    from physaug.errors import ValidationError
+    from physaug.io.datasets import scan
+
+    clips = scan(sample_dir / "hdm05", classes=["kickLFront1Reps", "grabHighR"])
+    classes = ["kickLFront1Reps", "grabHighR"]
+    train(clips, classes, _cfg(epochs=2, mismatch_weight=1.0), tmp_path / "mm", progress=False)
+    rows = [json.loads(r) for r in (tmp_path / "mm" / "log.jsonl").read_text().splitlines()]
+    assert rows and all(np.isfinite(r["d_mismatch"]) and r["d_mismatch"] > 0 for r in rows)
+    train(clips, classes, _cfg(epochs=2), tmp_path / "plain", progress=False)
+    a = torch.load(tmp_path / "mm" / "model.pt", weights_only=False)["cvae"]
+    b = torch.load(tmp_path / "plain" / "model.pt", weights_only=False)["cvae"]
+    assert any(not torch.equal(a[k], b[k]) for k in a)
+    with pytest.raises(ValidationError, match="conditional"):
+        _cfg(mismatch_weight=1.0, conditional_discriminators=False)
+    with pytest.raises(ValidationError):
+        _cfg(mismatch_weight=-1.0)
 
 
 @pytest.mark.parametrize("fakes", ["prior", "both"])

@@ -211,6 +211,11 @@ def discriminator_loss(real_logits: torch.Tensor, fake_logits: torch.Tensor) -> 
     return -gan_value(real_logits, fake_logits)
 
 
+def mismatch_loss(logits: torch.Tensor) -> torch.Tensor:
+    """What a discriminator minimises for real inputs shown with a wrong class (fakes): ``-E[log(1 - D)]``."""
+    return -torch.mean(F.logsigmoid(-logits))
+
+
 def generator_adv_loss(fake_logits: torch.Tensor, form: str = "minimax") -> torch.Tensor:
     """The generator's adversarial term: ``E[log(1 - D(G(z)))]`` (``"minimax"``, the
     value's fake part) or ``-E[log D(G(z))]`` (``"nonsaturating"``)."""

@@ -67,6 +67,9 @@ class CVAEConfig:
     adv_form: str = "minimax"
     #: weight gamma of the discriminators' R1 gradient penalty gamma/2 E||grad D(x_real)||^2 (0: none)
     r1_gamma: float = 0.0
+    #: weight of matching-aware negatives (GAN-CLS, Reed et al. 2016): real windows paired with a wrong
+    #: class count as fakes for the discriminators, so that they judge the class, not only realism (0: none)
+    mismatch_weight: float = 0.0
     #: epochs trained as a plain CVAE before the discriminators join (0: from the start)
     adv_start_epoch: int = 0
     #: the discriminators' fakes: "both" (reconstructions and prior samples) or "prior" (prior samples only)
@@ -94,6 +97,11 @@ class CVAEConfig:
             raise ValidationError(f"cvae config: adv_start_epoch must be >= 0, got {self.adv_start_epoch}")
         if self.r1_gamma < 0:
             raise ValidationError(f"cvae config: r1_gamma must be >= 0, got {self.r1_gamma}")
+        if self.mismatch_weight < 0:
+            raise ValidationError(f"cvae config: mismatch_weight must be >= 0, got {self.mismatch_weight}")
+        if self.mismatch_weight > 0 and not self.conditional_discriminators:
+            raise ValidationError("cvae config: mismatch_weight needs conditional_discriminators = true "
+                                  "(a discriminator that does not see the class cannot tell a wrong one)")
         if self.lr <= 0 or self.lr_discriminator <= 0:
             raise ValidationError("cvae config: learning rates must be positive")
         self.betas = tuple(float(b) for b in self.betas)  # type: ignore[assignment]
@@ -240,6 +248,13 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
         d_loss_s = M.discriminator_loss(disc.seq(x, c), disc.seq(fake, cc))
         d_loss_f = M.discriminator_loss(disc.frame(x, c), disc.frame(fake, cc))
         d_total = d_loss_s + d_loss_f
+        if cfg.mismatch_weight > 0 and cvae.n_classes > 1:
+            # every real window with another class (a random non-zero shift of its label) is a fake
+            shift = torch.randint(1, cvae.n_classes, y.shape, generator=gen)
+            cw = cvae.one_hot((y.long() + shift) % cvae.n_classes)
+            mm = M.mismatch_loss(disc.seq(x, cw)) + M.mismatch_loss(disc.frame(x, cw))
+            d_total = d_total + cfg.mismatch_weight * mm
+            out["d_mismatch"] = float(mm.detach())
         if cfg.r1_gamma > 0:
             r1 = M.r1_penalty(disc.seq, x, c) + M.r1_penalty(disc.frame, x, c)
             d_total = d_total + 0.5 * cfg.r1_gamma * r1
@@ -290,7 +305,8 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
 
 
 _DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators",
-                       "adv_start_epoch", "adv_fakes", "discriminator_conditioning", "r1_gamma")
+                       "adv_start_epoch", "adv_fakes", "discriminator_conditioning", "r1_gamma",
+                       "mismatch_weight")
 
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:

@@ -1,0 +1,74 @@
+"""Diagnosis of the CVAE benchmark's FID: its mean and covariance parts, and per-class mean shifts.
+
+For each trained model folder given (``model.pt`` inside; e.g. out/bench_cvae_proj/full and
+out/bench_cvae_proj/no_discriminators), samples 50 motions per class exactly as ``benchmarks/cvae.py``
+does, embeds them with the benchmark's recogniser (``--recogniser``) and prints, against the real
+training-actor clips: ``fid`` = ``mean_part`` (|mu_g - mu_r|^2) + ``cov_part`` (the trace term), the
+mean within-class feature scatter (trace of each class's covariance) and the mean over classes of
+|mu_g(c) - mu_r(c)|^2 (``class_mean_shift``). Usage: python benchmarks/cvae_fid_parts.py DIR [DIR ...]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def fid_parts(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """``(mean part, covariance part)`` of the Frechet distance between feature sets ``a`` and ``b``."""
+    from scipy import linalg
+
+    s1, s2 = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
+    root = linalg.sqrtm(s1 @ s2).real
+    return float(np.sum((a.mean(0) - b.mean(0)) ** 2)), float(np.trace(s1) + np.trace(s2) - 2 * np.trace(root))
+
+
+def class_stats(f: np.ndarray, labels, classes) -> tuple[float, dict]:
+    lab = np.asarray(labels)
+    within = float(np.mean([np.trace(np.cov(f[lab == c], rowvar=False)) for c in classes]))
+    return within, {c: f[lab == c].mean(0) for c in classes}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("models", nargs="+", type=Path)
+    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
+    ap.add_argument("--recogniser", type=Path, default=ROOT / "out" / "bench_cvae_proj" / "recogniser.pt")
+    ap.add_argument("--n", type=int, default=50)
+    args = ap.parse_args(argv)
+
+    import cvae as B
+
+    from physaug.augment.cvae.sample import load_model
+    from physaug.evaluate.recognition import Recogniser
+    from physaug.io import load_motion
+    from physaug.io.datasets import leave_one_actor_out, scan
+
+    if not args.recogniser.is_file():
+        print(f"cvae_fid_parts: no recogniser at {args.recogniser} (run benchmarks/cvae.py first)", file=sys.stderr)
+        return 2
+    rec = Recogniser.load(args.recogniser)
+    train_c, _ = leave_one_actor_out(scan(Path(args.data), classes=B.CLASSES), B.HOLDOUT)
+    _, f_real = rec.predict([load_motion(c.path) for c in train_c])
+    w_real, mu_real = class_stats(f_real, [c.label for c in train_c], B.CLASSES)
+    print(f"real_within_class_scatter: {w_real:.2f}")
+    for d in args.models:
+        ms, ls = B.generated_set(load_model(d / "model.pt"), args.n)
+        _, f = rec.predict(ms)
+        mp, cp = fid_parts(f, f_real)
+        w, mu = class_stats(f, ls, B.CLASSES)
+        shift = float(np.mean([np.sum((mu[c] - mu_real[c]) ** 2) for c in B.CLASSES]))
+        name = str(d).replace("/", "_")
+        for k, v in (("fid", mp + cp), ("mean_part", mp), ("cov_part", cp), ("within_class_scatter", w),
+                     ("class_mean_shift", shift)):
+            print(f"{name}_{k}: {v:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
