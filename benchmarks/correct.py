@@ -81,6 +81,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small sets, 4-s clips (< 5 min)")
     ap.add_argument("--seconds", type=float, help="cut clips to this length (default: full; --quick: 4)")
+    ap.add_argument("--seed", type=int, default=0, help="planner seed offset (clip i gets seed*1000 + i; default 0)")
     ap.add_argument("--samples", type=int)
     ap.add_argument("--horizon", type=int)
     ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
@@ -118,7 +119,7 @@ def main(argv=None) -> int:
             if r["success"]:
                 mp.append(r["mpjpe_m"])
         for i, m in enumerate(motions):
-            c = correct_motion(m, config=cfg, seed=i)
+            c = correct_motion(m, config=cfg, seed=args.seed * 1000 + i)
             r = c.row
             rows.append(r)
             dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]

@@ -249,6 +249,48 @@ def test_contact_reference_puts_flat_stance_feet_on_the_floor():
     assert ang.max() < 1e-6
 
 
+def test_contact_reference_swing_foot_points_along_the_source_toe():
+    """Oracle: the source's own ankle -> toe direction. In swing (contact weight 0) the reference sole
+    points along it (the humanoid's rest ankle -> toe vector turned by the foot's world rotation), also
+    where the toe points nearly straight up (the bundled kick's peak, a 5 mm horizontal length, where a
+    heading-and-pitch foot flipped by up to 180 degrees); in swing the foot turns smoothly from frame
+    to frame, and it stays within its joint's range."""
+    from physaug import rotations as R
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.humanoid.mjcf import BODY_NAMES, JOINT_BODIES, to_mj_vec
+    from physaug.kinematics.fk import resample
+
+    m = load_motion(SAMPLE)
+    hum = build_humanoid(m.skeleton)
+    rt = Retargeter(hum, m.skeleton)
+    ref = rt.to_reference(m, fps=30.0, feet="contact")
+    pos = resample(m, 30.0).positions()
+    w = ref.meta["contact"]
+    _, xq = hum.fk(ref.qpos)
+    kp = hum.keypoints
+    steep = n_swing = 0
+    for k, s in enumerate("lr"):
+        swing = w[:, k] < 1e-9
+        u = to_mj_vec(pos[:, rt.kp_index[f"toe_{s}"]] - pos[:, rt.kp_index[f"ankle_{s}"]])
+        u /= np.linalg.norm(u, axis=-1, keepdims=True)
+        v = to_mj_vec(kp[f"toe_{s}"] - kp[f"ankle_{s}"])
+        sole = R.apply(xq[:, BODY_NAMES.index(f"{s}_foot")], np.broadcast_to(v / np.linalg.norm(v), u.shape))
+        cosang = np.sum(sole * u, axis=-1)[swing]
+        n_swing += int(swing.sum())
+        if swing.any():
+            assert cosang.min() > np.cos(np.deg2rad(1.0)), np.degrees(np.arccos(cosang.min()))
+        steep += int((np.abs(u[swing, 2]) > 0.95).sum())
+        jq = ref.qpos[:, 7:].reshape(-1, 15, 4)[:, JOINT_BODIES.index(f"{s}_foot")]
+        step = np.degrees(R.angle_between(jq[1:], jq[:-1]))
+        both = swing[1:] & swing[:-1]
+        turn = np.degrees(np.arccos(np.clip(np.sum(u[1:] * u[:-1], axis=-1), -1.0, 1.0)))  # the source toe's turn
+        if both.any():  # in swing the foot turns about as much as the source's toe (the flip: ~170 degrees a frame)
+            assert (step - turn)[both].max() < 20.0, (step - turn)[both].max()
+        assert step.max() < 90.0, step.max()  # lift-off and touch-down blend flat <-> source foot over ~2 frames
+        assert np.degrees(np.linalg.norm(R.to_rotvec(jq), axis=-1)).max() < np.degrees(hum.joint_range[JOINT_BODIES.index(f"{s}_foot")])
+    assert n_swing >= 10 and steep >= 1  # the bundled kick does point its toe up: the case the test is about
+
+
 def test_stance_noise_scales_the_planted_leg_only():
     from physaug.humanoid import build_humanoid
     from physaug.humanoid.mjcf import JOINT_BODIES

@@ -37,8 +37,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--replan-every", type=int, help="control steps executed per plan")
     p.add_argument("--sigma", type=float, help="knot noise (rad)")
     p.add_argument("--retries", type=int,
-                   help="after a failure, go back 1 s and replan with fresh noise and 64 samples, at most this many "
-                        "times per clip (default 3; 0: never)")
+                   help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "
+                        "many times per clip (default 6; 0: never)")
     p.add_argument("--threads", type=int, help="mujoco.rollout threads (default 2)")
     p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
     p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",

@@ -355,11 +355,45 @@ class Retargeter:
             a = np.cross(vh, up)  # pitching about a by +angle lifts the toes
             lat.append(a / np.linalg.norm(a))
 
+        # swing feet: the sole points along the source's ankle -> toe direction u. Its lateral (hinge)
+        # axis is level: perpendicular to u's heading while u is near horizontal (the heading-and-pitch
+        # foot), turning to the pelvis's level lateral axis as u steepens. The heading of u alone is
+        # ill-defined when the foot points up or down (a kick's pointed toe: elevation ~90 degrees, a
+        # 5 mm horizontal length), where heading * pitch flipped the foot by up to 180 degrees between
+        # frames. (The fitted shin's lateral axis is no better a reference: its twist comes from the
+        # source's hip and was 100 degrees off at a CMU walk's toe-off.)
+        hips = (hum["hip_l"] - hum["hip_r"]) * [1, 0, 1]
+        hips /= np.linalg.norm(hips)
+        swing = []
+        for k, s in enumerate("lr"):
+            v = hum[f"toe_{s}"] - hum[f"ankle_{s}"]
+            u = pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]
+            f0 = v / np.linalg.norm(v)
+            l0 = lat[k] - np.dot(lat[k], f0) * f0
+            l0 /= np.linalg.norm(l0)
+            M0 = np.stack([f0, l0, np.cross(f0, l0)], axis=-1)  # rest sole frame (columns)
+            f = u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), 1e-9)
+            level = np.cross(f * [1, 0, 1], up)  # |level| = the horizontal length of f
+            h = np.linalg.norm(level, axis=-1, keepdims=True)
+            level = level / np.maximum(h, 1e-9)
+            rest_axis = hips if np.dot(hips, lat[k]) > 0 else -hips  # the pelvis's left-right axis, as lat[k] at rest
+            body = R.apply(G[:, 0], np.broadcast_to(rest_axis, (T, 3))) * [1, 0, 1]
+            body /= np.maximum(np.linalg.norm(body, axis=-1, keepdims=True), 1e-9)  # ... level, in this frame
+            level = np.where(np.sum(level * body, -1, keepdims=True) < 0, -level, level)  # no heading flip
+            a = np.clip((h - 0.1) / 0.2, 0.0, 1.0)
+            a = a * a * (3.0 - 2.0 * a)  # smoothstep: the foot's own level axis above h = 0.3, the pelvis's below 0.1
+            lt = a * level + (1.0 - a) * body
+            l = lt - np.sum(lt * f, axis=-1, keepdims=True) * f
+            n = np.linalg.norm(l, axis=-1, keepdims=True)
+            l = l / np.maximum(n, 1e-9)
+            Gs = R.from_matrix(np.stack([f, l, np.cross(f, l)], axis=-1) @ M0.T)
+            old = R.mul(yawq[:, k], R.from_axis_angle(np.broadcast_to(lat[k], (T, 3)), pitch[:, k]))
+            swing.append(np.where(n < 0.2, old, Gs))  # the toe along the lateral axis: keep heading * pitch
+
         def feet_rot(w):
             Gf = G.copy()
             for k in range(2):
-                pq = R.from_axis_angle(np.broadcast_to(lat[k], (T, 3)), pitch[:, k] * (1.0 - w[:, k]))
-                Gf[:, foot_ids[k]] = R.mul(yawq[:, k], pq)
+                Gf[:, foot_ids[k]] = R.slerp(swing[k], yawq[:, k], w[:, k])
             return Gf
 
         q0 = self._qpos_from_rotations(motion, feet_rot(np.zeros((T, 2))))

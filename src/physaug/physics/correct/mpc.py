@@ -65,6 +65,8 @@ class MPCConfig:
     stance_noise: float = 1.0
     feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
     ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
+    ff_lead: float = 1.0  #: fraction of the servo velocity lead ``kv/kp * omega^`` in the feed-forward term
+    ff_lead_scale: dict = field(default_factory=dict)  #: per joint group (as sigma_scale), times ff_lead (default 1)
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
     root_feedback: float = 0.5  #: swing hips: thighs keep (this fraction of) the reference world orientation
     stance_gain: float = 0.0  #: stance hips: extra pelvis-orientation correction (SIMBICON torso control), x pelvis error
@@ -79,6 +81,7 @@ class MPCConfig:
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
     w_body: float = 100.0  #: mean squared body-position error (m^2), world frame
+    w_local: float = 0.0  #: mean squared root-relative body-position error (m^2): the squared MPJPE
     w_foot: float = 0.0  #: squared foot-position error summed over both feet (m^2) (50 made walks fall: measured)
     w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
     w_height: float = 10.0  #: pelvis height error^2 (m^2)
@@ -94,8 +97,8 @@ class MPCConfig:
     error_limit: float = 0.5  #: m, mean body-position error above which the clip fails
     stop_on_failure: bool = True  #: stop simulating a clip once it has failed
     # recovery: on a failure, go back ``backtrack_s`` and plan that stretch again with fresh noise
-    retries: int = 3  #: how many times a clip may back up and replan after a failure (0: never)
-    backtrack_s: float = 1.0  #: s of motion discarded before the failed frame on each retry
+    retries: int = 6  #: how many times a clip may back up and replan after a failure (0: never)
+    backtrack_s: float = 1.5  #: s of motion discarded before the failed frame on each retry
     retry_samples: int | None = 64  #: K on a retried stretch (None: ``samples``)
 
     def to_dict(self) -> dict[str, Any]:
@@ -146,7 +149,7 @@ class TrackResult:
 
 
 def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
-                        clip: float = 0.5) -> np.ndarray:
+                        clip: float = 0.5, lead: float | np.ndarray = 1.0) -> np.ndarray:
     """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
 
     ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
@@ -170,7 +173,8 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
         tau[t] = d.qfrc_inverse
     kp3 = np.repeat(kp, 3)
     kd3 = np.repeat(kd, 3)
-    off = (tau[:, 6:] + kd3 * ref.qvel[:, 6:]) / kp3
+    lead3 = np.repeat(np.broadcast_to(np.asarray(lead, dtype=float), kp.shape), 3)
+    off = (tau[:, 6:] + lead3 * kd3 * ref.qvel[:, 6:]) / kp3
     return np.clip(off, -clip, clip)
 
 
@@ -322,6 +326,9 @@ class MPCTracker(RolloutPoolOwner):
         rq, rv, rc, rx, rup = (refs[k][t_idx] for k in ("qpos", "qvel", "com", "xpos", "up"))
         r, _ = humanoid_reward(qpos, qvel, com, rq, rv, rc)
         e_body = np.mean(np.sum((xpos - rx) ** 2, axis=-1), axis=-1)
+        e_local = 0.0
+        if c.w_local:
+            e_local = np.mean(np.sum(((xpos - xpos[..., :1, :]) - (rx - rx[..., :1, :])) ** 2, axis=-1), axis=-1)
         e_foot = np.sum((xpos[..., self._feet, :] - rx[..., self._feet, :]) ** 2, axis=(-2, -1))
         up = xmat[..., 0, :, 2]
         e_up = 1.0 - np.sum(up * rup, axis=-1)
@@ -334,7 +341,7 @@ class MPCTracker(RolloutPoolOwner):
             prev = np.concatenate([np.broadcast_to(feet0, f.shape[:1] + (1,) + f.shape[2:]), f[:, :-1]], axis=1)
             v2 = np.sum((f - prev) ** 2, axis=-1) * c.control_hz ** 2  # [K, H, 2]
             e_slip = np.sum(v2 * refs["contact"][t_idx][None], axis=-1)
-        cost = (-c.w_reward * r + c.w_body * e_body + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
+        cost = (-c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
                 + c.w_ctrl * e_u + c.w_slip * e_slip)
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
@@ -362,7 +369,8 @@ class MPCTracker(RolloutPoolOwner):
         refs["contact"] = contact[pad]
         fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
         if c.feedforward:
-            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip)[pad]
+            lead = c.ff_lead * np.array([c.ff_lead_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
+            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, lead)[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))
