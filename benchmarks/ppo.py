@@ -127,12 +127,30 @@ def report_run(run: Path, held_refs, hum) -> None:
     if not pol.exists():
         pol = run / "best.pt"
     b = load_policy(pol)
+    if callable(held_refs):  # the held-out clips retargeted with the policy's feet mode
+        held_refs = held_refs(b.env.get("reference_feet", "source"))
     res = track(b.ac, hum, held_refs, b.env)
     print(f"heldout_policy: {pol.name}")
     print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
     print(f"heldout_success_rate: {np.mean([r.success for r in res]):.3f}")
     print(f"heldout_mpjpe_mm: {np.mean([r.mpjpe_mm for r in res]):.1f}")
     print(f"heldout_completed_without_fall: {np.mean([r.fell_at is None for r in res]):.3f}")
+    for k in ("pose", "vel", "com"):  # the reward's factors (eqs. 15-17), mean over steps and clips
+        print(f"heldout_{k}_factor: {np.mean([r.terms[k] for r in res]):.4f}")
+    # the same references with zero action (the PD targets, plus the feed-forward if the policy has it)
+    import copy
+
+    import torch
+
+    zero = copy.deepcopy(b.ac)
+    with torch.no_grad():
+        last = [m for m in zero.mu.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.zero_()
+    z = track(zero, hum, held_refs, b.env)
+    print(f"heldout_zero_action_mean_reward: {np.mean([r.mean_reward for r in z]):.4f}")
+    for k in ("pose", "vel", "com"):
+        print(f"heldout_zero_action_{k}_factor: {np.mean([r.terms[k] for r in z]):.4f}")
 
 
 def main() -> None:
@@ -142,6 +160,8 @@ def main() -> None:
     ap.add_argument("--sb3", action="store_true", help="also measure stable-baselines3")
     ap.add_argument("--run", type=Path, help="report a finished train-policy run instead of training")
     ap.add_argument("--minutes", type=float, default=60.0, help="training budget for the kick policy")
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml",
+                    help="PPO config of the throughput and kick runs (default configs/ppo/hdm05_kick.toml)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/physaug_ppo_bench"))
     args = ap.parse_args()
 
@@ -152,14 +172,15 @@ def main() -> None:
 
     train_m, held_m = kick_sets()
     hum = build_humanoid(None)
-    held = ClipSource.from_motions(hum, held_m).refs
+    feet = load_config(args.config).reference_feet
+    held = ClipSource.from_motions(hum, held_m, feet=feet).refs
     spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
 
     # the ceiling: physics alone (the config's humanoids, 4 substeps, one mujoco.rollout per control step,
     # 2 threads)
     from physaug.physics.ppo.stream import StreamEnv
 
-    ne = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml").n_envs
+    ne = load_config(args.config).n_envs
     env = StreamEnv(hum, held[0], ne, nthread=2, sim_hz=120.0)
     env.load(np.arange(ne), [held[i % len(held)] for i in range(ne)])
     env.reset_idx(np.arange(ne))
@@ -175,13 +196,13 @@ def main() -> None:
     env.close()
 
     # throughput of the lean batched PPO (a fresh short run)
-    cfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")  # the kick run's settings
+    cfg = load_config(args.config)  # the kick run's settings
     steps = (8 if args.quick else 32) * cfg.n_envs * cfg.n_steps  # iterations of the config's batch
     cfg.total_steps, cfg.eval_every, cfg.ckpt_every, cfg.nthread = steps, 10 ** 9, 10 ** 9, 2
     if args.torch_threads:
         cfg.torch_threads = args.torch_threads
     print(f"torch_threads: {cfg.torch_threads}")
-    src = IKSource(hum, train_m, spec, seed=0)
+    src = IKSource(hum, train_m, spec, seed=0, feet=cfg.reference_feet)
     out = args.out / "throughput"
     import shutil
 
@@ -199,10 +220,11 @@ def main() -> None:
     run = args.run
     if run is None:
         run = args.out / "kick"
-        kcfg = load_config(ROOT / "configs" / "ppo" / "hdm05_kick.toml")
+        kcfg = load_config(args.config)
         kcfg.max_minutes = args.minutes
-        train(IKSource(hum, train_m, spec, seed=kcfg.seed), run, kcfg, eval_refs=held, progress=False)
-    report_run(run, held, hum)
+        train(IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet), run, kcfg, eval_refs=held,
+              progress=False)
+    report_run(run, lambda f: ClipSource.from_motions(hum, held_m, feet=f).refs, hum)
 
 
 if __name__ == "__main__":

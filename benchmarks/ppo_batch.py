@@ -65,20 +65,20 @@ def main() -> None:
             cfg.total_steps, cfg.eval_every, cfg.ckpt_every = 8 * n_envs * n_steps, 10 ** 9, 10 ** 9
             out = args.out / "sweep"
             shutil.rmtree(out, ignore_errors=True)
-            train(IKSource(hum, train_m, spec, seed=0), out, cfg, resume=False, progress=False, tensorboard=False)
+            train(IKSource(hum, train_m, spec, seed=0, feet=cfg.reference_feet), out, cfg, resume=False, progress=False, tensorboard=False)
             rate = B.loop_rates(out / "progress.csv")
             name = f"sweep_{n_envs}x{n_steps}_mb{mb}_threads{threads}"
             print(f"{name}_train_env_steps_per_s: {rate['train_env_steps_per_s']:.0f}")
             print(f"{name}_update_share: {rate['update_share']:.3f}", flush=True)
         return
-    held = ClipSource.from_motions(hum, held_m).refs
+    held = ClipSource.from_motions(hum, held_m, feet=_config(64, 64, 1024, 1).reference_feet).refs
     for name, (n_envs, n_steps, threads) in SHAPES.items():
         cfg = _config(n_envs, n_steps, 1024, threads)
         cfg.max_minutes = args.minutes
         cfg.eval_every = max(1, int(5 * 4096 / (n_envs * n_steps) + 0.5))  # about every 20 k steps
         out = args.out / name
         shutil.rmtree(out, ignore_errors=True)
-        train(IKSource(hum, train_m, spec, seed=cfg.seed), out, cfg, eval_refs=held, progress=False,
+        train(IKSource(hum, train_m, spec, seed=cfg.seed, feet=cfg.reference_feet), out, cfg, eval_refs=held, progress=False,
               tensorboard=False)
         rate = B.loop_rates(out / "progress.csv")
         ev = [(float(r["wall_s"]), float(r["eval/mean_reward"])) for r in rate["rows"]

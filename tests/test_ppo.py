@@ -209,6 +209,28 @@ def test_correct_with_policy(setup, tmp_path, hdm_kick):
     np.testing.assert_allclose(r.motion.positions()[0], hdm_kick.positions()[0], atol=1e-6)
 
 
+def test_reference_feet_mode_travels_with_the_policy(setup, tmp_path, hdm_kick):
+    """A policy trained on contact-mode references (flat stance feet) records the mode, and correcting
+    with it tracks the retargeter's own contact reference (oracle: Retargeter.to_reference)."""
+    from physaug.errors import ValidationError
+    from physaug.kinematics.fk import resample
+
+    hum, _ = setup
+    src = ClipSource.from_motions(hum, [hdm_kick], feet="contact")
+    assert src.refs[0].meta["feet"] == "contact" and "contact" in src.refs[0].meta
+    with pytest.raises(ValidationError, match="feet"):
+        ClipSource.from_motions(hum, [hdm_kick], feet="flat")
+    train(src, tmp_path, _tiny(total_steps=128, reference_feet="contact"), progress=False, tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    assert pol.env["reference_feet"] == "contact"
+    r = correct_with_policy(pol, hdm_kick)
+    r = r[0] if isinstance(r, list) else r
+    want = Retargeter(hum, hdm_kick.skeleton).to_reference(resample(hdm_kick, 30.0), feet="contact")
+    np.testing.assert_array_equal(r.reference.qpos, want.qpos)
+    plain = Retargeter(hum, hdm_kick.skeleton).to_reference(resample(hdm_kick, 30.0))
+    assert not np.allclose(r.reference.qpos, plain.qpos)
+
+
 def test_load_policy_rejects_other_files(tmp_path):
     from physaug.errors import PhysaugError
 

@@ -112,7 +112,8 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         if policy is None:
             raise ValidationError("correct --method ppo needs --policy CKPT")
         bundle = policy if not isinstance(policy, (str, os.PathLike)) else load_policy(policy)
-        cfg = dataclasses.replace(cfg, control_hz=float(bundle.env["control_hz"]), sim_hz=float(bundle.env["sim_hz"]))
+        cfg = dataclasses.replace(cfg, control_hz=float(bundle.env["control_hz"]), sim_hz=float(bundle.env["sim_hz"]),
+                                  reference_feet=bundle.env.get("reference_feet", cfg.reference_feet))
         hum = humanoid or bundle.build_humanoid()
     else:
         hum = humanoid or build_humanoid(motion.skeleton)

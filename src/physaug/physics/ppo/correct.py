@@ -209,7 +209,7 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
         rt = Retargeter(hum, m.skeleton)
         rts.append(rt)
         likes.append(resample(m, fps) if abs(m.fps - fps) > 1e-9 else m)  # the frames the policy tracks
-        refs.append(rt.to_reference(likes[-1]))
+        refs.append(rt.to_reference(likes[-1], feet=policy.env.get("reference_feet", "source")))
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
     for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):

@@ -24,12 +24,22 @@ from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory, Retargeter
 
 
-def _retarget(cache: dict, humanoid, motion, fps: float) -> ReferenceTrajectory:
+FEET = ("source", "contact")
+
+
+def _check_feet(feet: str) -> str:
+    if feet not in FEET:
+        raise ValidationError(f"motion source: reference feet must be one of {list(FEET)}, got {feet!r}")
+    return feet
+
+
+def _retarget(cache: dict, humanoid, motion, fps: float, feet: str = "source") -> ReferenceTrajectory:
+    """The humanoid's reference for ``motion`` (``feet``: ``Retargeter.to_reference``'s feet mode)."""
     key = id(motion.skeleton)
     rt = cache.get(key)
     if rt is None:
         rt = cache[key] = (Retargeter(humanoid, motion.skeleton), motion.skeleton)
-    return rt[0].to_reference(motion, fps=fps)
+    return rt[0].to_reference(motion, fps=fps, feet=feet)
 
 
 class ClipSource:
@@ -44,9 +54,10 @@ class ClipSource:
         self.rng = np.random.default_rng(seed)
 
     @classmethod
-    def from_motions(cls, humanoid, motions, fps: float = 30.0, seed: int = 0) -> "ClipSource":
+    def from_motions(cls, humanoid, motions, fps: float = 30.0, seed: int = 0, feet: str = "source") -> "ClipSource":
         cache: dict = {}
-        return cls([_retarget(cache, humanoid, m, fps) for m in motions], seed=seed)
+        _check_feet(feet)
+        return cls([_retarget(cache, humanoid, m, fps, feet) for m in motions], seed=seed)
 
     def sample(self, n: int) -> list[ReferenceTrajectory]:
         return [self.refs[i] for i in self.rng.integers(0, len(self.refs), size=n)]
@@ -66,9 +77,11 @@ class IKSource:
 
     kind = "ik"
 
-    def __init__(self, humanoid, motions, spec, fps: float = 30.0, seed: int = 0, batch: int = 8):
+    def __init__(self, humanoid, motions, spec, fps: float = 30.0, seed: int = 0, batch: int = 8,
+                 feet: str = "source"):
         if not motions:
             raise ValidationError("IKSource: no source motions")
+        self.feet = _check_feet(feet)
         self.humanoid, self.motions, self.spec = humanoid, list(motions), spec
         self.fps, self.seed, self.batch = float(fps), int(seed), max(1, int(batch))
         self.rng = np.random.default_rng(seed)
@@ -86,7 +99,7 @@ class IKSource:
             idx = list(range(self.made, self.made + k))
             self.made += k
             for r in augment(self.motions[s], self.spec, seed=self.seed, stream=self._streams[s], indices=idx):
-                out.append(_retarget(self._cache, self.humanoid, r.motion, self.fps))
+                out.append(_retarget(self._cache, self.humanoid, r.motion, self.fps, self.feet))
         return out
 
     def state(self) -> dict:
@@ -98,7 +111,7 @@ class IKSource:
 
     def describe(self) -> dict:
         return {"kind": self.kind, "spec": self.spec.to_dict(), "sources": [m.source for m in self.motions],
-                "seed": self.seed}
+                "seed": self.seed, "feet": self.feet}
 
 
 class CVAESource:
@@ -107,9 +120,10 @@ class CVAESource:
     kind = "cvae"
 
     def __init__(self, humanoid, model_path, label: str, fps: float = 30.0, seed: int = 0, batch: int = 16,
-                 skeleton=None):
+                 skeleton=None, feet: str = "source"):
         from physaug.augment.cvae.sample import load_model
 
+        self.feet = _check_feet(feet)
         self.humanoid, self.label, self.fps, self.seed = humanoid, label, float(fps), int(seed)
         self.bundle = load_model(model_path)
         self.model_path = str(model_path)
@@ -126,7 +140,7 @@ class CVAESource:
             k = min(self.batch, n - len(out))
             ms = generate(self.bundle, self.label, k, seed=self.seed * 1_000_003 + self.calls, skeleton=self.skeleton)
             self.calls += 1
-            out.extend(_retarget(self._cache, self.humanoid, m, self.fps) for m in ms)
+            out.extend(_retarget(self._cache, self.humanoid, m, self.fps, self.feet) for m in ms)
         return out
 
     def state(self) -> dict:
@@ -136,7 +150,8 @@ class CVAESource:
         self.calls = int(s["calls"])
 
     def describe(self) -> dict:
-        return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed}
+        return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed,
+                "feet": self.feet}
 
 
 class MotionPool:

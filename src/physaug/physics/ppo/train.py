@@ -45,6 +45,9 @@ class TrainConfig:
     residual_scale: float = 100.0
     feedforward: bool = False  #: add the reference's inverse-dynamics feed-forward to the PD targets
     ff_clip: float = 0.5
+    #: references the policy tracks: Retargeter.to_reference's feet mode, "source" (the round-trip map) or
+    #: "contact" (flat stance feet on the floor, the sampling corrector's default)
+    reference_feet: str = "source"
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -63,7 +66,8 @@ class TrainConfig:
     def env_dict(self) -> dict:
         return {"control_hz": self.control_hz, "sim_hz": self.sim_hz, "fall_tol": self.fall_tol,
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
-                "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip}
+                "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
+                "reference_feet": self.reference_feet}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
