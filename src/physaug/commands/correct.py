@@ -34,7 +34,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
     p.add_argument("--samples", type=int, help="MPC rollouts per replanning")
     p.add_argument("--horizon", type=int, help="MPC horizon (control steps)")
-    p.add_argument("--replan-every", type=int, help="control steps executed per plan")
+    p.add_argument("--replan-every", type=int, help="control steps executed per plan (default 1; 2 is twice as fast)")
     p.add_argument("--sigma", type=float, help="knot noise (rad)")
     p.add_argument("--retries", type=int,
                    help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "

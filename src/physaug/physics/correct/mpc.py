@@ -56,7 +56,7 @@ class MPCConfig:
     samples: int = 32  #: K rollouts per replanning (sample 0 is the nominal plan)
     horizon: int = 10  #: H control steps
     knots: int = 4  #: spline knots over the horizon (linear interpolation)
-    replan_every: int = 2  #: control steps executed from each plan
+    replan_every: int = 1  #: control steps executed from each plan (2: twice as fast, MPJPE +1-2 cm)
     sigma: float = 0.12  #: rad, noise on the knots (times the group scale)
     sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
                                                        "head": 0.2, "hand": 0.1})
@@ -81,7 +81,7 @@ class MPCConfig:
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
     w_body: float = 100.0  #: mean squared body-position error (m^2), world frame
-    w_local: float = 0.0  #: mean squared root-relative body-position error (m^2): the squared MPJPE
+    w_local: float = 300.0  #: mean squared root-relative body-position error (m^2): the squared MPJPE
     w_foot: float = 0.0  #: squared foot-position error summed over both feet (m^2) (50 made walks fall: measured)
     w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
     w_height: float = 10.0  #: pelvis height error^2 (m^2)
