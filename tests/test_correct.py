@@ -316,3 +316,19 @@ def test_stance_noise_scales_the_planted_leg_only():
         half.close()
     with pytest.raises(Exception, match="stance_noise"):
         MPCConfig(stance_noise=1.5).validate()
+
+
+def test_cli_defaults_are_the_config_defaults():
+    """Oracle: MPCConfig's own defaults. `physaug correct` with no tuning flags builds exactly MPCConfig()
+    (the help shows the CLI's defaults, so they must not drift from the config's)."""
+    import argparse
+
+    from physaug.commands import correct as cmd
+
+    p = argparse.ArgumentParser()
+    cmd.add_arguments(p)
+    a = p.parse_args(["x.amc", "--out", "o"])
+    d = MPCConfig()
+    assert (a.samples, a.horizon, a.replan_every, a.sigma, a.retries, a.threads) == (
+        d.samples, d.horizon, d.replan_every, d.sigma, d.retries, d.nthread)
+    assert (a.fps, a.sim_hz, a.reference_feet) == (d.control_hz, d.sim_hz, d.reference_feet)

@@ -32,14 +32,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
     p.add_argument("--drop-first", choices=["auto", "yes", "no"], default="auto",
                    help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
-    p.add_argument("--samples", type=int, help="MPC rollouts per replanning")
-    p.add_argument("--horizon", type=int, help="MPC horizon (control steps)")
-    p.add_argument("--replan-every", type=int, help="control steps executed per plan (default 1; 2 is twice as fast)")
-    p.add_argument("--sigma", type=float, help="knot noise (rad)")
-    p.add_argument("--retries", type=int,
+    # defaults: MPCConfig's (tests/test_correct.py checks that they agree)
+    p.add_argument("--samples", type=int, default=32, help="MPC rollouts per replanning")
+    p.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
+    p.add_argument("--replan-every", type=int, default=1, help="control steps executed per plan (2 is twice as fast)")
+    p.add_argument("--sigma", type=float, default=0.12, help="knot noise (rad)")
+    p.add_argument("--retries", type=int, default=6,
                    help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "
-                        "many times per clip (default 6; 0: never)")
-    p.add_argument("--threads", type=int, help="mujoco.rollout threads (default 2)")
+                        "many times per clip (0: never)")
+    p.add_argument("--threads", type=int, default=2, help="mujoco.rollout threads")
     p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
     p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
                    help="reference feet: flattened and put on the floor in stance (contact, default) or as the "
