@@ -28,7 +28,8 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 bench: $(STAMP)
-	for b in benchmarks/*.py; do echo "== $$b"; $(PY) $$b --quick || exit 1; done
+	# every benchmark with a --quick mode (the others need a trained model or minutes of training)
+	for b in benchmarks/*.py; do grep -q -- '"--quick"' $$b || continue; echo "== $$b"; $(PY) $$b --quick || exit 1; done
 
 clean:
 	rm -rf $(VENV) out .pytest_cache

@@ -281,3 +281,19 @@ def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
     assert r.reward.shape == (n,) and r.body_error.shape == (n,) and r.qvel.shape == (n, 51)
     assert r.success == (r.failed_frame is None and n == ref.n_frames)
     assert r.info["method"] == "ppo" and r.info["residual_force"] is False and r.info["feedforward"] is True
+
+
+@pytest.mark.parametrize("name", ["hdm05_kick.toml", "hdm05_kick_240hz.toml"])
+def test_shipped_configs_load(name):
+    """The shipped PPO configs parse into TrainConfig, differ only where they say (the physics rate)."""
+    from pathlib import Path
+
+    from physaug.physics.ppo.train import load_config
+
+    d = Path(__file__).resolve().parents[1] / "configs" / "ppo"
+    c = load_config(d / name)
+    base = load_config(d / "hdm05_kick.toml")
+    assert c.sim_hz / c.control_hz == round(c.sim_hz / c.control_hz)
+    a, b = c.to_dict(), base.to_dict()
+    assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
+    assert c.sim_hz == (240.0 if "240" in name else 120.0)

@@ -1,0 +1,65 @@
+"""How the physics rate bounds the PPO kick task: zero action on the held-out kicks at several rates.
+
+The PPO environment drives the humanoid at 30 Hz with the PD targets of the reference (plus the
+inverse-dynamics feed-forward, as the kick config) and simulates ``sim_hz / 30`` substeps per control
+step. This script runs the **zero action** (the policy's mean set to 0: the PD targets and feed-forward
+alone) from frame 0 on the 5 held-out actor-tr kicks, for each physics rate and reference-feet mode, and
+prints ``name: value`` lines: the mean per-step reward (eqs. 14-17, steps after a fall count 0) and the
+mean frame of the fall. Nothing is trained. Usage: python benchmarks/ppo_sim_rate.py [--rates 120 240 480]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rates", type=float, nargs="+", default=[120.0, 240.0, 480.0])
+    ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml")
+    args = ap.parse_args(argv)
+
+    import torch
+
+    import ppo as B
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.ppo.correct import track
+    from physaug.physics.ppo.policy import ActorCritic
+    from physaug.physics.ppo.sources import ClipSource
+    from physaug.physics.ppo.train import load_config
+
+    cfg = load_config(args.config)
+    _, held_m = B.kick_sets()
+    hum = build_humanoid(None)
+    for feet in ("source", "contact"):
+        held = ClipSource.from_motions(hum, held_m, feet=feet).refs
+        for hz in args.rates:
+            env = dict(cfg.env_dict(), sim_hz=float(hz))
+            ac = None
+            # a policy whose mean is exactly 0: the zero action (its size must match the environment's)
+            from physaug.physics.ppo.stream import StreamEnv
+
+            probe = StreamEnv(hum, held[0], 1, sim_hz=float(hz), residual_force=cfg.residual_force)
+            ac = ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden)
+            probe.close()
+            with torch.no_grad():
+                last = [m for m in ac.mu.modules() if isinstance(m, torch.nn.Linear)][-1]
+                last.weight.zero_()
+                last.bias.zero_()
+            res = track(ac, hum, held, env)
+            name = f"zero_action_{feet}_{int(hz)}hz"
+            print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
+            fell = [r.fell_at if r.fell_at is not None else r.qpos.shape[0] for r in res]
+            print(f"{name}_mean_fall_frame: {np.mean(fell):.1f}")
+            print(f"{name}_clips_without_fall: {sum(r.fell_at is None for r in res)}/{len(res)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
