@@ -106,6 +106,20 @@ def loop_rates(progress_csv: Path) -> dict:
             "motion_generation_share": gen / tot, "env_steps": int(float(rows[-1]["env_steps"])), "rows": rows}
 
 
+def zero_action(ac):
+    """A copy of actor-critic ``ac`` whose mean action is exactly 0 (its output layer zeroed)."""
+    import copy
+
+    import torch
+
+    zero = copy.deepcopy(ac)
+    with torch.no_grad():
+        last = [m for m in zero.mu.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.zero_()
+        last.bias.zero_()
+    return zero
+
+
 def report_run(run: Path, held_refs, hum) -> None:
     import csv
 
@@ -138,16 +152,7 @@ def report_run(run: Path, held_refs, hum) -> None:
     for k in ("pose", "vel", "com"):  # the reward's factors (eqs. 15-17), mean over steps and clips
         print(f"heldout_{k}_factor: {np.mean([r.terms[k] for r in res]):.4f}")
     # the same references with zero action (the PD targets, plus the feed-forward if the policy has it)
-    import copy
-
-    import torch
-
-    zero = copy.deepcopy(b.ac)
-    with torch.no_grad():
-        last = [m for m in zero.mu.modules() if isinstance(m, torch.nn.Linear)][-1]
-        last.weight.zero_()
-        last.bias.zero_()
-    z = track(zero, hum, held_refs, b.env)
+    z = track(zero_action(b.ac), hum, held_refs, b.env)
     print(f"heldout_zero_action_mean_reward: {np.mean([r.mean_reward for r in z]):.4f}")
     for k in ("pose", "vel", "com"):
         print(f"heldout_zero_action_{k}_factor: {np.mean([r.terms[k] for r in z]):.4f}")

@@ -25,33 +25,24 @@ def main(argv=None) -> int:
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml")
     args = ap.parse_args(argv)
 
-    import torch
-
     import ppo as B
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.correct import track
     from physaug.physics.ppo.policy import ActorCritic
     from physaug.physics.ppo.sources import ClipSource
+    from physaug.physics.ppo.stream import StreamEnv
     from physaug.physics.ppo.train import load_config
 
     cfg = load_config(args.config)
     _, held_m = B.kick_sets()
     hum = build_humanoid(None)
-    for feet in ("source", "contact"):
-        held = ClipSource.from_motions(hum, held_m, feet=feet).refs
+    sources = {feet: ClipSource.from_motions(hum, held_m, feet=feet).refs for feet in ("source", "contact")}
+    probe = StreamEnv(hum, sources["source"][0], 1, residual_force=cfg.residual_force)  # sizes (any rate)
+    ac = B.zero_action(ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden))
+    probe.close()
+    for feet, held in sources.items():
         for hz in args.rates:
             env = dict(cfg.env_dict(), sim_hz=float(hz))
-            ac = None
-            # a policy whose mean is exactly 0: the zero action (its size must match the environment's)
-            from physaug.physics.ppo.stream import StreamEnv
-
-            probe = StreamEnv(hum, held[0], 1, sim_hz=float(hz), residual_force=cfg.residual_force)
-            ac = ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden)
-            probe.close()
-            with torch.no_grad():
-                last = [m for m in ac.mu.modules() if isinstance(m, torch.nn.Linear)][-1]
-                last.weight.zero_()
-                last.bias.zero_()
             res = track(ac, hum, held, env)
             name = f"zero_action_{feet}_{int(hz)}hz"
             print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
