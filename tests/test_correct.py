@@ -332,3 +332,12 @@ def test_cli_defaults_are_the_config_defaults():
     assert (a.samples, a.horizon, a.replan_every, a.sigma, a.retries, a.threads) == (
         d.samples, d.horizon, d.replan_every, d.sigma, d.retries, d.nthread)
     assert (a.fps, a.sim_hz, a.reference_feet) == (d.control_hz, d.sim_hz, d.reference_feet)
+
+
+@pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}}])
+def test_mpc_config_rejects_bad_knobs(bad):
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="MPCConfig"):
+        MPCConfig(**bad).validate()
+    MPCConfig(ff_lead_scale={"foot": 0.0}).validate()  # a known group is fine

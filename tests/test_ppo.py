@@ -297,3 +297,15 @@ def test_shipped_configs_load(name):
     a, b = c.to_dict(), base.to_dict()
     assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
     assert c.sim_hz == (240.0 if "240" in name else 120.0)
+
+
+def test_train_rejects_a_source_of_the_other_feet_mode(setup, tmp_path, hdm_kick):
+    """A contact-mode source with a config that says "source" (or the reverse) is refused before training."""
+    from physaug.errors import ValidationError
+
+    hum, ref = setup
+    with pytest.raises(ValidationError, match="reference_feet"):
+        train(ClipSource.from_motions(hum, [hdm_kick], feet="contact"), tmp_path / "a", _tiny(), progress=False)
+    with pytest.raises(ValidationError, match="reference_feet"):
+        train(ClipSource([ref]), tmp_path / "b", _tiny(reference_feet="contact"), progress=False)
+    assert not (tmp_path / "a" / "ckpt.pt").exists() and not (tmp_path / "b" / "ckpt.pt").exists()

@@ -124,6 +124,12 @@ class MPCConfig:
             raise ValidationError("MPCConfig: sigma must be >= 0")
         if not 0.0 <= self.stance_noise <= 1.0:
             raise ValidationError(f"MPCConfig: stance_noise must be in [0, 1], got {self.stance_noise}")
+        if self.w_local < 0 or self.ff_lead < 0:
+            raise ValidationError("MPCConfig: w_local and ff_lead must be >= 0")
+        bad = sorted(set(self.ff_lead_scale) - set(_GROUP.values()))
+        if bad:
+            raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
+                                  f"(known: {sorted(set(_GROUP.values()))})")
         if self.retries < 0 or self.backtrack_s <= 0:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
         if self.retry_samples is not None and self.retry_samples < 1:

@@ -59,6 +59,11 @@ class ClipSource:
         _check_feet(feet)
         return cls([_retarget(cache, humanoid, m, fps, feet) for m in motions], seed=seed)
 
+    @property
+    def feet(self) -> str:
+        """The references' feet mode (``Retargeter.to_reference``): "contact" if every clip has it."""
+        return "contact" if all((r.meta or {}).get("feet") == "contact" for r in self.refs) else "source"
+
     def sample(self, n: int) -> list[ReferenceTrajectory]:
         return [self.refs[i] for i in self.rng.integers(0, len(self.refs), size=n)]
 

@@ -149,6 +149,11 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     from physaug.physics.ppo.sources import MotionPool
     from physaug.physics.ppo.stream import StreamEnv
 
+    feet = getattr(source, "feet", cfg.reference_feet)
+    if feet != cfg.reference_feet:
+        raise ValidationError(f"train-policy: the motion source makes {feet!r} references but the config says "
+                              f"reference_feet = {cfg.reference_feet!r} (the policy would be corrected with the other kind)")
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(max(1, cfg.torch_threads))
