@@ -334,10 +334,29 @@ def test_cli_defaults_are_the_config_defaults():
     assert (a.fps, a.sim_hz, a.reference_feet) == (d.control_hz, d.sim_hz, d.reference_feet)
 
 
-@pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}}])
+@pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
+                                 {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
     with pytest.raises(ValidationError, match="MPCConfig"):
         MPCConfig(**bad).validate()
     MPCConfig(ff_lead_scale={"foot": 0.0}).validate()  # a known group is fine
+
+
+def test_contact_solver_knobs_reach_the_tracker_model():
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    plain = MPCTracker(hum, MPCConfig(samples=2))
+    tk = MPCTracker(hum, MPCConfig(samples=2, cone="elliptic", impratio=4.0, noslip_iterations=3))
+    try:
+        assert plain.m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and plain.m.opt.noslip_iterations == 0
+        assert tk.m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
+        assert tk.m.opt.impratio == 4.0 and tk.m.opt.noslip_iterations == 3
+    finally:
+        plain.close()
+        tk.close()

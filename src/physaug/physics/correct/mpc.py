@@ -76,6 +76,10 @@ class MPCConfig:
     ankle_kp: float = 0.0  #: rad/m, stance ankles lean against the horizontal CoM error
     ankle_kd: float = 0.0  #: rad/(m/s), stance ankles against the velocity error
     contact_timeconst: float | None = None  #: s, geom solref time constant (None: the model's, 0.02)
+    #: friction cone of the tracker's model: "pyramidal" (MuJoCo's default) or "elliptic"
+    cone: str = "pyramidal"
+    impratio: float = 1.0  #: frictional-to-normal impedance ratio (elliptic cones; > 1: stiffer friction, less creep)
+    noslip_iterations: int = 0  #: MuJoCo noslip solver iterations (> 0: no soft-contact slip)
     gain_scale: float = 1.0  #: servo kp and kv of the tracker's model scaled by this (torque limits unchanged)
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
@@ -134,6 +138,10 @@ class MPCConfig:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
         if self.retry_samples is not None and self.retry_samples < 1:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
+        if self.cone not in ("pyramidal", "elliptic"):
+            raise ValidationError(f"MPCConfig: cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
+        if self.impratio <= 0 or self.noslip_iterations < 0:
+            raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
         if self.reference_feet not in ("contact", "source"):
             raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
@@ -152,6 +160,8 @@ class TrackResult:
     physics_steps: int
     wall_s: float
     info: dict = field(default_factory=dict)
+    #: [T-1, 45] the servo goals executed on each transition t -> t+1 (feed-forward and feedback included)
+    ctrl: np.ndarray | None = None
 
 
 def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
@@ -212,6 +222,10 @@ class MPCTracker(RolloutPoolOwner):
         self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
+        self.m.opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.cfg.cone == "elliptic"
+                           else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+        self.m.opt.impratio = float(self.cfg.impratio)
+        self.m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.m, self._spec)
@@ -291,7 +305,7 @@ class MPCTracker(RolloutPoolOwner):
         hip, knee = self._hips[k], self._knees[k]
         return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
 
-    def _rollout(self, state, base_q, ff, fb, S_buf):
+    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None):
         """Roll ``K`` plans out for ``H`` control steps; returns states ``[K, H, nstate]`` at control steps.
 
         ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
@@ -304,6 +318,8 @@ class MPCTracker(RolloutPoolOwner):
         for h in range(H):
             q = self._feedback(st, base_q[:, h], fb, h)
             ctrl[:, 0] = R.to_rotvec(q).reshape(K, NU) + ff[h]
+            if C_buf is not None:
+                C_buf[:, h] = ctrl[:, 0]
             self._pool.rollout([self.m] * K, self._datas, st, ctrl, nstep=nsub, state=out)
             st = out[:, -1].copy()
             st[:, 0] = 0.0
@@ -381,6 +397,7 @@ class MPCTracker(RolloutPoolOwner):
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))
         qvel_out = np.zeros((T, NV))
+        ctrl_out = np.zeros((max(T - 1, 0), NU))
         qpos_out[0], qvel_out[0] = ref.qpos[0], ref.qvel[0]
         q0 = ref.qpos[0].copy()
         if c.start_on_floor:
@@ -391,6 +408,7 @@ class MPCTracker(RolloutPoolOwner):
         steps = 0
         t = 0
         bufs = {K: np.empty((K, H, self.nstate))}
+        cbufs = {K: np.empty((K, H, NU))}
         cos_fall = np.cos(np.deg2rad(c.fall_angle_deg))
         failed = None
         fell = False
@@ -407,7 +425,8 @@ class MPCTracker(RolloutPoolOwner):
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
-            S = self._rollout(state, base_q, ff[tf], {k: v[tf] for k, v in fbr.items()}, S_buf)
+            C_buf = cbufs.setdefault(K, np.empty((K, H, NU)))
+            S = self._rollout(state, base_q, ff[tf], {k: v[tf] for k, v in fbr.items()}, S_buf, C_buf)
             steps += K * H * nsub
             qp = S[..., 1:1 + NQ]
             qv = S[..., 1 + NQ:1 + NQ + NV]
@@ -418,6 +437,7 @@ class MPCTracker(RolloutPoolOwner):
             n_exec = min(c.replan_every, T - 1 - t)
             qpos_out[t + 1:t + 1 + n_exec] = qp[best, :n_exec]
             qvel_out[t + 1:t + 1 + n_exec] = qv[best, :n_exec]
+            ctrl_out[t:t + n_exec] = C_buf[best, :n_exec]
             state = S[best, n_exec - 1].copy()
             state[0] = 0.0
             # warm start: shift the best plan
@@ -456,7 +476,8 @@ class MPCTracker(RolloutPoolOwner):
         kind = None if failed is None else ("fall" if fall_mask[failed] else "error")
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
-                           info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries})
+                           info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries},
+                           ctrl=ctrl_out[:Tn - 1])
 
     def _failed(self, qpos, refs, k, cos_fall) -> bool:
         xpos, xmat = self.humanoid.fk_mat(qpos)

@@ -1,0 +1,154 @@
+"""Behaviour cloning from the sampling corrector: a warm start for PPO.
+
+The sampling corrector (:class:`physaug.physics.correct.mpc.MPCTracker`) tracks a motion
+with no training. Its executed servo goals are re-expressed in the imitation
+environment's action convention (:func:`physaug.physics.env.pd_targets`, plus the
+environment's feed-forward term when it has one):
+
+    a_t = log( q^(t+1)^-1 * exp(ctrl_t - ff_env(t+1)) )    per ball joint,
+
+so that the environment, started from the corrector's start state and given ``a_t``,
+drives its servos to exactly the corrector's goals (tested: it reproduces the
+corrector's trajectory). The pairs (observation of the corrector's state, ``a_t``)
+train the policy mean by least squares (:func:`clone`), and the policy's observation
+normaliser is fitted on them; PPO then starts from that policy
+(``TrainConfig.bc_motions``).
+"""
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from physaug import rotations as R
+from physaug.errors import ValidationError
+from physaug.humanoid.mjcf import NU
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Demonstrations:
+    """Expert pairs from the sampling corrector."""
+
+    obs: np.ndarray  #: [N, 237] environment observations of the corrector's states
+    act: np.ndarray  #: [N, 45] the corrector's servo goals in the environment's action convention
+    reward: np.ndarray  #: [N] the paper's per-step reward of the transitions
+    motions: int  #: motions tracked
+    successes: int  #: of which tracked to the end without failing
+    seconds: float  #: wall time of the collection
+    #: per motion: the reward summed over its kept transitions / (frames - 1), the policy's tracking
+    #: metric (steps after a failure count 0)
+    motion_rewards: np.ndarray | None = None
+
+    def summary(self) -> dict:
+        return {"pairs": int(len(self.act)), "motions": self.motions, "successes": self.successes,
+                "mean_reward": float(self.reward.mean()) if len(self.reward) else float("nan"),
+                "seconds": round(self.seconds, 2)}
+
+
+def expert_actions(ref_qpos: np.ndarray, ctrl: np.ndarray, ff: np.ndarray | None = None) -> np.ndarray:
+    """``[T-1, 45]`` environment actions that reproduce servo goals ``ctrl [T-1, 45]``.
+
+    ``ref_qpos [T, 67]``: the reference (transition ``t`` aims at frame ``t + 1``);
+    ``ff [T, 45]``: the environment's feed-forward offsets per frame (None: the
+    environment has none)."""
+    ctrl = np.asarray(ctrl, dtype=float)
+    n = ctrl.shape[0]
+    if ref_qpos.shape[0] < n + 1:
+        raise ValidationError(f"expert_actions: {n} controls need {n + 1} reference frames, got {ref_qpos.shape[0]}")
+    goal = ctrl - (0.0 if ff is None else np.asarray(ff, dtype=float)[1:n + 1])
+    rq = ref_qpos[1:n + 1, 7:].reshape(n, 15, 4)
+    q = R.from_rotvec(goal.reshape(n, 15, 3))
+    return R.to_rotvec(R.mul(R.conj(rq), q)).reshape(n, NU)
+
+
+def mpc_config_for(env_cfg: dict, **overrides):
+    """The sampling corrector's config on the environment's physics (control and simulation rates,
+    feed-forward on or off and its clip, the start state exactly the reference's, as an episode starts).
+
+    The feed-forward follows the environment's: a servo goal is a rotation vector, and
+    ``log(q^ exp(a))`` cannot express a goal beyond pi that a feed-forward term added outside it can."""
+    from physaug.physics.correct.mpc import MPCConfig
+
+    kw = {"control_hz": float(env_cfg["control_hz"]), "sim_hz": float(env_cfg["sim_hz"]),
+          "feedforward": bool(env_cfg.get("feedforward", False)), "ff_clip": float(env_cfg.get("ff_clip", 0.5)), "reference_feet": env_cfg.get("reference_feet", "source"),
+          "start_on_floor": False, "stop_on_failure": True}
+    kw.update(overrides)
+    return MPCConfig(**kw)
+
+
+def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | None = None, seed: int = 0,
+            progress: bool = False) -> Demonstrations:
+    """Track each reference with the sampling corrector on ``humanoid`` and the environment's physics
+    (``env_cfg``, :meth:`TrainConfig.env_dict`); keep every executed transition up to a failure."""
+    from tqdm import tqdm
+
+    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+    from physaug.physics.env import observation
+
+    if env_cfg.get("residual_force"):
+        raise ValidationError("behaviour cloning: the sampling corrector applies no residual root force; "
+                              "use residual_force = false")
+    cfg = mpc_config_for(env_cfg, **(mpc_overrides or {}))
+    t0 = time.perf_counter()
+    obs, act, rew, per = [], [], [], []
+    succ = 0
+    tracker = MPCTracker(humanoid, cfg)
+    try:
+        for k, ref in enumerate(tqdm(refs, desc="bc: sampling corrector", unit="motion", disable=not progress)):
+            tr = tracker.track(ref, seed=seed * 100_003 + k)
+            succ += int(tr.success)
+            n = len(tr.qpos) - 1 if tr.failed_frame is None else max(0, tr.failed_frame - 1)
+            per.append(float(np.sum(tr.reward[1:n + 1])) / max(ref.n_frames - 1, 1))
+            if n < 1:
+                continue
+            ff = (feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd, float(env_cfg.get("ff_clip", 0.5)))
+                  if env_cfg.get("feedforward") else None)
+            a = expert_actions(ref.qpos, tr.ctrl[:n], ff)
+            T = ref.n_frames
+            f = np.arange(n)
+            nxt = np.minimum(f + 1, T - 1)
+            obs.append(observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)))
+            act.append(a)
+            rew.append(tr.reward[1:n + 1])
+    finally:
+        tracker.close()
+    if not act:
+        raise ValidationError("behaviour cloning: the sampling corrector produced no transitions")
+    return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
+                          np.concatenate(rew), len(refs), succ, time.perf_counter() - t0, np.asarray(per))
+
+
+def clone(ac, demos: Demonstrations, *, epochs: int = 50, lr: float = 1e-3, batch: int = 256, seed: int = 0) -> dict:
+    """Fit ``ac``'s observation normaliser on the demonstrations and its mean action to theirs (MSE).
+
+    Returns ``{"loss_first", "loss_last", "epochs"}`` (mean squared error per component, rad^2)."""
+    import torch
+
+    if len(demos.act) < 2:
+        raise ValidationError("behaviour cloning: fewer than 2 demonstration pairs")
+    if not (np.all(np.isfinite(demos.obs)) and np.all(np.isfinite(demos.act))):
+        raise ValidationError("behaviour cloning: non-finite demonstrations")
+    ac.norm.update(demos.obs.astype(np.float64))
+    x = ac.norm(torch.as_tensor(demos.obs)).detach()
+    y = torch.as_tensor(demos.act)
+    gen = torch.Generator().manual_seed(int(seed))
+    opt = torch.optim.Adam(ac.mu.parameters(), lr=lr)
+    N = len(y)
+    losses = []
+    for _ in range(int(epochs)):
+        perm = torch.randperm(N, generator=gen)
+        tot = 0.0
+        for s in range(0, N, batch):
+            i = perm[s:s + batch]
+            loss = torch.mean((ac.mu(x[i]) - y[i]) ** 2)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(i)
+        losses.append(tot / N)
+    return {"loss_first": losses[0], "loss_last": losses[-1], "epochs": int(epochs)}

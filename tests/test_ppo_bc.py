@@ -1,0 +1,99 @@
+"""Behaviour cloning from the sampling corrector: the expert actions reproduce its servo goals and,
+replayed in the imitation environment, its trajectory; cloning fits the demonstrations."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco")
+torch = pytest.importorskip("torch")
+
+from physaug import rotations as R
+from physaug.errors import ValidationError
+from physaug.humanoid import Retargeter, build_humanoid
+from physaug.kinematics.fk import resample
+from physaug.physics.env import pd_targets
+
+
+def test_expert_actions_invert_the_environment_targets():
+    from physaug.physics.ppo.bc import expert_actions
+
+    rng = np.random.default_rng(0)
+    T = 6
+    ref = np.zeros((T, 67))
+    ref[:, 3] = 1.0
+    ref[:, 7:] = R.from_rotvec(rng.normal(size=(T, 15, 3)) * 0.6).reshape(T, 60)
+    ctrl = rng.normal(size=(T - 1, 45)) * 0.7
+    ff = rng.normal(size=(T, 45)) * 0.2
+    for f in (None, ff):
+        a = expert_actions(ref, ctrl, f)
+        goal = pd_targets(ref[1:], a) + (0.0 if f is None else f[1:])
+        np.testing.assert_allclose(goal, ctrl, atol=1e-12)
+    with pytest.raises(ValidationError):
+        expert_actions(ref[:3], ctrl)
+
+
+@pytest.fixture(scope="module")
+def kick_ref(hdm_kick):
+    hum = build_humanoid(None)
+    m = hdm_kick.replace(root_pos=hdm_kick.root_pos[:97], rotations=hdm_kick.rotations[:97])  # 0.8 s
+    return hum, Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="source")
+
+
+@pytest.mark.parametrize("feedforward", [True, False])
+def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward):
+    """The oracle is the corrector's own simulated trajectory: the environment, given the expert
+    actions from the corrector's start state, must retrace it."""
+    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+    from physaug.physics.ppo.bc import expert_actions, mpc_config_for
+    from physaug.physics.ppo.stream import StreamEnv
+
+    hum, ref = kick_ref
+    env_cfg = {"control_hz": 30.0, "sim_hz": 240.0, "ff_clip": 0.5, "feedforward": feedforward,
+               "reference_feet": "source"}
+    tk = MPCTracker(hum, mpc_config_for(env_cfg, samples=8, horizon=4, knots=2))
+    tr = tk.track(ref, seed=0)
+    ff = feedforward_targets(tk.m, ref, hum.kp, hum.kd, 0.5) if feedforward else None
+    tk.close()
+    n = len(tr.qpos) - 1
+    assert n >= 10 and tr.ctrl.shape == (n, 45)
+    a = expert_actions(ref.qpos, tr.ctrl, ff)
+    env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=1, random_start=False,
+                    feedforward=feedforward, fall_tol=10.0, drift_tol=10.0)
+    env.load([0], [ref])
+    env.reset_idx(np.array([0]), start=np.array([0]))
+    err = []
+    for t in range(10):
+        env.step(a[t:t + 1])
+        err.append(np.abs(env.sim.qpos[0] - tr.qpos[t + 1]).max())
+    env.close()
+    assert max(err) < 1e-6
+    # and a wrong convention (the goals taken as actions) does not
+    assert np.abs(pd_targets(ref.qpos[1:n + 1], tr.ctrl) - tr.ctrl).max() > 1e-3
+
+
+def test_collect_and_clone_fit_the_demonstrations(kick_ref):
+    from physaug.physics.env import OBS_DIM
+    from physaug.physics.ppo.bc import clone, collect
+    from physaug.physics.ppo.policy import ActorCritic
+
+    hum, ref = kick_ref
+    env_cfg = {"control_hz": 30.0, "sim_hz": 240.0, "ff_clip": 0.5, "feedforward": True, "reference_feet": "source"}
+    d = collect(hum, [ref], env_cfg, mpc_overrides={"samples": 8, "horizon": 4, "knots": 2})
+    assert d.obs.shape[1] == OBS_DIM and d.obs.shape[0] == d.act.shape[0] == d.reward.shape[0] > 10
+    assert d.summary()["motions"] == 1
+    torch.manual_seed(0)
+    ac = ActorCritic(OBS_DIM, 45, (64, 64))
+
+    def mse():
+        with torch.no_grad():
+            return float(torch.mean((ac.mu(ac.norm(torch.as_tensor(d.obs))) - torch.as_tensor(d.act)) ** 2))
+
+    before = mse()
+    st = clone(ac, d, epochs=40, lr=3e-3, batch=64)
+    after = mse()
+    assert after < 0.5 * before and abs(after - st["loss_last"]) < 0.5 * st["loss_last"] + 1e-3
+    # the normaliser was fitted on the demonstrations
+    assert np.allclose(ac.norm.mean.numpy(), d.obs.mean(0), atol=1e-3)
+    with pytest.raises(ValidationError):
+        collect(hum, [ref], {**env_cfg, "residual_force": True})
