@@ -244,6 +244,38 @@ def test_same_seed_same_model_and_resume_after_kill(sample_clips, tmp_path):
         train(sample_clips, classes, _cfg(epochs=3, lr=0.002), tmp_path / "killed", progress=False)
 
 
+def test_ema_update_by_hand():
+    from physaug.augment.cvae.train import ema_update
+
+    ema = {"w": torch.tensor([1.0, 2.0]), "n": torch.tensor(3)}
+    ema_update(ema, {"w": torch.tensor([3.0, -2.0]), "n": torch.tensor(7)}, 0.75)
+    assert torch.allclose(ema["w"], torch.tensor([0.75 * 1 + 0.25 * 3, 0.75 * 2 - 0.25 * 2])) and int(ema["n"]) == 7
+
+
+def test_ema_weights_are_sampled_and_resumed(sample_clips, tmp_path):
+    """model.pt holds the averaged weights; decay -> 0 gives the last weights (the checkpoint's); a
+    killed and resumed run averages the same way as an uninterrupted one."""
+    from physaug.augment.cvae.train import train
+    from physaug.errors import ValidationError
+
+    classes = ["kickLFront1Reps"]
+    train(sample_clips, classes, _cfg(epochs=2, ema_decay=0.9), tmp_path / "e", progress=False)
+    m = torch.load(tmp_path / "e" / "model.pt", weights_only=False)
+    ck = torch.load(tmp_path / "e" / "checkpoint.pt", weights_only=False)
+    assert "ema" not in m and any(not torch.equal(m["cvae"][k], ck["cvae"][k]) for k in m["cvae"])
+    assert all(torch.equal(m["cvae"][k], ck["ema"][k]) for k in m["cvae"])
+    train(sample_clips, classes, _cfg(epochs=2, ema_decay=1e-12), tmp_path / "z", progress=False)
+    z = torch.load(tmp_path / "z" / "model.pt", weights_only=False)["cvae"]
+    last = torch.load(tmp_path / "z" / "checkpoint.pt", weights_only=False)["cvae"]
+    assert all(torch.allclose(z[k].float(), last[k].float(), atol=1e-6) for k in z)
+    train(sample_clips, classes, _cfg(epochs=2, ema_decay=0.9), tmp_path / "k", progress=False, stop_after_epochs=1)
+    train(sample_clips, classes, _cfg(epochs=2, ema_decay=0.9), tmp_path / "k", progress=False)
+    k = torch.load(tmp_path / "k" / "model.pt", weights_only=False)["cvae"]
+    assert all(torch.equal(k[n], m["cvae"][n]) for n in k)
+    with pytest.raises(ValidationError):
+        _cfg(ema_decay=1.0).validate()
+
+
 def test_ablation_without_discriminators(sample_clips, tmp_path):
     from physaug.augment.cvae.train import train
 

@@ -74,6 +74,9 @@ class CVAEConfig:
     adv_start_epoch: int = 0
     #: the discriminators' fakes: "both" (reconstructions and prior samples) or "prior" (prior samples only)
     adv_fakes: str = "both"
+    #: decay of an exponential moving average of the encoder/decoder weights, updated after every
+    #: step; model.pt then holds the average (0: none, the last weights)
+    ema_decay: float = 0.0
     # bookkeeping
     seed: int = 0
     threads: int = 2
@@ -97,6 +100,8 @@ class CVAEConfig:
             raise ValidationError(f"cvae config: adv_start_epoch must be >= 0, got {self.adv_start_epoch}")
         if self.r1_gamma < 0:
             raise ValidationError(f"cvae config: r1_gamma must be >= 0, got {self.r1_gamma}")
+        if not 0.0 <= self.ema_decay < 1.0:
+            raise ValidationError(f"cvae config: ema_decay must be in [0, 1), got {self.ema_decay}")
         if self.mismatch_weight < 0:
             raise ValidationError(f"cvae config: mismatch_weight must be >= 0, got {self.mismatch_weight}")
         if self.mismatch_weight > 0 and not self.conditional_discriminators:
@@ -229,6 +234,18 @@ def build(cfg: CVAEConfig, n_features: int, n_classes: int):
     return cvae, disc, opt_g, opt_d
 
 
+def ema_update(ema: dict, state: dict, decay: float) -> None:
+    """``ema <- decay * ema + (1 - decay) * state`` for every floating tensor (others copied), in place."""
+    import torch
+
+    with torch.no_grad():
+        for k, v in state.items():
+            if v.dtype.is_floating_point:
+                ema[k].mul_(decay).add_(v, alpha=1.0 - decay)
+            else:
+                ema[k].copy_(v)
+
+
 def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str, float]:
     """One update of the discriminators (if any) then of the encoder/decoder."""
     import torch
@@ -359,6 +376,7 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
     atomic_write_json(out / "config.json", info)
 
     cvae, disc, opt_g, opt_d = build(cfg, spec.n_features, len(classes))
+    ema = {k: v.detach().clone() for k, v in cvae.state_dict().items()} if cfg.ema_decay else None
     start_epoch, seconds = 0, 0.0
     ckpt_path = out / "checkpoint.pt"
     log_path = out / "log.jsonl"
@@ -370,6 +388,8 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
                                   f"{cfg.epochs} epochs); use a new --out or --no-resume (only 'epochs' may grow)")
         cvae.load_state_dict(ck["cvae"])
         opt_g.load_state_dict(ck["opt_g"])
+        if ema is not None:
+            ema = {k: v.clone() for k, v in ck["ema"].items()}
         if disc is not None:
             disc.load_state_dict(ck["disc"])
             opt_d.load_state_dict(ck["opt_d"])
@@ -386,7 +406,7 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
         return {"config": cfg.to_dict(), "classes": classes, "spec": spec.to_dict(), "normalizer": norm.to_dict(),
                 "cvae": cvae.state_dict(), "disc": disc.state_dict() if disc is not None else None,
                 "opt_g": opt_g.state_dict(), "opt_d": opt_d.state_dict() if opt_d is not None else None,
-                "epoch": epoch, "seconds": seconds, "reference_asf": ref_asf.read_text(encoding="latin-1"),
+                "ema": ema, "epoch": epoch, "seconds": seconds, "reference_asf": ref_asf.read_text(encoding="latin-1"),
                 "reference_asf_name": ref_asf.name, "versions": versions(),
                 "source_format": Path(ref_clip.path).suffix.lstrip(".").lower() or "npz", "source_fps": ref.fps,
                 "model_args": {"n_features": spec.n_features, "n_classes": len(classes), "latent": cfg.latent,
@@ -407,6 +427,8 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
             x = torch.from_numpy(x_all[s:s + cfg.batch_size])
             y = torch.from_numpy(y_all[s:s + cfg.batch_size])
             r = train_step(cvae, disc if epoch >= cfg.adv_start_epoch else None, opt_g, opt_d, x, y, cfg, gen)
+            if ema is not None:
+                ema_update(ema, cvae.state_dict(), cfg.ema_decay)
             for k, v in r.items():
                 sums[k] = sums.get(k, 0.0) + v
             nb += 1
@@ -425,8 +447,10 @@ def train(clips: Sequence[Any], classes: Sequence[str], cfg: CVAEConfig, out_dir
             return ckpt_path
     bar.close()
     final = bundle(cfg.epochs)
-    for k in ("opt_g", "opt_d"):
+    for k in ("opt_g", "opt_d", "ema"):
         final.pop(k)
+    if ema is not None:  # sample from the averaged weights
+        final["cvae"] = ema
     model_path = out / "model.pt"
     _save_atomic(final, model_path)
     info["train_seconds"] = round(seconds, 2)
