@@ -334,6 +334,34 @@ def test_cli_defaults_are_the_config_defaults():
     assert (a.fps, a.sim_hz, a.reference_feet) == (d.control_hz, d.sim_hz, d.reference_feet)
 
 
+def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
+    """`--set KNOB=VALUE` ends up in the resolved config the run saves (run.json); unknown knobs and
+    bad values are refused before anything is written."""
+    import argparse
+
+    from physaug.commands import correct as cmd
+    from physaug.errors import ValidationError
+
+    assert cmd.parse_knobs(["w_body=100", "sigma=0.12", "cone=elliptic", 'reference_feet="source"']) == {
+        "w_body": 100, "sigma": 0.12, "cone": "elliptic", "reference_feet": "source"}
+    with pytest.raises(ValidationError):
+        cmd.parse_knobs(["w_body"])
+    f = tmp_path / "in" / "short.npz"
+    save_motion(_short(13), f)
+    p = argparse.ArgumentParser()
+    cmd.add_arguments(p)
+    out = tmp_path / "out"
+    assert cmd.run(p.parse_args([str(f), "--out", str(out), "--samples", "4", "--horizon", "2", "--no-progress",
+                                 "--set", "w_body=100", "--set", "noslip_iterations=2", "--set", "knots=2"])) == 0
+    cfg = json.loads((out / "run.json").read_text())["config"]["config"]
+    assert (cfg["w_body"], cfg["noslip_iterations"], cfg["samples"], cfg["sigma"]) == (100, 2, 4, MPCConfig().sigma)
+    for bad, msg in (("w_bdy=1", "unknown knobs"), ("cone=round", "cone")):
+        with pytest.raises(ValidationError, match=msg):
+            cmd.run(p.parse_args([str(f), "--out", str(tmp_path / "bad"), "--set", bad]))
+    assert not (tmp_path / "bad").exists()
+
+
+
 @pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
                                  {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1}])
 def test_mpc_config_rejects_bad_knobs(bad):

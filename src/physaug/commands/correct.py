@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=32, help="MPC rollouts per replanning")
     p.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
     p.add_argument("--replan-every", type=int, default=1, help="control steps executed per plan (2 is twice as fast)")
-    p.add_argument("--sigma", type=float, default=0.12, help="knot noise (rad)")
+    p.add_argument("--sigma", type=float, default=0.06, help="knot noise (rad)")
     p.add_argument("--retries", type=int, default=6,
                    help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "
                         "many times per clip (0: never)")
@@ -45,7 +45,29 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
                    help="reference feet: flattened and put on the floor in stance (contact, default) or as the "
                         "source's foot joints with one global floor offset (source)")
+    p.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE", dest="knobs",
+                   help="any other MPCConfig knob (docs/correct.md, 'Knobs'), the value in JSON; repeatable, e.g. "
+                        "--set w_body=100 --set sigma=0.12 (the previous defaults, ~15%% faster, MPJPE +1.5-2 cm)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_knobs(items) -> dict:
+    """``["w_body=100", "cone=\"elliptic\""]`` -> ``{"w_body": 100, "cone": "elliptic"}`` (JSON values; a bare
+    word is taken as a string)."""
+    import json
+
+    from physaug.errors import ValidationError
+
+    out = {}
+    for kv in items or []:
+        k, sep, v = kv.partition("=")
+        if not sep or not k.strip():
+            raise ValidationError(f"correct --set: {kv!r} is not KNOB=VALUE")
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,7 +83,9 @@ def run(args: argparse.Namespace) -> int:
         kw["nthread"] = args.threads
     if args.no_feedforward:
         kw["feedforward"] = False
-    cfg = MPCConfig(**kw)
+    kw.update(parse_knobs(args.knobs))
+    cfg = MPCConfig.from_dict(kw)
+    cfg.validate()
     drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,

@@ -57,7 +57,9 @@ class MPCConfig:
     horizon: int = 10  #: H control steps
     knots: int = 4  #: spline knots over the horizon (linear interpolation)
     replan_every: int = 1  #: control steps executed from each plan (2: twice as fast, MPJPE +1-2 cm)
-    sigma: float = 0.12  #: rad, noise on the knots (times the group scale)
+    #: rad, noise on the knots (times the group scale); 0.06 (was 0.12): the best of 32 samples carries half the
+    #: noise into the executed motion, MPJPE walks 6.8 -> 4.6 cm, kicks 4.8 -> 3.3 (docs/correct.md)
+    sigma: float = 0.06
     sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
                                                        "head": 0.2, "hand": 0.1})
     #: noise on a leg the reference has in contact is scaled by ``1 - (1 - stance_noise) * contact``
@@ -84,7 +86,7 @@ class MPCConfig:
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
-    w_body: float = 100.0  #: mean squared body-position error (m^2), world frame
+    w_body: float = 30.0  #: mean squared body-position error (m^2), world frame (30 with sigma 0.06; was 100)
     w_local: float = 300.0  #: mean squared root-relative body-position error (m^2): the squared MPJPE
     w_foot: float = 0.0  #: squared foot-position error summed over both feet (m^2) (50 made walks fall: measured)
     w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
