@@ -409,8 +409,7 @@ class MPCTracker(RolloutPoolOwner):
         plan = np.zeros((H, NU))
         steps = 0
         t = 0
-        bufs = {K: np.empty((K, H, self.nstate))}
-        cbufs = {K: np.empty((K, H, NU))}
+        bufs: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per sample count: rollout states, executed controls
         cos_fall = np.cos(np.deg2rad(c.fall_angle_deg))
         failed = None
         fell = False
@@ -421,13 +420,14 @@ class MPCTracker(RolloutPoolOwner):
         while t < T - 1:
             saved[t] = (state.copy(), plan.copy())
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
-            S_buf = bufs.setdefault(K, np.empty((K, H, self.nstate)))
+            if K not in bufs:
+                bufs[K] = (np.empty((K, H, self.nstate)), np.empty((K, H, NU)))
+            S_buf, C_buf = bufs[K]
             # samples: nominal + perturbed knots
             noise = self.sample_noise(rng, refs["contact"][min(t + 1, len(pad) - 1)], samples=K)
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
-            C_buf = cbufs.setdefault(K, np.empty((K, H, NU)))
             S = self._rollout(state, base_q, ff[tf], {k: v[tf] for k, v in fbr.items()}, S_buf, C_buf)
             steps += K * H * nsub
             qp = S[..., 1:1 + NQ]

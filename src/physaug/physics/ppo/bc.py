@@ -1,4 +1,4 @@
-"""Behaviour cloning from the sampling corrector: a warm start for PPO.
+"""Behaviour cloning from the sampling corrector (measured as a PPO warm start: docs/ppo.md).
 
 The sampling corrector (:class:`physaug.physics.correct.mpc.MPCTracker`) tracks a motion
 with no training. Its executed servo goals are re-expressed in the imitation
@@ -11,12 +11,12 @@ so that the environment, started from the corrector's start state and given ``a_
 drives its servos to exactly the corrector's goals (tested: it reproduces the
 corrector's trajectory). The pairs (observation of the corrector's state, ``a_t``)
 train the policy mean by least squares (:func:`clone`), and the policy's observation
-normaliser is fitted on them; PPO then starts from that policy
-(``TrainConfig.bc_motions``).
+normaliser is fitted on them. ``benchmarks/ppo_bc.py`` measures the result; training
+(:func:`physaug.physics.ppo.train.train`) has no cloning option, since the cloned policies
+tracked worse than the zero action.
 """
 from __future__ import annotations
 
-import logging
 import time
 from dataclasses import dataclass
 from typing import Sequence
@@ -26,8 +26,6 @@ import numpy as np
 from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.mjcf import NU
-
-log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -42,7 +40,7 @@ class Demonstrations:
     seconds: float  #: wall time of the collection
     #: per motion: the reward summed over its kept transitions / (frames - 1), the policy's tracking
     #: metric (steps after a failure count 0)
-    motion_rewards: np.ndarray | None = None
+    motion_rewards: np.ndarray
 
     def summary(self) -> dict:
         return {"pairs": int(len(self.act)), "motions": self.motions, "successes": self.successes,
@@ -75,7 +73,8 @@ def mpc_config_for(env_cfg: dict, **overrides):
     from physaug.physics.correct.mpc import MPCConfig
 
     kw = {"control_hz": float(env_cfg["control_hz"]), "sim_hz": float(env_cfg["sim_hz"]),
-          "feedforward": bool(env_cfg.get("feedforward", False)), "ff_clip": float(env_cfg.get("ff_clip", 0.5)), "reference_feet": env_cfg.get("reference_feet", "source"),
+          "feedforward": bool(env_cfg.get("feedforward", False)), "ff_clip": float(env_cfg.get("ff_clip", 0.5)),
+          "reference_feet": env_cfg.get("reference_feet", "source"),
           "start_on_floor": False, "stop_on_failure": True}
     kw.update(overrides)
     return MPCConfig(**kw)
