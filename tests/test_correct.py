@@ -388,3 +388,73 @@ def test_contact_solver_knobs_reach_the_tracker_model():
     finally:
         plain.close()
         tk.close()
+
+
+def test_mppi_mean_weights_by_hand():
+    """Oracle: the MPPI weights computed by hand, the zero-temperature limit (the best sample) and the cases
+    with nothing to weigh."""
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    tk = MPCTracker(build_humanoid(None), MPCConfig(samples=4, mppi_temperature=0.5))
+    try:
+        U = np.stack([np.full((3, 45), v) for v in (1.0, 2.0, 4.0, 8.0)])
+        cost = np.array([1.0, 2.0, 3.0, np.inf])  # an unstable sample carries no weight
+        sd = np.std([1.0, 2.0, 3.0])
+        w = np.exp(-np.array([0.0, 1.0, 2.0]) / (0.5 * sd))
+        want = (w @ np.array([1.0, 2.0, 4.0])) / w.sum()
+        np.testing.assert_allclose(tk._mppi_mean(cost, U), np.full((3, 45), want), rtol=1e-12)
+        assert tk._mppi_mean(np.array([2.0, 2.0, 2.0, 2.0]), U) is None  # no spread
+        assert tk._mppi_mean(np.array([1.0, np.inf, np.inf, np.inf]), U) is None  # one finite sample
+    finally:
+        tk.close()
+    cold = MPCTracker(build_humanoid(None), MPCConfig(samples=4, mppi_temperature=1e-6))
+    try:
+        np.testing.assert_allclose(cold._mppi_mean(np.array([3.0, 1.0, 2.0, 5.0]), U), U[1])
+    finally:
+        cold.close()
+    with pytest.raises(Exception, match="mppi_temperature"):
+        MPCConfig(mppi_temperature=-1.0).validate()
+
+
+def test_mppi_tracking_is_deterministic_and_executes_the_mean():
+    m = _short()
+    cfg = MPCConfig(samples=8, horizon=4, knots=2, mppi_temperature=1.0)
+    a = correct_motion(m, config=cfg, seed=3)
+    b = correct_motion(m, config=cfg, seed=3)
+    np.testing.assert_array_equal(a.track.qpos, b.track.qpos)
+    info = a.track.info
+    assert 0 < info["mppi_mean_executed"] <= info["replannings"]
+    plain = correct_motion(m, config=FAST, seed=3)
+    assert plain.track.info["mppi_mean_executed"] == 0
+    assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
+    # the mean's extra rollout is counted: one more horizon per replanning at most
+    per = 4 * 8  # horizon x substeps (240 / 30)
+    assert plain.track.physics_steps == 8 * per * plain.track.info["replannings"]
+    assert a.track.physics_steps <= 9 * per * info["replannings"]
+    assert a.track.physics_steps > 8 * per * info["replannings"]
+
+
+def test_foot_contact_knobs_reach_the_tracker_model():
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    plain = MPCTracker(hum, MPCConfig(samples=2))
+    tk = MPCTracker(hum, MPCConfig(samples=2, foot_condim=6, foot_torsion=0.03, foot_roll=0.002))
+    try:
+        feet = [mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
+        others = np.setdiff1d(np.arange(tk.m.ngeom), feet)
+        np.testing.assert_array_equal(tk.m.geom_condim[feet], 6)
+        np.testing.assert_allclose(tk.m.geom_friction[feet], [[1.0, 0.03, 0.002]] * 2)
+        np.testing.assert_array_equal(tk.m.geom_condim[others], plain.m.geom_condim[others])
+        np.testing.assert_array_equal(plain.m.geom_condim, 3)
+        np.testing.assert_array_equal(tk.m.geom_friction[others], plain.m.geom_friction[others])
+    finally:
+        plain.close()
+        tk.close()
+    for bad in ({"foot_condim": 2}, {"foot_torsion": -0.1}):
+        with pytest.raises(Exception, match="MPCConfig"):
+            MPCConfig(**bad).validate()

@@ -82,6 +82,11 @@ class MPCConfig:
     cone: str = "pyramidal"
     impratio: float = 1.0  #: frictional-to-normal impedance ratio (elliptic cones; > 1: stiffer friction, less creep)
     noslip_iterations: int = 0  #: MuJoCo noslip solver iterations (> 0: no soft-contact slip)
+    #: contact dimensionality of the foot boxes (3: sliding friction only, MuJoCo's default; 4: + torsional;
+    #: 6: + rolling). With 3, a foot on one or two corners pivots freely about the vertical
+    foot_condim: int = 3
+    foot_torsion: float | None = None  #: m, torsional friction of the foot boxes (None: the model's, 0.005)
+    foot_roll: float | None = None  #: m, rolling friction of the foot boxes (None: the model's, 0.0001)
     gain_scale: float = 1.0  #: servo kp and kv of the tracker's model scaled by this (torque limits unchanged)
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
@@ -95,6 +100,10 @@ class MPCConfig:
     w_ctrl: float = 0.01  #: mean squared offset (rad^2)
     w_slip: float = 0.0  #: horizontal speed^2 (m^2/s^2) of the feet the reference has in contact (weighted by contact)
     w_terminal: float = 2.0  #: extra weight on the last step of the horizon
+    #: MPPI-style averaging (Williams et al. 2017): > 0 also rolls out the cost-weighted mean of the samples,
+    #: weights ``exp(-(J - J_min) / (mppi_temperature * std J))``, and executes it where it scores better than
+    #: the best sample (0: predictive sampling only, the best sample)
+    mppi_temperature: float = 0.0
     reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
     # failure
@@ -136,12 +145,18 @@ class MPCConfig:
         if bad:
             raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
                                   f"(known: {sorted(set(_GROUP.values()))})")
+        if self.mppi_temperature < 0:
+            raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         if self.retries < 0 or self.backtrack_s <= 0:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
         if self.retry_samples is not None and self.retry_samples < 1:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
         if self.cone not in ("pyramidal", "elliptic"):
             raise ValidationError(f"MPCConfig: cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
+        if self.foot_condim not in (1, 3, 4, 6):
+            raise ValidationError(f"MPCConfig: foot_condim must be 1, 3, 4 or 6, got {self.foot_condim}")
+        if (self.foot_torsion is not None and self.foot_torsion < 0) or (self.foot_roll is not None and self.foot_roll < 0):
+            raise ValidationError("MPCConfig: foot_torsion and foot_roll must be >= 0")
         if self.impratio <= 0 or self.noslip_iterations < 0:
             raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
         if self.reference_feet not in ("contact", "source"):
@@ -224,6 +239,13 @@ class MPCTracker(RolloutPoolOwner):
         self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
+        feet = [i for i in range(self.m.ngeom) if mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_GEOM, i)
+                 in ("l_foot", "r_foot")]
+        self.m.geom_condim[feet] = int(self.cfg.foot_condim)
+        if self.cfg.foot_torsion is not None:
+            self.m.geom_friction[feet, 1] = float(self.cfg.foot_torsion)
+        if self.cfg.foot_roll is not None:
+            self.m.geom_friction[feet, 2] = float(self.cfg.foot_roll)
         self.m.opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.cfg.cone == "elliptic"
                            else mujoco.mjtCone.mjCONE_PYRAMIDAL)
         self.m.opt.impratio = float(self.cfg.impratio)
@@ -417,8 +439,11 @@ class MPCTracker(RolloutPoolOwner):
         saved: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         retries, retry_until = 0, -1
         back = max(1, int(round(c.backtrack_s * c.control_hz)))
+        mbuf = (np.empty((1, H, self.nstate)), np.empty((1, H, NU)))  # the MPPI mean's rollout
+        n_best = n_mean = n_plans = 0  # replannings won by the nominal plan, executed as the MPPI mean, in all
         while t < T - 1:
             saved[t] = (state.copy(), plan.copy())
+            n_plans += 1
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
             if K not in bufs:
                 bufs[K] = (np.empty((K, H, self.nstate)), np.empty((K, H, NU)))
@@ -428,7 +453,8 @@ class MPCTracker(RolloutPoolOwner):
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
-            S = self._rollout(state, base_q, ff[tf], {k: v[tf] for k, v in fbr.items()}, S_buf, C_buf)
+            fbt = {k: v[tf] for k, v in fbr.items()}
+            S = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf)
             steps += K * H * nsub
             qp = S[..., 1:1 + NQ]
             qv = S[..., 1 + NQ:1 + NQ + NV]
@@ -436,16 +462,31 @@ class MPCTracker(RolloutPoolOwner):
             cost = self._stage_cost(qp, qv, U, tf, refs, feet0).sum(axis=1)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             best = int(np.argmin(cost))
+            # the executed plan: the best sample, or (MPPI) the cost-weighted mean where it scores better
+            sel = (S[best], C_buf[best], U[best])
+            n_best += best == 0
+            if c.mppi_temperature > 0:
+                Um = self._mppi_mean(cost, U)
+                if Um is not None:
+                    bq = R.mul(ref_jq[tf][None], R.from_rotvec(Um.reshape(1, H, 15, 3)))
+                    Sm = self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1])
+                    steps += H * nsub
+                    cm = float(self._stage_cost(Sm[..., 1:1 + NQ], Sm[..., 1 + NQ:1 + NQ + NV], Um[None], tf, refs,
+                                                feet0).sum())
+                    if np.isfinite(cm) and cm <= cost[best]:
+                        sel = (Sm[0], mbuf[1][0], Um)
+                        n_mean += 1
+            S_sel, C_sel, U_sel = sel
             n_exec = min(c.replan_every, T - 1 - t)
-            qpos_out[t + 1:t + 1 + n_exec] = qp[best, :n_exec]
-            qvel_out[t + 1:t + 1 + n_exec] = qv[best, :n_exec]
-            ctrl_out[t:t + n_exec] = C_buf[best, :n_exec]
-            state = S[best, n_exec - 1].copy()
+            qpos_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1:1 + NQ]
+            qvel_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1 + NQ:1 + NQ + NV]
+            ctrl_out[t:t + n_exec] = C_sel[:n_exec]
+            state = S_sel[n_exec - 1].copy()
             state[0] = 0.0
-            # warm start: shift the best plan
+            # warm start: shift the executed plan
             nxt = np.empty_like(plan)
-            nxt[:H - n_exec] = U[best, n_exec:]
-            nxt[H - n_exec:] = U[best, -1]
+            nxt[:H - n_exec] = U_sel[n_exec:]
+            nxt[H - n_exec:] = U_sel[-1]
             plan = c.nominal_decay * nxt
             # failure check on the executed frames
             for k in range(t + 1, t + 1 + n_exec):
@@ -478,8 +519,21 @@ class MPCTracker(RolloutPoolOwner):
         kind = None if failed is None else ("fall" if fall_mask[failed] else "error")
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
-                           info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries},
+                           info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
+                                 "replannings": n_plans, "nominal_best": n_best, "mppi_mean_executed": n_mean},
                            ctrl=ctrl_out[:Tn - 1])
+
+    def _mppi_mean(self, cost: np.ndarray, U: np.ndarray) -> np.ndarray | None:
+        """The cost-weighted mean plan ``[H, 45]`` of the samples ``U [K, H, 45]`` (None: no spread to weigh)."""
+        fin = np.isfinite(cost)
+        if fin.sum() < 2:
+            return None
+        J = cost[fin]
+        sd = float(J.std())
+        if not sd > 0:
+            return None
+        w = np.exp(-(J - J.min()) / (self.cfg.mppi_temperature * sd))
+        return np.einsum("k,khu->hu", w / w.sum(), U[fin])
 
     def _failed(self, qpos, refs, k, cos_fall) -> bool:
         xpos, xmat = self.humanoid.fk_mat(qpos)
