@@ -11,7 +11,6 @@ Usage: python benchmarks/cvae_variant.py NAME [key=value ...] [--out DIR] [--rec
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -33,19 +32,12 @@ def main(argv=None) -> int:
 
     from physaug.augment.cvae.sample import load_model
     from physaug.augment.cvae.train import load_config, train
-    from physaug.errors import ValidationError
     from physaug.evaluate.recognition import RecogniserConfig, evaluate_generation
     from physaug.io.datasets import leave_one_actor_out, scan
 
-    ov = {}
-    for kv in args.overrides:
-        k, sep, v = kv.partition("=")
-        if not sep:
-            raise ValidationError(f"cvae_variant: override {kv!r} is not key=value")
-        try:
-            ov[k] = json.loads(v)
-        except json.JSONDecodeError as e:
-            raise ValidationError(f"cvae_variant: value of {k!r} is not JSON ({e}); strings need quotes") from None
+    from physaug.commands import parse_key_values
+
+    ov = parse_key_values(args.overrides, "cvae_variant", bare_words=False)
     data = Path(args.data)
     if not data.is_dir():
         print(f"cvae_variant: no data at {data}", file=sys.stderr)

@@ -120,7 +120,9 @@ def zero_action(ac):
     return zero
 
 
-def report_run(run: Path, held_refs, hum) -> None:
+def report_run(run: Path, held_refs_for, hum) -> None:
+    """Print the run's figures; ``held_refs_for(feet)``: the held-out references retargeted with the policy's
+    ``reference_feet`` mode."""
     import csv
 
     from physaug.physics.ppo.correct import load_policy, track
@@ -141,9 +143,7 @@ def report_run(run: Path, held_refs, hum) -> None:
     if not pol.exists():
         pol = run / "best.pt"
     b = load_policy(pol)
-    if callable(held_refs):  # the held-out clips retargeted with the policy's feet mode
-        held_refs = held_refs(b.env.get("reference_feet", "source"))
-    res = track(b.ac, hum, held_refs, b.env)
+    res = track(b.ac, hum, held_refs_for(b.env.get("reference_feet", "source")), b.env)
     print(f"heldout_policy: {pol.name}")
     print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
     print(f"heldout_success_rate: {np.mean([r.success for r in res]):.3f}")

@@ -54,20 +54,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def parse_knobs(items) -> dict:
     """``["w_body=100", "cone=\"elliptic\""]`` -> ``{"w_body": 100, "cone": "elliptic"}`` (JSON values; a bare
     word is taken as a string)."""
-    import json
+    from physaug.commands import parse_key_values
 
-    from physaug.errors import ValidationError
-
-    out = {}
-    for kv in items or []:
-        k, sep, v = kv.partition("=")
-        if not sep or not k.strip():
-            raise ValidationError(f"correct --set: {kv!r} is not KNOB=VALUE")
-        try:
-            out[k.strip()] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k.strip()] = v
-    return out
+    return parse_key_values(items, "correct --set", bare_words=True)
 
 
 def run(args: argparse.Namespace) -> int:

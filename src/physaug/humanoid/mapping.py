@@ -340,9 +340,11 @@ class Retargeter:
         foot_ids = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
         pitch = np.zeros((T, 2))
         yawq = np.empty((T, 2, 4))
+        # per side: the humanoid's rest ankle -> toe vector and the source's, per frame
+        toe_vec = {s: (hum[f"toe_{s}"] - hum[f"ankle_{s}"],
+                       pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]) for s in "lr"}
         for k, s in enumerate("lr"):
-            v = hum[f"toe_{s}"] - hum[f"ankle_{s}"]
-            u = pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]
+            v, u = toe_vec[s]
             vh, uh = v * [1, 0, 1], u * [1, 0, 1]
             psi = np.arctan2(uh[:, 0], uh[:, 2]) - np.arctan2(vh[0], vh[2])
             yawq[:, k] = R.from_axis_angle(np.broadcast_to(up, (T, 3)), psi)
@@ -351,7 +353,7 @@ class Retargeter:
             pitch[:, k] = eu - ev  # > 0: toes up
         lat = []
         for s in "lr":
-            vh = (hum[f"toe_{s}"] - hum[f"ankle_{s}"]) * [1, 0, 1]
+            vh = toe_vec[s][0] * [1, 0, 1]
             a = np.cross(vh, up)  # pitching about a by +angle lifts the toes
             lat.append(a / np.linalg.norm(a))
 
@@ -366,8 +368,7 @@ class Retargeter:
         hips /= np.linalg.norm(hips)
         swing = []
         for k, s in enumerate("lr"):
-            v = hum[f"toe_{s}"] - hum[f"ankle_{s}"]
-            u = pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]
+            v, u = toe_vec[s]
             f0 = v / np.linalg.norm(v)
             l0 = lat[k] - np.dot(lat[k], f0) * f0
             l0 /= np.linalg.norm(l0)

@@ -105,6 +105,8 @@ def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | No
             per.append(float(np.sum(tr.reward[1:n + 1])) / max(ref.n_frames - 1, 1))
             if n < 1:
                 continue
+            # the environment's feed-forward (not the tracker's own: with mpc_overrides of ff_lead or
+            # ff_lead_scale the two differ, and the actions must reproduce the goals in the environment)
             ff = (feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd, float(env_cfg.get("ff_clip", 0.5)))
                   if env_cfg.get("feedforward") else None)
             a = expert_actions(ref.qpos, tr.ctrl[:n], ff)
