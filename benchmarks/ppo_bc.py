@@ -13,7 +13,7 @@ kickLFront1Reps takes), prints ``name: value`` lines:
                               from the training actors' takes (configs/ik/hdm05_kickLFront1Reps.toml)
   bc_heldout_mean_reward_e<E> a policy cloned from them for E epochs (physaug.physics.ppo.bc.clone),
                               tracking the held-out takes deterministically
-Usage: python benchmarks/ppo_bc.py [--motions 30] [--config FILE]
+Usage: python benchmarks/ppo_bc.py [--motions 30] [--config FILE] [--mpc '{"mppi_temperature": 1.0}']
 """
 from __future__ import annotations
 
@@ -32,7 +32,11 @@ def main() -> None:
     ap.add_argument("--motions", type=int, default=30)
     ap.add_argument("--epochs", type=int, nargs="*", default=[5, 20, 50])
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick_240hz.toml")
+    ap.add_argument("--mpc", default="{}", help="JSON dict of MPCConfig overrides for the corrector (expert and bound)")
     args = ap.parse_args()
+    import json
+
+    mpc = json.loads(args.mpc)
 
     import torch
 
@@ -49,11 +53,11 @@ def main() -> None:
     cfg = load_config(args.config)
     env_cfg = cfg.env_dict()
     print(f"config: {args.config.name} sim_hz={cfg.sim_hz:g} feedforward={cfg.feedforward} "
-          f"reference_feet={cfg.reference_feet}")
+          f"reference_feet={cfg.reference_feet} mpc_overrides={mpc}")
     train_m, held_m = B.kick_sets()
     hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
     held = ClipSource.from_motions(hum, held_m, feet=cfg.reference_feet).refs
-    ex = collect(hum, held, env_cfg, seed=1)
+    ex = collect(hum, held, env_cfg, mpc_overrides=mpc, seed=1)
     print(f"heldout_mpc_mean_reward: {ex.motion_rewards.mean():.4f}")
     print(f"heldout_mpc_success_rate: {ex.successes / ex.motions:.3f}")
     print(f"heldout_mpc_s: {ex.seconds:.1f}")
@@ -63,7 +67,7 @@ def main() -> None:
     print(f"heldout_zero_action_mean_reward: {np.mean([r.mean_reward for r in z]):.4f}")
     src = IKSource(hum, train_m, load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml"), seed=cfg.seed,
                    feet=cfg.reference_feet)
-    demos = collect(hum, src.sample(args.motions), env_cfg, seed=0)
+    demos = collect(hum, src.sample(args.motions), env_cfg, mpc_overrides=mpc, seed=0)
     s = demos.summary()
     print(f"bc_pairs: {s['pairs']}")
     print(f"bc_demo_success_rate: {s['successes'] / s['motions']:.3f}")
