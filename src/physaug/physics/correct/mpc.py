@@ -16,7 +16,10 @@ keeps the nominal itself as sample 0, rolls all ``K`` out from the current
 physics state with one ``mujoco.rollout`` call (``nthread`` threads, no Python
 inside the physics loop), scores them with the paper's reward plus balance
 terms, and executes the first ``replan_every`` control steps of the best one.
-The executed states are read from that rollout (no second simulation), so the
+With ``mppi_temperature > 0`` the cost-weighted mean of the samples (MPPI, Williams et al. 2017) is rolled
+out as well and executed instead where it scores no worse than the best sample (measured in docs/correct.md:
+MPJPE a little lower, 15 % slower; off by default).
+The executed states are read from a rollout (no second simulation of the executed plan), so the
 result is a function of the start state, the reference, the config and the seed
 only: bit for bit reproducible.
 
