@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     kw = {k: v for k, v in {"samples": args.samples, "horizon": args.horizon}.items() if v is not None}
     if args.config:
         kw.update(json.loads(args.config))
-    cfg = MPCConfig(**kw)
+    cfg = MPCConfig.from_dict(kw)
     seconds = args.seconds if args.seconds is not None else (4.0 if args.quick else None)
     t_all = time.perf_counter()
     print(f"loadavg_start: {os.getloadavg()[0]:.2f}")

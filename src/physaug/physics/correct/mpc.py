@@ -242,8 +242,7 @@ class MPCTracker(RolloutPoolOwner):
         self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
-        feet = [i for i in range(self.m.ngeom) if mujoco.mj_id2name(self.m, mujoco.mjtObj.mjOBJ_GEOM, i)
-                 in ("l_foot", "r_foot")]
+        feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
         self.m.geom_condim[feet] = int(self.cfg.foot_condim)
         if self.cfg.foot_torsion is not None:
             self.m.geom_friction[feet, 1] = float(self.cfg.foot_torsion)

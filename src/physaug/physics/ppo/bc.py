@@ -77,7 +77,7 @@ def mpc_config_for(env_cfg: dict, **overrides):
           "reference_feet": env_cfg.get("reference_feet", "source"),
           "start_on_floor": False, "stop_on_failure": True}
     kw.update(overrides)
-    return MPCConfig(**kw)
+    return MPCConfig.from_dict(kw)
 
 
 def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | None = None, seed: int = 0,
