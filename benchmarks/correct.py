@@ -7,7 +7,8 @@ HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 
 Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
 body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
 process: mujoco.rollout on 2 threads; with --batch: the whole set through correct_files with 2 worker processes,
-as `physaug correct` runs), and skate/penetration/floating in -> out and their reduction (%):
+as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulated second of motion, retries
+included: the part of the speed that does not depend on the machine's load), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
 """
@@ -155,6 +156,9 @@ def main(argv=None) -> int:
         print(f"{name}_body_err_cm: {100 * np.mean([r['body_error_mean_m'] for r in rows]):.2f}")
         print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
+        # the machine-independent part of the speed: physics steps per second of motion simulated
+        sim_s = sum((r["simulated_frames"] - 1) / r["fps"] for r in rows)
+        print(f"{name}_physics_steps_per_motion_s: {sum(r['physics_steps'] for r in rows) / max(sim_s, 1e-9):.0f}")
         for key, lab in (("skate_mm_per_frame", "skate_mm"), ("penetration_mm", "penetration_mm"),
                          ("floating_mm", "floating_mm")):
             b, a = avg(key, "before"), avg(key, "after")

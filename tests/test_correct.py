@@ -466,3 +466,88 @@ def test_foot_contact_knobs_reach_the_tracker_model():
     for bad in ({"foot_condim": 2}, {"foot_torsion": -0.1}):
         with pytest.raises(Exception, match="MPCConfig"):
             MPCConfig(**bad).validate()
+
+
+def test_pruning_survivors_by_hand():
+    """Oracle: the survivors of a pruning step picked by hand (lowest costs, the nominal kept, NaN last)."""
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    tk = MPCTracker(build_humanoid(None), MPCConfig(samples=8, horizon=4, prune_steps=(2,), prune_keep=0.4))
+    try:
+        alive = np.array([0, 2, 3, 5, 7])
+        j = np.array([9.0, 1.0, np.nan, 0.5, 3.0])  # the nominal (sample 0) is the worst
+        # ceil(0.4 * 5) = 2 kept: the nominal and sample 5 (cost 0.5)
+        np.testing.assert_array_equal(tk._survivors(alive, j), [0, 5])
+        np.testing.assert_array_equal(tk._survivors(np.array([3, 4]), np.array([np.inf, 2.0])), [4])
+    finally:
+        tk.close()
+
+
+def _stand_rollout_inputs(tk, K, H, seed=0):
+    """A standing start state, random joint targets around the rest pose and the feedback's reference arrays."""
+    from physaug import rotations as Rot
+
+    q0 = tk.m.qpos0.copy()
+    q0[2] = 1.0
+    state = tk._state(q0, np.zeros(tk.m.nv))
+    rng = np.random.default_rng(seed)
+    base_q = Rot.from_rotvec(0.2 * rng.standard_normal((K, H, 15, 3)))
+    fb = {"root": np.tile(q0[3:7], (H, 1)), "contact": np.ones((H, 2)), "com": np.zeros((H, 3)),
+          "vel": np.zeros((H, 3))}
+    return state, base_q, np.zeros((H, 45)), fb
+
+
+def test_pruned_rollout_matches_the_full_rollout_of_its_survivors():
+    """Oracle: each sample's physics does not depend on the batch, so the survivors of a pruned rollout have
+    exactly the states of the unpruned rollout; the pruning callback sees the states so far; steps counted."""
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import NU, MPCTracker
+
+    K, H = 8, 5
+    tk = MPCTracker(build_humanoid(None), MPCConfig(samples=K, horizon=H, prune_steps=(2, 4), prune_keep=0.5))
+    try:
+        state, base_q, ff, fb = _stand_rollout_inputs(tk, K, H)
+        full = np.empty((K, H, tk.nstate))
+        cfull = np.empty((K, H, NU))
+        alive, steps = tk._rollout(state, base_q, ff, fb, full, cfull)
+        assert steps == K * H * tk.nsub
+        np.testing.assert_array_equal(alive, np.arange(K))
+        seen = []
+
+        def prune(al, h, S):
+            # the rows so far equal the full rollout's; keep the samples whose pelvis is highest at step h-1
+            np.testing.assert_array_equal(S[al, :h], full[al, :h])
+            seen.append(h)
+            z = S[al, h - 1, 3]
+            return tk._survivors(al, -z)
+
+        S = np.empty((K, H, tk.nstate))
+        C = np.empty((K, H, NU))
+        alive, steps = tk._rollout(state, base_q, ff, fb, S, C, lambda al, h: prune(al, h, S))
+        assert seen == [2, 4] and len(alive) == 2 and 0 in alive
+        np.testing.assert_array_equal(S[alive], full[alive])
+        np.testing.assert_array_equal(C[alive], cfull[alive])
+        assert steps == (K * 2 + 4 * 2 + 2 * 1) * tk.nsub
+    finally:
+        tk.close()
+
+
+def test_pruned_tracking_counts_its_steps_and_is_deterministic():
+    m = _short()
+    cfg = MPCConfig(samples=8, horizon=4, knots=2, prune_steps=(1, 3), prune_keep=0.5)
+    a = correct_motion(m, config=cfg, seed=3)
+    b = correct_motion(m, config=MPCConfig.from_dict({**cfg.to_dict(), "prune_steps": [1, 3]}), seed=3)
+    np.testing.assert_array_equal(a.track.qpos, b.track.qpos)
+    assert a.row["success"] and a.track.info["retries"] == 0
+    # 8 samples for step 0, 4 for steps 1-2, 2 for step 3; 8 substeps (240 / 30) each
+    assert a.track.physics_steps == (8 + 4 * 2 + 2) * 8 * a.track.info["replannings"]
+    plain = correct_motion(m, config=FAST, seed=3)
+    assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
+
+
+@pytest.mark.parametrize("bad", [{"prune_steps": (0,)}, {"prune_steps": (4,)}, {"prune_steps": (3, 2)},
+                                 {"prune_steps": (2, 2)}, {"prune_keep": 0.0}, {"prune_keep": 1.5}])
+def test_pruning_knobs_are_validated(bad):
+    with pytest.raises(Exception, match="prune"):
+        MPCConfig(**{"horizon": 4, **bad}).validate()

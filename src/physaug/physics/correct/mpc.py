@@ -107,6 +107,12 @@ class MPCConfig:
     #: weights ``exp(-(J - J_min) / (mppi_temperature * std J))``, and executes it where it scores better than
     #: the best sample (0: predictive sampling only, the best sample)
     mppi_temperature: float = 0.0
+    #: successive halving over the horizon: before each of these control steps h (1 .. horizon-1) the surviving
+    #: samples are ranked by the cost of their first h steps (as if the horizon ended there: its last step carries
+    #: the terminal weight) and only the best ``prune_keep`` of them (the nominal plan always among them) are
+    #: simulated further; () rolls every sample over the whole horizon
+    prune_steps: tuple = ()
+    prune_keep: float = 0.5
     reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
     # failure
@@ -118,6 +124,10 @@ class MPCConfig:
     retries: int = 6  #: how many times a clip may back up and replan after a failure (0: never)
     backtrack_s: float = 1.5  #: s of motion discarded before the failed frame on each retry
     retry_samples: int | None = 64  #: K on a retried stretch (None: ``samples``)
+
+    def __post_init__(self):
+        if isinstance(self.prune_steps, (list, np.ndarray)):
+            object.__setattr__(self, "prune_steps", tuple(int(x) for x in self.prune_steps))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -150,6 +160,12 @@ class MPCConfig:
                                   f"(known: {sorted(set(_GROUP.values()))})")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
+        ps = tuple(self.prune_steps)
+        if any(not 1 <= int(h) < self.horizon for h in ps) or list(ps) != sorted(set(ps)):
+            raise ValidationError(f"MPCConfig: prune_steps must be increasing control steps in 1 .. horizon-1 "
+                                  f"({self.horizon - 1}), got {ps}")
+        if not 0.0 < self.prune_keep <= 1.0:
+            raise ValidationError(f"MPCConfig: prune_keep must be in (0, 1], got {self.prune_keep}")
         if self.retries < 0 or self.backtrack_s <= 0:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
         if self.retry_samples is not None and self.retry_samples < 1:
@@ -331,26 +347,38 @@ class MPCTracker(RolloutPoolOwner):
         hip, knee = self._hips[k], self._knees[k]
         return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
 
-    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None):
-        """Roll ``K`` plans out for ``H`` control steps; returns states ``[K, H, nstate]`` at control steps.
+    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None):
+        """Roll ``K`` plans out for ``H`` control steps into ``S_buf [K, H, nstate]`` (states at control steps).
 
         ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
-        ``fb``: reference arrays per step for the feedback (pelvis orientation, contacts, CoM, velocity)."""
+        ``fb``: reference arrays per step for the feedback (pelvis orientation, contacts, CoM, velocity).
+        ``prune(alive, h)``, called before each step in ``cfg.prune_steps``, returns the samples (a subset of
+        ``alive``, in order) simulated further. Returns the surviving sample indices and the physics steps
+        taken; rows of ``S_buf`` / ``C_buf`` of pruned samples are only valid before their pruning step."""
         K, H = base_q.shape[:2]
         nsub = self.nsub
         st = np.ascontiguousarray(np.broadcast_to(state, (K, self.nstate)))
+        alive = np.arange(K)
         ctrl = np.empty((K, 1, NU))
         out = np.empty((K, nsub, self.nstate))
+        cuts = set(self.cfg.prune_steps) if prune is not None else set()
+        steps = 0
         for h in range(H):
-            q = self._feedback(st, base_q[:, h], fb, h)
-            ctrl[:, 0] = R.to_rotvec(q).reshape(K, NU) + ff[h]
+            if h in cuts:
+                keep = prune(alive, h)
+                st = st[np.searchsorted(alive, keep)]
+                alive = keep
+            k = len(alive)
+            q = self._feedback(st, base_q[alive, h], fb, h)
+            ctrl[:k, 0] = R.to_rotvec(q).reshape(k, NU) + ff[h]
             if C_buf is not None:
-                C_buf[:, h] = ctrl[:, 0]
-            self._pool.rollout([self.m] * K, self._datas, st, ctrl, nstep=nsub, state=out)
-            st = out[:, -1].copy()
+                C_buf[alive, h] = ctrl[:k, 0]
+            self._pool.rollout([self.m] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
+            st = out[:k, -1].copy()
             st[:, 0] = 0.0
-            S_buf[:, h] = st
-        return S_buf
+            S_buf[alive, h] = st
+            steps += k * nsub
+        return alive, steps
 
     def sample_noise(self, rng: np.random.Generator, contact=None, samples: int | None = None) -> np.ndarray:
         """``[K, knots, 45]`` knot offsets for one replanning (``K = samples``, default the config's):
@@ -366,7 +394,8 @@ class MPCTracker(RolloutPoolOwner):
         return noise
 
     def _stage_cost(self, qpos, qvel, U, t_idx, refs, feet0=None):
-        """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames."""
+        """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames; the last of the ``H``
+        steps carries the terminal weight."""
         c = self.cfg
         hm = self.humanoid
         xpos, xmat = hm.fk_mat(qpos)
@@ -456,12 +485,20 @@ class MPCTracker(RolloutPoolOwner):
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
             fbt = {k: v[tf] for k, v in fbr.items()}
-            S = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf)
-            steps += K * H * nsub
-            qp = S[..., 1:1 + NQ]
-            qv = S[..., 1 + NQ:1 + NQ + NV]
             feet0 = hm.fk_mat(state[1:1 + NQ])[0][self._feet, :2]
-            cost = self._stage_cost(qp, qv, U, tf, refs, feet0).sum(axis=1)
+            prune = None
+            if c.prune_steps:
+                def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
+                    j = self._stage_cost(S[alive, :h, 1:1 + NQ], S[alive, :h, 1 + NQ:1 + NQ + NV], U[alive, :h],
+                                         tf[:h], refs, feet0).sum(axis=1)
+                    return self._survivors(alive, j)
+            alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune)
+            steps += n_steps
+            S = S_buf
+            qp = S[alive, :, 1:1 + NQ]
+            qv = S[alive, :, 1 + NQ:1 + NQ + NV]
+            cost = np.full(K, np.inf)
+            cost[alive] = self._stage_cost(qp, qv, U[alive], tf, refs, feet0).sum(axis=1)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             best = int(np.argmin(cost))
             # the executed plan: the best sample, or (MPPI) the cost-weighted mean where it scores better
@@ -471,7 +508,8 @@ class MPCTracker(RolloutPoolOwner):
                 Um = self._mppi_mean(cost, U)
                 if Um is not None:
                     bq = R.mul(ref_jq[tf][None], R.from_rotvec(Um.reshape(1, H, 15, 3)))
-                    Sm = self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1])
+                    self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1])
+                    Sm = mbuf[0]
                     steps += H * nsub
                     cm = float(self._stage_cost(Sm[..., 1:1 + NQ], Sm[..., 1 + NQ:1 + NQ + NV], Um[None], tf, refs,
                                                 feet0).sum())
@@ -524,6 +562,15 @@ class MPCTracker(RolloutPoolOwner):
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
                                  "replannings": n_plans, "nominal_best": n_best, "mppi_mean_executed": n_mean},
                            ctrl=ctrl_out[:Tn - 1])
+
+    def _survivors(self, alive: np.ndarray, j: np.ndarray) -> np.ndarray:
+        """The samples (indices, ascending) that stay after a pruning step: the ``ceil(prune_keep * n)`` lowest
+        partial costs ``j`` of the ``n`` samples ``alive`` (non-finite costs last, ties by index), the nominal
+        plan (sample 0) always among them."""
+        j = np.where(np.isfinite(j), j, np.inf)
+        j[alive == 0] = -np.inf
+        n_keep = max(1, int(np.ceil(self.cfg.prune_keep * len(alive))))
+        return np.sort(alive[np.argsort(j, kind="stable")[:n_keep]])
 
     def _mppi_mean(self, cost: np.ndarray, U: np.ndarray) -> np.ndarray | None:
         """The cost-weighted mean plan ``[H, 45]`` of the samples ``U [K, H, 45]`` (None: no spread to weigh)."""
