@@ -18,7 +18,9 @@ inside the physics loop), scores them with the paper's reward plus balance
 terms, and executes the first ``replan_every`` control steps of the best one.
 With ``mppi_temperature > 0`` the cost-weighted mean of the samples (MPPI, Williams et al. 2017) is rolled
 out as well and executed instead where it scores no worse than the best sample (measured in docs/correct.md:
-MPJPE a little lower, 15 % slower; off by default).
+MPJPE a little lower, 15 % slower; off by default). With ``prune_steps`` the samples are cut in half (``prune_keep``)
+at the listed horizon steps by their cost so far (successive halving: kicks 1.2-1.8x faster, walks retry more;
+off by default, docs/correct.md).
 The executed states are read from a rollout (no second simulation of the executed plan), so the
 result is a function of the start state, the reference, the config and the seed
 only: bit for bit reproducible.
@@ -126,8 +128,8 @@ class MPCConfig:
     retry_samples: int | None = 64  #: K on a retried stretch (None: ``samples``)
 
     def __post_init__(self):
-        if isinstance(self.prune_steps, (list, np.ndarray)):
-            object.__setattr__(self, "prune_steps", tuple(int(x) for x in self.prune_steps))
+        if isinstance(self.prune_steps, (list, np.ndarray)):  # JSON / TOML give lists
+            object.__setattr__(self, "prune_steps", tuple(self.prune_steps))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -161,7 +163,8 @@ class MPCConfig:
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         ps = tuple(self.prune_steps)
-        if any(not 1 <= int(h) < self.horizon for h in ps) or list(ps) != sorted(set(ps)):
+        if (any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 1 <= h < self.horizon for h in ps)
+                or list(ps) != sorted(set(ps))):
             raise ValidationError(f"MPCConfig: prune_steps must be increasing control steps in 1 .. horizon-1 "
                                   f"({self.horizon - 1}), got {ps}")
         if not 0.0 < self.prune_keep <= 1.0:
