@@ -547,7 +547,7 @@ def test_pruned_tracking_counts_its_steps_and_is_deterministic():
 
 
 @pytest.mark.parametrize("bad", [{"prune_steps": (0,)}, {"prune_steps": (4,)}, {"prune_steps": (3, 2)},
-                                 {"prune_steps": (2, 2)}, {"prune_steps": (2.5,)}, {"prune_keep": 0.0},
+                                 {"prune_steps": (2, 2)}, {"prune_steps": (2.5,)}, {"prune_steps": 3}, {"prune_keep": 0.0},
                                  {"prune_keep": 1.5}])
 def test_pruning_knobs_are_validated(bad):
     with pytest.raises(Exception, match="prune"):

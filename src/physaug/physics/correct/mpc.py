@@ -162,8 +162,8 @@ class MPCConfig:
                                   f"(known: {sorted(set(_GROUP.values()))})")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
-        ps = tuple(self.prune_steps)
-        if (any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 1 <= h < self.horizon for h in ps)
+        ps = self.prune_steps
+        if not isinstance(ps, tuple) or (any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 1 <= h < self.horizon for h in ps)
                 or list(ps) != sorted(set(ps))):
             raise ValidationError(f"MPCConfig: prune_steps must be increasing control steps in 1 .. horizon-1 "
                                   f"({self.horizon - 1}), got {ps}")
@@ -396,6 +396,10 @@ class MPCTracker(RolloutPoolOwner):
         noise[0] = 0.0
         return noise
 
+    def _plan_cost(self, S, U, t_idx, refs, feet0) -> np.ndarray:
+        """Total cost ``[n]`` of rollout states ``S [n, h, nstate]`` of plans ``U [n, h, 45]`` over frames ``t_idx [h]``."""
+        return self._stage_cost(S[..., 1:1 + NQ], S[..., 1 + NQ:1 + NQ + NV], U, t_idx, refs, feet0).sum(axis=1)
+
     def _stage_cost(self, qpos, qvel, U, t_idx, refs, feet0=None):
         """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames; the last of the ``H``
         steps carries the terminal weight."""
@@ -492,16 +496,13 @@ class MPCTracker(RolloutPoolOwner):
             prune = None
             if c.prune_steps:
                 def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
-                    j = self._stage_cost(S[alive, :h, 1:1 + NQ], S[alive, :h, 1 + NQ:1 + NQ + NV], U[alive, :h],
-                                         tf[:h], refs, feet0).sum(axis=1)
-                    return self._survivors(alive, j)
+                    return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs, feet0))
             alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune)
             steps += n_steps
             S = S_buf
-            qp = S[alive, :, 1:1 + NQ]
-            qv = S[alive, :, 1 + NQ:1 + NQ + NV]
+            rows = alive if len(alive) < K else slice(None)  # no copy of the states when nothing was pruned
             cost = np.full(K, np.inf)
-            cost[alive] = self._stage_cost(qp, qv, U[alive], tf, refs, feet0).sum(axis=1)
+            cost[rows] = self._plan_cost(S[rows], U[rows], tf, refs, feet0)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             best = int(np.argmin(cost))
             # the executed plan: the best sample, or (MPPI) the cost-weighted mean where it scores better
@@ -514,8 +515,7 @@ class MPCTracker(RolloutPoolOwner):
                     self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1])
                     Sm = mbuf[0]
                     steps += H * nsub
-                    cm = float(self._stage_cost(Sm[..., 1:1 + NQ], Sm[..., 1 + NQ:1 + NQ + NV], Um[None], tf, refs,
-                                                feet0).sum())
+                    cm = float(self._plan_cost(Sm, Um[None], tf, refs, feet0)[0])
                     if np.isfinite(cm) and cm <= cost[best]:
                         sel = (Sm[0], mbuf[1][0], Um)
                         n_mean += 1
