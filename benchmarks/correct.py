@@ -137,7 +137,8 @@ def main(argv=None) -> int:
                   f"failed_s={None if r['failed_frame'] is None else round(r['failed_frame'] / r['fps'], 2)} "
                   f"({r.get('failure')}) "
                   f"err_cm={100 * r['body_error_mean_m']:.1f} mpjpe_cm={100 * r['mpjpe_m']:.1f} "
-                  f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f} retries={r.get('retries', 0)}",
+                  f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f} retries={r.get('retries', 0)} "
+                  f"{[(e['failed'], e['why']) for e in r.get('retry_log', [])] or ''}",
                   flush=True)
         succ = np.mean([r["success"] for r in rows])
 

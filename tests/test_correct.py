@@ -114,6 +114,11 @@ def test_retries_back_up_and_replan_only_after_the_failure():
     np.testing.assert_array_equal(a.track.qpos[:tb + 1], b.track.qpos[:tb + 1])
     assert not np.array_equal(a.track.qpos[tb + 1:tb + 5], b.track.qpos[tb + 1:tb + 5])
     np.testing.assert_array_equal(b.track.qpos, b2.track.qpos)
+    # the retry log names the no-retry run's failure and the frame planned again from (also in the row)
+    log = b.track.info["retry_log"]
+    assert [(e["failed"], e["from"]) for e in log] == [(f0, tb)]
+    assert log[0]["why"] in (("height", "tilt", "nan") if a.row["failure"] == "fall" else ("error",))
+    assert b.row["retry_log"] == b.track.info["retry_log"] and a.row["retry_log"] == []
     # the reported errors are those of the kept trajectory
     assert b.row["failed_frame"] == int(np.argmax(b.track.body_error > 0.5)) or b.row["fell"]
     short = _short()

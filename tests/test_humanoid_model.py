@@ -134,3 +134,29 @@ def test_cli_writes_model(tmp_path, sample_dir):
     assert m.nv == 51 and abs(m.body_mass.sum() - 70.0) < 1e-6
     assert main(["humanoid", "--out", str(tmp_path / "d.xml"), "--mass", "55"]) == 0
     assert abs(mujoco.MjModel.from_xml_path(str(tmp_path / "d.xml")).body_mass.sum() - 55.0) < 1e-6
+
+
+@pytest.mark.parametrize("which", ["default", "cmu_asf", "hdm05"])
+def test_only_the_feet_touch_a_floor_they_stand_on(which, request):
+    """The shins end a radius short of the ankle: on CMU skeletons the ankle sits ~5 cm above the sole, and a
+    shin capsule to the ankle reached to 4 mm above the floor, so it landed before the foot box did."""
+    if which == "default":
+        hm = build_humanoid()
+    else:
+        mo = request.getfixturevalue("cmu_walk" if which == "cmu_asf" else "hdm_kick")
+        hm = build_humanoid(mo.skeleton)
+    m = hm.compile()
+    d = mujoco.MjData(m)
+    q = hm.rest_qpos()
+    assert abs(hm.foot_corners(q)[..., 2].min()) < 1e-6  # the soles on z = 0
+    q[2] -= 0.02  # deeper than a loaded foot sinks into the soft floor (and than the rest pose's uneven feet)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    floor = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+    touching = {m.geom(int(g)).name for c in d.contact[:d.ncon] for g in (c.geom1, c.geom2) if g != floor}
+    assert touching == {"l_foot", "r_foot"}
+    for s in "lr":
+        g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_shin")
+        ends = d.geom_xpos[g] + np.outer([-1, 1], d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g][1])
+        lowest = ends[:, 2].min() - m.geom_size[g][0]
+        assert lowest + 0.02 > 0.03  # 3 cm of clearance under the shins at rest (CMU, before: 4 mm)

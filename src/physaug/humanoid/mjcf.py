@@ -481,7 +481,10 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
             r = _RADIUS[_jclass(b)] * u
             v = kp[dist] - o
             n = np.linalg.norm(v)
-            end = v * max(n - r, 0.5 * n) / n if b.endswith("_hand") else v
+            # hands and shins end a radius short of the distal joint: a shin capsule to the ankle would reach
+            # below the ankle by its radius, to within millimetres of the floor under a flat foot (CMU skeletons),
+            # and land on it before the foot box does
+            end = v * max(n - r, 0.5 * n) / n if b.endswith(("_hand", "_shin")) else v
             out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(to_mj_vec(end))}" size="{r:.5g}"/>')
         return out
 

@@ -476,6 +476,7 @@ class MPCTracker(RolloutPoolOwner):
         # recovery: the planner's (state, plan) at every replanning, to back up to after a failure
         saved: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         retries, retry_until = 0, -1
+        retry_log: list[dict] = []  # per retry: the failed frame, why, and the frame planned again from
         back = max(1, int(round(c.backtrack_s * c.control_hz)))
         mbuf = (np.empty((1, H, self.nstate)), np.empty((1, H, NU)))  # the MPPI mean's rollout
         n_best = n_mean = n_plans = 0  # replannings won by the nominal plan, executed as the MPPI mean, in all
@@ -533,8 +534,10 @@ class MPCTracker(RolloutPoolOwner):
             plan = c.nominal_decay * nxt
             # failure check on the executed frames
             for k in range(t + 1, t + 1 + n_exec):
-                if failed is None and self._failed(qpos_out[k], refs, k, cos_fall):
-                    failed = k
+                if failed is None:
+                    why = self._failed(qpos_out[k], refs, k, cos_fall)
+                    if why is not None:
+                        failed = k
             t += n_exec
             if progress is not None:
                 progress(n_exec)
@@ -547,6 +550,7 @@ class MPCTracker(RolloutPoolOwner):
                 if progress is not None:
                     progress(tb - t)
                 retry_until = failed + 1
+                retry_log.append({"failed": int(failed), "why": why, "from": int(tb)})
                 t, failed = tb, None
                 rng = np.random.default_rng([seed, retries])
                 continue
@@ -563,7 +567,8 @@ class MPCTracker(RolloutPoolOwner):
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
-                                 "replannings": n_plans, "nominal_best": n_best, "mppi_mean_executed": n_mean},
+                                 "retry_log": retry_log, "replannings": n_plans, "nominal_best": n_best,
+                                 "mppi_mean_executed": n_mean},
                            ctrl=ctrl_out[:Tn - 1])
 
     def _survivors(self, alive: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -587,15 +592,18 @@ class MPCTracker(RolloutPoolOwner):
         w = np.exp(-(J - J.min()) / (self.cfg.mppi_temperature * sd))
         return np.einsum("k,khu->hu", w / w.sum(), U[fin])
 
-    def _failed(self, qpos, refs, k, cos_fall) -> bool:
-        xpos, xmat = self.humanoid.fk_mat(qpos)
+    def _failed(self, qpos, refs, k, cos_fall) -> str | None:
+        """Why simulated frame ``k`` fails ("nan", "height", "tilt", "error"), or None."""
         if not np.all(np.isfinite(qpos)):
-            return True
+            return "nan"
+        xpos, xmat = self.humanoid.fk_mat(qpos)
         if abs(qpos[2] - refs["qpos"][k, 2]) > self.cfg.fall_height:
-            return True
+            return "height"
         if float(np.dot(xmat[0, :, 2], refs["up"][k])) < cos_fall:
-            return True
-        return float(np.mean(np.linalg.norm(xpos - refs["xpos"][k], axis=-1))) > self.cfg.error_limit
+            return "tilt"
+        if float(np.mean(np.linalg.norm(xpos - refs["xpos"][k], axis=-1))) > self.cfg.error_limit:
+            return "error"
+        return None
 
     def evaluate(self, qpos, qvel, ref: ReferenceTrajectory):
         """Per-frame reward, body-position error (m) and fall mask of a simulated trajectory against ``ref``."""

@@ -152,6 +152,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
         "failure": tr.info.get("failure"), "retries": int(tr.info.get("retries", 0)),
+        "retry_log": list(tr.info.get("retry_log", [])),  # per retry: failed frame, why, frame replanned from
         "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
         "duration_s": (ref.n_frames - 1) / ref.fps,
         "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
