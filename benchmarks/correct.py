@@ -55,8 +55,8 @@ def sets(quick: bool, seconds):
     return {k: [_clip(m, seconds) for m in v] for k, v in out.items() if v}
 
 
-def _batch(name, motions, cfg):
-    """The set through ``correct_files`` (2 workers): its manifest rows and the wall seconds."""
+def _batch(name, motions, cfg, seed=0):
+    """The set through ``correct_files`` (2 workers, run seed ``seed``): its manifest rows and the wall seconds."""
     import tempfile
 
     from physaug.io import save_motion
@@ -69,7 +69,7 @@ def _batch(name, motions, cfg):
             files.append(Path(tmp) / "in" / f"{name}{i:02d}.npz")
             save_motion(m.replace(meta={}), files[-1])
         t0 = time.perf_counter()
-        correct_files(files, Path(tmp) / "out", config=cfg, seed=0, workers=2, progress=False, report=False)
+        correct_files(files, Path(tmp) / "out", config=cfg, seed=seed, workers=2, progress=False, report=False)
         wall = time.perf_counter() - t0
         rows = [r for r in read_manifest(Path(tmp) / "out" / "manifest.jsonl") if r.get("status") == "ok"]
     for r in rows:
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small sets, 4-s clips (< 5 min)")
     ap.add_argument("--seconds", type=float, help="cut clips to this length (default: full; --quick: 4)")
-    ap.add_argument("--seed", type=int, default=0, help="planner seed offset (clip i gets seed*1000 + i; default 0)")
+    ap.add_argument("--seed", type=int, default=0, help="planner seed offset (clip i gets seed*1000 + i; with --batch the run seed of correct_files, which mixes it with the file name; default 0)")
     ap.add_argument("--samples", type=int)
     ap.add_argument("--horizon", type=int)
     ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
@@ -113,7 +113,7 @@ def main(argv=None) -> int:
         rows, mp = [], []
         dur = wall = 0.0
         if args.batch:
-            rows, wall = _batch(name, motions, cfg)
+            rows, wall = _batch(name, motions, cfg, args.seed)
             motions = []
         for r in rows:
             dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
