@@ -11,6 +11,12 @@ as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulat
 included: the part of the speed that does not depend on the machine's load), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
+
+--against JSON corrects every clip a second time with another set of overrides, back to back with the first
+(alternating which goes first), and prints per set ``against_success_rate``, ``against_mpjpe_cm``,
+``against_physics_steps_per_motion_s``, ``against_realtime_factor`` and ``speedup_vs_against`` (the
+against-config's wall seconds over the config's): a paired speed comparison, since this host's step rate drifts
+up to 2x within minutes and two runs one after another do not compare.
 """
 from __future__ import annotations
 
@@ -88,6 +94,7 @@ def main(argv=None) -> int:
     ap.add_argument("--save", help="folder to save corrected IK kicks (npz) for pictures")
     ap.add_argument("--sets", help="comma-separated subset of kicks,walks,cartwheels,ik_kicks")
     ap.add_argument("--config", help="JSON dict of MPCConfig overrides, e.g. '{\"samples\": 16}'")
+    ap.add_argument("--against", help="JSON dict of MPCConfig overrides to compare with, clip by clip, back to back")
     ap.add_argument("--batch", action="store_true",
                     help="correct each set as `physaug correct` does: correct_files with 2 worker processes of one "
                          "rollout thread each; realtime_factor = seconds of motion / wall seconds of the whole set")
@@ -100,6 +107,10 @@ def main(argv=None) -> int:
     if args.config:
         kw.update(json.loads(args.config))
     cfg = MPCConfig.from_dict(kw)
+    if args.against and args.batch:
+        ap.error("--against compares clip by clip in this process; it does not go with --batch")
+    cfg_b = MPCConfig.from_dict({**{k: v for k, v in kw.items() if k in ("samples", "horizon")},
+                                 **json.loads(args.against)}) if args.against else None
     seconds = args.seconds if args.seconds is not None else (4.0 if args.quick else None)
     t_all = time.perf_counter()
     print(f"loadavg_start: {os.getloadavg()[0]:.2f}")
@@ -119,8 +130,13 @@ def main(argv=None) -> int:
             dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
             if r["success"]:
                 mp.append(r["mpjpe_m"])
+        rows_b = []
         for i, m in enumerate(motions):
+            if cfg_b is not None and i % 2:  # the against-config first on odd clips: no order bias
+                rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
             c = correct_motion(m, config=cfg, seed=args.seed * 1000 + i)
+            if cfg_b is not None and not i % 2:
+                rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
             r = c.row
             rows.append(r)
             dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
@@ -167,6 +183,18 @@ def main(argv=None) -> int:
             print(f"{name}_{lab}_in: {b:.2f}")
             print(f"{name}_{lab}_out: {a:.2f}")
             print(f"{name}_{lab}_reduction_pct: {red:.1f}")
+        if rows_b:
+            mp_b = [r["mpjpe_m"] for r in rows_b if r["success"]]
+            dur_b = sum(r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"] for r in rows_b)
+            wall_b = sum(r["wall_s"] for r in rows_b)
+            sim_b = sum((r["simulated_frames"] - 1) / r["fps"] for r in rows_b)
+            print(f"{name}_against_success_rate: {np.mean([r['success'] for r in rows_b]):.3f}")
+            print(f"{name}_against_clips_retried: {sum(1 for r in rows_b if r.get('retries', 0))}")
+            print(f"{name}_against_mpjpe_cm: {100 * np.mean(mp_b):.2f}" if mp_b else f"{name}_against_mpjpe_cm: nan")
+            print(f"{name}_against_physics_steps_per_motion_s: "
+                  f"{sum(r['physics_steps'] for r in rows_b) / max(sim_b, 1e-9):.0f}")
+            print(f"{name}_against_realtime_factor: {dur_b / max(wall_b, 1e-9):.3f}")
+            print(f"{name}_speedup_vs_against: {wall_b / max(wall, 1e-9):.3f}")
         print(f"{name}_loadavg: {os.getloadavg()[0]:.2f}", flush=True)
     print(f"wall_s: {time.perf_counter() - t_all:.1f}")
     return 0
