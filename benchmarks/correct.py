@@ -61,6 +61,30 @@ def sets(quick: bool, seconds):
     return {k: [_clip(m, seconds) for m in v] for k, v in out.items() if v}
 
 
+def _corrected_s(r):
+    """Seconds of motion a row counts as corrected: the whole clip on success, else what was simulated."""
+    return r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
+
+
+def _steps_per_motion_s(rows):
+    """MuJoCo steps per simulated second of motion over ``rows``, retries included."""
+    sim_s = sum((r["simulated_frames"] - 1) / r["fps"] for r in rows)
+    return sum(r["physics_steps"] for r in rows) / max(sim_s, 1e-9)
+
+
+def _overrides(ap, text, flag):
+    """A JSON dict of MPCConfig overrides from the command line, or one clear argparse error."""
+    import json
+
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as e:
+        ap.error(f"{flag}: not JSON ({e}): {text!r}")
+    if not isinstance(d, dict):
+        ap.error(f"{flag}: expected a JSON object of MPCConfig knobs, got {text!r}")
+    return d
+
+
 def _batch(name, motions, cfg, seed=0):
     """The set through ``correct_files`` (2 workers, run seed ``seed``): its manifest rows and the wall seconds."""
     import tempfile
@@ -99,18 +123,24 @@ def main(argv=None) -> int:
                     help="correct each set as `physaug correct` does: correct_files with 2 worker processes of one "
                          "rollout thread each; realtime_factor = seconds of motion / wall seconds of the whole set")
     args = ap.parse_args(argv)
+    from physaug.errors import ValidationError
     from physaug.physics.correct import MPCConfig, correct_motion
 
-    import json
-
-    kw = {k: v for k, v in {"samples": args.samples, "horizon": args.horizon}.items() if v is not None}
-    if args.config:
-        kw.update(json.loads(args.config))
-    cfg = MPCConfig.from_dict(kw)
     if args.against and args.batch:
         ap.error("--against compares clip by clip in this process; it does not go with --batch")
-    cfg_b = MPCConfig.from_dict({**{k: v for k, v in kw.items() if k in ("samples", "horizon")},
-                                 **json.loads(args.against)}) if args.against else None
+    kw = {k: v for k, v in {"samples": args.samples, "horizon": args.horizon}.items() if v is not None}
+    kw_b = dict(kw)
+    if args.config:
+        kw.update(_overrides(ap, args.config, "--config"))
+    try:
+        cfg = MPCConfig.from_dict(kw)
+        cfg.validate()
+        cfg_b = None
+        if args.against:
+            cfg_b = MPCConfig.from_dict({**kw_b, **_overrides(ap, args.against, "--against")})
+            cfg_b.validate()
+    except (ValidationError, TypeError) as e:
+        ap.error(str(e))
     seconds = args.seconds if args.seconds is not None else (4.0 if args.quick else None)
     t_all = time.perf_counter()
     print(f"loadavg_start: {os.getloadavg()[0]:.2f}")
@@ -127,7 +157,7 @@ def main(argv=None) -> int:
             rows, wall = _batch(name, motions, cfg, args.seed)
             motions = []
         for r in rows:
-            dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
+            dur += _corrected_s(r)
             if r["success"]:
                 mp.append(r["mpjpe_m"])
         rows_b = []
@@ -139,7 +169,7 @@ def main(argv=None) -> int:
                 rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
             r = c.row
             rows.append(r)
-            dur += r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"]
+            dur += _corrected_s(r)
             wall += r["wall_s"]
             if r["success"]:
                 mp.append(r["mpjpe_m"])
@@ -174,8 +204,7 @@ def main(argv=None) -> int:
         print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated
-        sim_s = sum((r["simulated_frames"] - 1) / r["fps"] for r in rows)
-        print(f"{name}_physics_steps_per_motion_s: {sum(r['physics_steps'] for r in rows) / max(sim_s, 1e-9):.0f}")
+        print(f"{name}_physics_steps_per_motion_s: {_steps_per_motion_s(rows):.0f}")
         for key, lab in (("skate_mm_per_frame", "skate_mm"), ("penetration_mm", "penetration_mm"),
                          ("floating_mm", "floating_mm")):
             b, a = avg(key, "before"), avg(key, "after")
@@ -185,14 +214,12 @@ def main(argv=None) -> int:
             print(f"{name}_{lab}_reduction_pct: {red:.1f}")
         if rows_b:
             mp_b = [r["mpjpe_m"] for r in rows_b if r["success"]]
-            dur_b = sum(r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"] for r in rows_b)
+            dur_b = sum(_corrected_s(r) for r in rows_b)
             wall_b = sum(r["wall_s"] for r in rows_b)
-            sim_b = sum((r["simulated_frames"] - 1) / r["fps"] for r in rows_b)
             print(f"{name}_against_success_rate: {np.mean([r['success'] for r in rows_b]):.3f}")
             print(f"{name}_against_clips_retried: {sum(1 for r in rows_b if r.get('retries', 0))}")
             print(f"{name}_against_mpjpe_cm: {100 * np.mean(mp_b):.2f}" if mp_b else f"{name}_against_mpjpe_cm: nan")
-            print(f"{name}_against_physics_steps_per_motion_s: "
-                  f"{sum(r['physics_steps'] for r in rows_b) / max(sim_b, 1e-9):.0f}")
+            print(f"{name}_against_physics_steps_per_motion_s: {_steps_per_motion_s(rows_b):.0f}")
             print(f"{name}_against_realtime_factor: {dur_b / max(wall_b, 1e-9):.3f}")
             print(f"{name}_speedup_vs_against: {wall_b / max(wall, 1e-9):.3f}")
         print(f"{name}_loadavg: {os.getloadavg()[0]:.2f}", flush=True)
