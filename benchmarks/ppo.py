@@ -15,8 +15,10 @@ Prints ``name: value`` lines:
   heldout_success_rate         of the reached-0.7 policy (else the best one) on the held-out takes
   heldout_mpjpe_mm             idem
 Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
-with configs/ik/hdm05_kickLFront1Reps.toml.
-Usage: python benchmarks/ppo.py [--quick] [--sb3] [--run DIR | --minutes 60]
+with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's), or kicks sampled from a CVAE
+trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ... --holdout tr``).
+Usage: python benchmarks/ppo.py [--quick] [--sb3] [--no-throughput] [--run DIR | --minutes 60]
+                                [--source ik|cvae --cvae MODEL]
 """
 from __future__ import annotations
 
@@ -31,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = Path("/work/shared/data/hdm05")
+DATA = ROOT.parent / "shared" / "data" / "hdm05"
 KICKS = DATA / "cut" / "kickLFront1Reps"
 
 
@@ -143,7 +145,8 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     if not pol.exists():
         pol = run / "best.pt"
     b = load_policy(pol)
-    res = track(b.ac, hum, held_refs_for(b.env.get("reference_feet", "source")), b.env)
+    held_refs = held_refs_for(b.env.get("reference_feet", "source"))
+    res = track(b.ac, hum, held_refs, b.env)
     print(f"heldout_policy: {pol.name}")
     print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
     print(f"heldout_success_rate: {np.mean([r.success for r in res]):.3f}")
@@ -168,11 +171,16 @@ def main() -> None:
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml",
                     help="PPO config of the throughput and kick runs (default configs/ppo/hdm05_kick.toml)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/physaug_ppo_bench"))
+    ap.add_argument("--source", choices=["ik", "cvae"], default="ik", help="motion source of the kick training")
+    ap.add_argument("--cvae", type=Path, help="trained CVAE model.pt with class kickLFront1Reps (--source cvae)")
+    ap.add_argument("--no-throughput", action="store_true", help="skip the throughput runs")
     args = ap.parse_args()
+    if args.source == "cvae" and args.run is None and args.cvae is None:
+        ap.error("--source cvae needs --cvae MODEL")
 
     from physaug.augment.ik import load_spec
     from physaug.humanoid import build_humanoid
-    from physaug.physics.ppo.sources import ClipSource, IKSource
+    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource
     from physaug.physics.ppo.train import load_config, train
 
     train_m, held_m = kick_sets()
@@ -180,6 +188,30 @@ def main() -> None:
     feet = load_config(args.config).reference_feet
     held = ClipSource.from_motions(hum, held_m, feet=feet).refs
     spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+
+    if not args.no_throughput:
+        throughput(args, hum, held, train_m, spec)
+    if args.quick:
+        return
+    run = args.run
+    if run is None:
+        run = args.out / f"kick_{args.source}"
+        kcfg = load_config(args.config)
+        kcfg.max_minutes = args.minutes
+        if args.source == "cvae":
+            src = CVAESource(hum, args.cvae, "kickLFront1Reps", fps=kcfg.control_hz, seed=kcfg.seed,
+                             feet=kcfg.reference_feet)
+        else:
+            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet)
+        print(f"kick_source: {args.source}")
+        train(src, run, kcfg, eval_refs=held, progress=False, describe=src.describe())
+    report_run(run, lambda f: ClipSource.from_motions(hum, held_m, feet=f).refs, hum)
+
+
+def throughput(args, hum, held, train_m, spec) -> None:
+    """The physics-only ceiling, the lean batched PPO's loop rate and (``--sb3``) stable-baselines3's."""
+    from physaug.physics.ppo.sources import IKSource
+    from physaug.physics.ppo.train import load_config, train
 
     # the ceiling: physics alone (the config's humanoids, 4 substeps, one mujoco.rollout per control step,
     # 2 threads)
@@ -220,16 +252,6 @@ def main() -> None:
         print(f"{k}: {rate[k]:.3f}")
     if args.sb3:
         print(f"sb3_train_env_steps_per_s: {sb3_rate(hum, held, 2048 if args.quick else 8192):.0f}")
-    if args.quick:
-        return
-    run = args.run
-    if run is None:
-        run = args.out / "kick"
-        kcfg = load_config(args.config)
-        kcfg.max_minutes = args.minutes
-        train(IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet), run, kcfg, eval_refs=held,
-              progress=False)
-    report_run(run, lambda f: ClipSource.from_motions(hum, held_m, feet=f).refs, hum)
 
 
 if __name__ == "__main__":

@@ -309,3 +309,87 @@ def test_train_rejects_a_source_of_the_other_feet_mode(setup, tmp_path, hdm_kick
     with pytest.raises(ValidationError, match="reference_feet"):
         train(ClipSource([ref]), tmp_path / "b", _tiny(reference_feet="contact"), progress=False)
     assert not (tmp_path / "a" / "ckpt.pt").exists() and not (tmp_path / "b" / "ckpt.pt").exists()
+
+
+# -- the CVAE motion source, with a really trained (tiny) CVAE -------------------------------------
+@pytest.fixture(scope="module")
+def tiny_cvae(sample_dir, tmp_path_factory):
+    from physaug.augment.cvae.train import load_config as cvae_config
+    from physaug.augment.cvae.train import train as train_cvae
+    from physaug.io.datasets import scan
+
+    clips = scan(sample_dir / "hdm05", classes=["kickLFront1Reps"])
+    return train_cvae(clips, ["kickLFront1Reps"], cvae_config("tiny"), tmp_path_factory.mktemp("cvae"),
+                      progress=False)
+
+
+def test_cvae_source_retargets_the_samplers_motions(setup, tiny_cvae):
+    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.errors import ValidationError
+    from physaug.physics.ppo.sources import CVAESource
+
+    hum, _ = setup
+    src = CVAESource(hum, tiny_cvae, "kickLFront1Reps", seed=3, batch=2)
+    a = src.sample(3)  # two calls of the sampler: 2 + 1 motions
+    assert len(a) == 3 and src.state() == {"calls": 2} and all(r.fps == 30.0 for r in a)
+    assert not np.allclose(a[0].qpos, a[1].qpos) and not np.allclose(a[2].qpos, a[0].qpos)
+    # oracle: the sampler itself with the documented per-call seed, retargeted by hand
+    bundle = load_model(tiny_cvae)
+    want = generate(bundle, "kickLFront1Reps", 2, seed=3 * 1_000_003 + 0)
+    for r, m in zip(a[:2], want):
+        ref = Retargeter(hum, m.skeleton).to_reference(m, fps=30.0)
+        np.testing.assert_allclose(r.qpos, ref.qpos, atol=1e-12)
+    # a resumed source carries on with the same stream; another seed gives other motions
+    more = src.sample(1)
+    again = CVAESource(hum, tiny_cvae, "kickLFront1Reps", seed=3, batch=2)
+    again.set_state({"calls": 2})
+    np.testing.assert_array_equal(again.sample(1)[0].qpos, more[0].qpos)
+    other = CVAESource(hum, tiny_cvae, "kickLFront1Reps", seed=4, batch=2).sample(1)[0]
+    assert not np.allclose(other.qpos, a[0].qpos)
+    assert src.describe()["kind"] == "cvae" and src.describe()["label"] == "kickLFront1Reps"
+    with pytest.raises(ValidationError, match="walk"):
+        CVAESource(hum, tiny_cvae, "walk").sample(1)
+
+
+_TINY_TOML = """
+n_envs = 8
+n_steps = 16
+nthread = 1
+hidden = [32, 32]
+pool_size = 4
+refresh = 1
+total_steps = 256
+eval_every = 1
+ckpt_every = 1
+warmup_steps = 4
+[ppo]
+epochs = 2
+minibatch = 64
+"""
+
+
+def test_cli_train_policy_from_a_cvae(tmp_path, tiny_cvae, sample_dir):
+    import json
+
+    from physaug.cli import main
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(_TINY_TOML)
+    kick = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    out = tmp_path / "run"
+    args = ["train-policy", "--source", "cvae", "--cvae", str(tiny_cvae), "--label", "kickLFront1Reps",
+            "--config", str(cfg), "--out", str(out), "--eval", str(kick), "--no-progress"]
+    assert main(args) == 0
+    for f in ("policy.pt", "best.pt", "ckpt.pt", "progress.csv", "run.json"):
+        assert (out / f).is_file(), f
+    info = json.loads((out / "run.json").read_text())
+    src = info["config"]["source"]  # the source is recorded next to the output
+    assert src["kind"] == "cvae" and src["model"] == str(tiny_cvae) and src["label"] == "kickLFront1Reps"
+    rows = (out / "progress.csv").read_text().splitlines()
+    assert len(rows) == 3  # header + 256 / (8 x 16) iterations
+    # a missing label or model is one error, nothing trained
+    assert main(["train-policy", "--source", "cvae", "--cvae", str(tiny_cvae), "--config", str(cfg),
+                 "--out", str(tmp_path / "bad")]) == 1
+    assert not (tmp_path / "bad" / "policy.pt").exists()
+    assert main(["train-policy", "--source", "cvae", "--cvae", str(tmp_path / "nope.pt"), "--label", "x",
+                 "--config", str(cfg), "--out", str(tmp_path / "bad2")]) == 1
