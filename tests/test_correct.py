@@ -2,6 +2,8 @@
 atomic outputs under a kill, rejected inputs, and Ray == local bit for bit."""
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import os
 import signal
@@ -15,6 +17,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from physaug.errors import ValidationError  # noqa: E402
 from physaug.io import load_motion, save_motion  # noqa: E402
 from physaug.io.manifest import read_manifest  # noqa: E402
 from physaug.physics.correct import MPCConfig, correct_files, correct_motion  # noqa: E402
@@ -432,13 +435,13 @@ def test_mppi_mean_weights_by_hand():
 
 def test_mppi_tracking_is_deterministic_and_executes_the_mean():
     m = _short()
-    cfg = MPCConfig(samples=8, horizon=4, knots=2, mppi_temperature=1.0)
+    cfg = MPCConfig(samples=8, horizon=4, knots=2, mppi_temperature=1.0, prune_steps=())
     a = correct_motion(m, config=cfg, seed=3)
     b = correct_motion(m, config=cfg, seed=3)
     np.testing.assert_array_equal(a.track.qpos, b.track.qpos)
     info = a.track.info
     assert 0 < info["mppi_mean_executed"] <= info["replannings"]
-    plain = correct_motion(m, config=FAST, seed=3)
+    plain = correct_motion(m, config=dataclasses.replace(FAST, prune_steps=()), seed=3)
     assert plain.track.info["mppi_mean_executed"] == 0
     assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
     # the mean's extra rollout is counted: one more horizon per replanning at most
@@ -557,3 +560,56 @@ def test_pruned_tracking_counts_its_steps_and_is_deterministic():
 def test_pruning_knobs_are_validated(bad):
     with pytest.raises(Exception, match="prune"):
         MPCConfig(**{"horizon": 4, **bad}).validate()
+
+
+# -- pruning by default, and the unpruned fallback ---------------------------------------------------
+def test_auto_pruning_steps_and_their_physics_cost():
+    assert MPCConfig().prune_plan() == (3, 6)
+    assert MPCConfig(horizon=4).prune_plan() == (1, 2) and MPCConfig(horizon=1).prune_plan() == ()
+    assert MPCConfig(horizon=20).prune_plan() == (6, 12) and MPCConfig(prune_steps=[2]).prune_plan() == (2,)
+    with pytest.raises(ValidationError, match="auto"):
+        MPCConfig(prune_steps="half").validate()
+    # the default at K = 8, H = 4 prunes before steps 1 and 2: 8 + 4 + 2 x 2 = 16 sample-steps a replanning
+    c = correct_motion(_short(), config=FAST, seed=3)
+    assert c.track.physics_steps == 16 * 8 * c.track.info["replannings"]
+    assert c.row["fallback"] is None  # it succeeded: no second attempt
+
+
+def test_a_failed_clip_is_corrected_once_more_with_the_fallback_knobs():
+    m = _short()
+    strict = dict(samples=8, horizon=4, knots=2, retries=0, error_limit=0.01)
+    first = correct_motion(m, config=MPCConfig(**strict, fallback=None), seed=3)
+    assert not first.track.success
+    # oracle: the fallback attempt is the clip corrected from the start with the fallback's knobs
+    knobs = {"error_limit": 0.5, "prune_steps": []}
+    want = correct_motion(m, config=MPCConfig(**{**strict, **knobs}, fallback=None), seed=3)
+    assert want.track.success
+    got = correct_motion(m, config=MPCConfig(**strict, fallback=knobs), seed=3)
+    np.testing.assert_array_equal(got.track.qpos, want.track.qpos)
+    assert got.track.success and got.row["success"]
+    assert got.track.physics_steps == first.track.physics_steps + want.track.physics_steps  # both attempts paid
+    fb = got.row["fallback"]
+    assert fb["used"] and fb["knobs"] == knobs and fb["other_failed_frame"] == first.track.failed_frame
+    assert fb["other_physics_steps"] == first.track.physics_steps
+    # both fail: the attempt that got further is kept (here the first: the fallback's error limit is tighter)
+    tighter = correct_motion(m, config=MPCConfig(**{**strict, "error_limit": 0.001}, fallback=None), seed=3)
+    assert not tighter.track.success and len(tighter.track.qpos) < len(first.track.qpos)
+    both = correct_motion(m, config=MPCConfig(**strict, fallback={"error_limit": 0.001}), seed=3)
+    np.testing.assert_array_equal(both.track.qpos, first.track.qpos)
+    assert not both.row["success"] and both.row["fallback"]["used"] is False
+    assert both.row["fallback"]["other_failed_frame"] == tighter.track.failed_frame
+    assert both.track.physics_steps == first.track.physics_steps + tighter.track.physics_steps
+
+
+@pytest.mark.parametrize("bad", [{"fallback": {"nope": 1}}, {"fallback": {"fallback": {}}}, {"fallback": [1]},
+                                 {"fallback": {"horizon": 0}}, {"fallback": {"prune_steps": [12]}}])
+def test_bad_fallback_knobs_are_refused(bad):
+    with pytest.raises(ValidationError, match="fallback|unknown"):
+        MPCConfig(**bad).validate()
+
+
+def test_no_fallback_when_it_would_change_nothing():
+    assert MPCConfig(prune_steps=()).fallback_config() is None
+    assert MPCConfig(fallback=None).fallback_config() is None and MPCConfig(fallback={}).fallback_config() is None
+    assert MPCConfig(prune_steps=[3, 6], fallback={"prune_steps": "auto"}).fallback_config() is None
+    assert MPCConfig().fallback_config().prune_plan() == ()

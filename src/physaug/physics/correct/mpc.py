@@ -52,6 +52,9 @@ def _group(body: str) -> str:
     return _GROUP[body.split("_", 1)[1] if body[:2] in ("l_", "r_") else body]
 
 
+PRUNE_AUTO = (0.3, 0.6)  #: fractions of the horizon pruned at by ``prune_steps="auto"``
+
+
 @dataclass(frozen=True)
 class MPCConfig:
     """Knobs of the tracking MPC (docs/correct.md explains each)."""
@@ -112,8 +115,9 @@ class MPCConfig:
     #: successive halving over the horizon: before each of these control steps h (1 .. horizon-1) the surviving
     #: samples are ranked by the cost of their first h steps (as if the horizon ended there: its last step carries
     #: the terminal weight) and only the best ``prune_keep`` of them (the nominal plan always among them) are
-    #: simulated further; () rolls every sample over the whole horizon
-    prune_steps: tuple = ()
+    #: simulated further; () rolls every sample over the whole horizon; "auto" (the default): the steps nearest
+    #: 0.3 and 0.6 of the horizon ([3, 6] for 10; docs/correct.md "Pruning by default")
+    prune_steps: tuple | str = "auto"
     prune_keep: float = 0.5
     reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
@@ -126,10 +130,33 @@ class MPCConfig:
     retries: int = 6  #: how many times a clip may back up and replan after a failure (0: never)
     backtrack_s: float = 1.5  #: s of motion discarded before the failed frame on each retry
     retry_samples: int | None = 64  #: K on a retried stretch (None: ``samples``)
+    #: knobs changed for one more attempt, from the start of the clip, when a clip still fails after its retries
+    #: (``correct_motion``; None or {}: none). The default corrects a clip that fails pruned once more unpruned
+    fallback: dict | None = field(default_factory=lambda: {"prune_steps": []})
 
     def __post_init__(self):
         if isinstance(self.prune_steps, (list, np.ndarray)):  # JSON / TOML give lists
             object.__setattr__(self, "prune_steps", tuple(self.prune_steps))
+
+    def prune_plan(self) -> tuple:
+        """The control steps pruned before: ``prune_steps`` with ``"auto"`` resolved for this horizon."""
+        if isinstance(self.prune_steps, str):
+            return tuple(sorted({h for h in (int(round(f * self.horizon)) for f in PRUNE_AUTO) if 1 <= h < self.horizon}))
+        return self.prune_steps
+
+    def fallback_config(self) -> "MPCConfig | None":
+        """The config of the fallback attempt (``fallback`` applied, no further fallback), or None when there is
+        none or it would change nothing."""
+        if not self.fallback:
+            return None
+        alt = MPCConfig.from_dict({**self.to_dict(), **self.fallback, "fallback": None})
+
+        def resolved(c):
+            return {**c.to_dict(), "prune_steps": c.prune_plan(), "fallback": None}
+
+        if resolved(alt) == resolved(self):
+            return None
+        return alt
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -162,7 +189,10 @@ class MPCConfig:
                                   f"(known: {sorted(set(_GROUP.values()))})")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
-        ps = self.prune_steps
+        if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
+            raise ValidationError(f"MPCConfig: prune_steps must be a list of control steps or \"auto\", "
+                                  f"got {self.prune_steps!r}")
+        ps = self.prune_plan()
         if not isinstance(ps, tuple) or (any(isinstance(h, bool) or not isinstance(h, (int, np.integer)) or not 1 <= h < self.horizon for h in ps)
                 or list(ps) != sorted(set(ps))):
             raise ValidationError(f"MPCConfig: prune_steps must be increasing control steps in 1 .. horizon-1 "
@@ -171,6 +201,17 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: prune_keep must be in (0, 1], got {self.prune_keep}")
         if self.retries < 0 or self.backtrack_s <= 0:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
+        if self.fallback is not None:
+            if not isinstance(self.fallback, dict):
+                raise ValidationError(f"MPCConfig: fallback must be a table of knobs or null, got {self.fallback!r}")
+            if "fallback" in self.fallback:
+                raise ValidationError("MPCConfig: fallback cannot set fallback")
+            alt = self.fallback_config()  # unknown knobs raise here
+            if alt is not None:
+                try:
+                    alt.validate()
+                except ValidationError as e:
+                    raise ValidationError(f"MPCConfig: fallback {self.fallback}: {e}") from None
         if self.retry_samples is not None and self.retry_samples < 1:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
         if self.cone not in ("pyramidal", "elliptic"):
@@ -364,7 +405,7 @@ class MPCTracker(RolloutPoolOwner):
         alive = np.arange(K)
         ctrl = np.empty((K, 1, NU))
         out = np.empty((K, nsub, self.nstate))
-        cuts = set(self.cfg.prune_steps) if prune is not None else set()
+        cuts = set(self.cfg.prune_plan()) if prune is not None else set()
         steps = 0
         for h in range(H):
             if h in cuts:
@@ -439,6 +480,7 @@ class MPCTracker(RolloutPoolOwner):
         if T < 2:
             raise ValidationError("MPC: reference has fewer than 2 frames")
         t0 = time.perf_counter()
+        prune_plan = c.prune_plan()
         rng = np.random.default_rng(seed)
         hm = self.humanoid
         K, H, nsub = c.samples, c.horizon, self.nsub
@@ -495,7 +537,7 @@ class MPCTracker(RolloutPoolOwner):
             fbt = {k: v[tf] for k, v in fbr.items()}
             feet0 = hm.fk_mat(state[1:1 + NQ])[0][self._feet, :2]
             prune = None
-            if c.prune_steps:
+            if prune_plan:
                 def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
                     return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs, feet0))
             alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune)

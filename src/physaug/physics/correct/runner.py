@@ -133,6 +133,23 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
         tracker.close()
+    alt = cfg.fallback_config() if bundle is None else None
+    if alt is not None and not tr.success:  # one more attempt from the start with the fallback knobs
+        first = tr
+        tracker = MPCTracker(hum, alt)
+        try:
+            tr = tracker.track(ref, seed=seed, progress=progress)
+        finally:
+            tracker.close()
+        used = len(tr.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
+        if not used:
+            first, tr = tr, first
+        tr.physics_steps += first.physics_steps  # the cost of both attempts
+        tr.wall_s += first.wall_s
+        tr.info["fallback"] = {"knobs": dict(cfg.fallback), "used": used,
+                               "other_failed_frame": first.failed_frame, "other_failure": first.info.get("failure"),
+                               "other_retries": int(first.info.get("retries", 0)),
+                               "other_physics_steps": int(first.physics_steps)}
     # joints the humanoid lacks (clavicles, second spine bone, toes, fingers) keep the source's motion
     back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
                         like=src_ctrl)
@@ -153,6 +170,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
         "failure": tr.info.get("failure"), "retries": int(tr.info.get("retries", 0)),
         "retry_log": list(tr.info.get("retry_log", [])),  # per retry: failed frame, why, frame replanned from
+        "fallback": tr.info.get("fallback"),  # the second attempt of a clip that failed (None: not needed)
         "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
         "duration_s": (ref.n_frames - 1) / ref.fps,
         "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
