@@ -8,7 +8,8 @@ Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on s
 body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
 process: mujoco.rollout on 2 threads; with --batch: the whole set through correct_files with 2 worker processes,
 as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulated second of motion, retries
-included: the part of the speed that does not depend on the machine's load), and skate/penetration/floating in -> out and their reduction (%):
+and fallback attempts included: the part of the speed that does not depend on the machine's load),
+fallback_clips (clips that failed and were corrected once more with MPCConfig.fallback), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
 
@@ -108,6 +109,16 @@ def _batch(name, motions, cfg, seed=0):
     return rows, wall
 
 
+def _fallback_note(r: dict) -> str:
+    """`` fallback=...``: what the fallback attempt of a clip that failed did (empty when none was made)."""
+    fb = r.get("fallback")
+    if not fb:
+        return ""
+    other = fb["other_failed_frame"]
+    return (f" fallback={'kept' if fb['used'] else 'not kept'} (other attempt: failed frame {other}, "
+            f"{fb['other_retries']} retries, {fb['other_physics_steps']} steps)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="small sets, 4-s clips (< 5 min)")
@@ -184,9 +195,10 @@ def main(argv=None) -> int:
                   f"({r.get('failure')}) "
                   f"err_cm={100 * r['body_error_mean_m']:.1f} mpjpe_cm={100 * r['mpjpe_m']:.1f} "
                   f"reward={r['reward_mean']:.3f} rtf={r['realtime_factor']:.2f} retries={r.get('retries', 0)} "
-                  f"{[(e['failed'], e['why']) for e in r.get('retry_log', [])] or ''}",
-                  flush=True)
+                  f"{[(e['failed'], e['why']) for e in r.get('retry_log', [])] or ''}"
+                  + _fallback_note(r), flush=True)
         succ = np.mean([r["success"] for r in rows])
+        print(f"{name}_fallback_clips: {sum(1 for r in rows if r.get('fallback'))}")
 
         ok = [r for r in rows if r["success"]]
         prow = ok or rows  # plausibility of the corrected motions: on successes (failures fall over)

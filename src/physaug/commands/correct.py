@@ -47,7 +47,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "source's foot joints with one global floor offset (source)")
     p.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE", dest="knobs",
                    help="any other MPCConfig knob (docs/correct.md, 'Knobs'), the value in JSON; repeatable, e.g. "
-                        "--set w_body=100 --set sigma=0.12 (the previous defaults, ~15%% faster, MPJPE +1.5-2 cm)")
+                        "--set prune_steps=[] (no pruning of the samples: ~1.3-1.5x slower) or --set w_body=100 --set sigma=0.12")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

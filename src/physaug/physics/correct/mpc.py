@@ -19,8 +19,9 @@ terms, and executes the first ``replan_every`` control steps of the best one.
 With ``mppi_temperature > 0`` the cost-weighted mean of the samples (MPPI, Williams et al. 2017) is rolled
 out as well and executed instead where it scores no worse than the best sample (measured in docs/correct.md:
 MPJPE a little lower, 15 % slower; off by default). With ``prune_steps`` the samples are cut in half (``prune_keep``)
-at the listed horizon steps by their cost so far (successive halving: kicks 1.2-1.8x faster, walks retry more;
-off by default, docs/correct.md).
+at the listed horizon steps by their cost so far (successive halving: 1.3-1.5x faster than unpruned; on by default
+since 2026-12-17, with ``fallback``: ``correct_motion`` corrects a clip that still fails once more unpruned;
+docs/correct.md).
 The executed states are read from a rollout (no second simulation of the executed plan), so the
 result is a function of the start state, the reference, the config and the seed
 only: bit for bit reproducible.

@@ -136,6 +136,8 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     alt = cfg.fallback_config() if bundle is None else None
     if alt is not None and not tr.success:  # one more attempt from the start with the fallback knobs
         first = tr
+        if progress is not None:  # the frames of the first attempt are done again
+            progress(-(len(first.qpos) - 1))
         tracker = MPCTracker(hum, alt)
         try:
             tr = tracker.track(ref, seed=seed, progress=progress)
