@@ -601,6 +601,18 @@ def test_a_failed_clip_is_corrected_once_more_with_the_fallback_knobs():
     assert both.track.physics_steps == first.track.physics_steps + tighter.track.physics_steps
 
 
+def test_the_run_report_shows_retries_and_the_fallback(tmp_path):
+    f = tmp_path / "clip.npz"
+    save_motion(_short(), f)
+    strict = dict(samples=8, horizon=4, knots=2, retries=0, error_limit=0.01)
+    correct_files([f], tmp_path / "out", config=MPCConfig(**strict, fallback={"error_limit": 0.5}), seed=3,
+                  progress=False)
+    row = next(r for r in read_manifest(tmp_path / "out" / "manifest.jsonl") if r.get("status") == "ok")
+    assert row["success"] and row["fallback"]["used"]
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "| retries |" in text and f"| {row['output']} | yes | - | 0, fallback kept |" in text
+
+
 @pytest.mark.parametrize("bad", [{"fallback": {"nope": 1}}, {"fallback": {"fallback": {}}}, {"fallback": [1]},
                                  {"fallback": {"horizon": 0}}, {"fallback": {"prune_steps": [12]}}])
 def test_bad_fallback_knobs_are_refused(bad):

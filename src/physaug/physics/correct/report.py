@@ -40,6 +40,15 @@ def plot_curves(npz: Path, png: Path, title: str, fps: float, error_limit: float
     return png
 
 
+def _retries(row: dict) -> str:
+    """The retries of a clip, and whether a fallback attempt was made (and kept)."""
+    n = str(row.get("retries", 0))
+    fb = row.get("fallback")
+    if fb:
+        n += ", fallback " + ("kept" if fb.get("used") else "not kept")
+    return n
+
+
 def write_report(out: str | Path) -> Path:
     """(Re)write ``out/report.md`` from the manifest and the curves."""
     from physaug.io.atomic import atomic_write_text
@@ -57,13 +66,13 @@ def write_report(out: str | Path) -> Path:
         lines += [f"clips: {len(ok)} corrected ({len(succ)} successes, {len(ok) - len(succ)} failures), "
                   f"{len(rej)} rejected; {dur:.1f} s of motion in {wall:.1f} s of tracking "
                   f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: none", ""]
-        lines += ["| clip | success | failed at (s) | reward | body err mean / max (cm) | MPJPE (cm) | "
+        lines += ["| clip | success | failed at (s) | retries | reward | body err mean / max (cm) | MPJPE (cm) | "
                   "skate mm/frame in -> out | pen. mm in -> out | float mm in -> out | wall s |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in ok:
             b, a = r["before"], r["after"]
             ff = "-" if r["failed_frame"] is None else f"{r['failed_frame'] / r['fps']:.2f}"
-            lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no'} | {ff} | {r['reward_mean']:.3f} | "
+            lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no'} | {ff} | {_retries(r)} | {r['reward_mean']:.3f} | "
                          f"{100 * r['body_error_mean_m']:.1f} / {100 * r['body_error_max_m']:.1f} | "
                          f"{100 * r['mpjpe_m']:.1f} | {b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
                          f"{b['penetration_mm']:.2f} -> {a['penetration_mm']:.2f} | "
