@@ -614,7 +614,8 @@ def test_the_run_report_shows_retries_and_the_fallback(tmp_path):
 
 
 @pytest.mark.parametrize("bad", [{"fallback": {"nope": 1}}, {"fallback": {"fallback": {}}}, {"fallback": [1]},
-                                 {"fallback": {"horizon": 0}}, {"fallback": {"prune_steps": [12]}}])
+                                 {"fallback": {"horizon": 0}}, {"fallback": {"prune_steps": [12]}},
+                                 {"fallback": {"control_hz": 60.0}}, {"fallback": {"reference_feet": "source"}}])
 def test_bad_fallback_knobs_are_refused(bad):
     with pytest.raises(ValidationError, match="fallback|unknown"):
         MPCConfig(**bad).validate()

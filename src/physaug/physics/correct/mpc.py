@@ -207,6 +207,9 @@ class MPCConfig:
                 raise ValidationError(f"MPCConfig: fallback must be a table of knobs or null, got {self.fallback!r}")
             if "fallback" in self.fallback:
                 raise ValidationError("MPCConfig: fallback cannot set fallback")
+            fixed = sorted(set(self.fallback) & {"control_hz", "reference_feet"})
+            if fixed:
+                raise ValidationError(f"MPCConfig: fallback cannot change {fixed}: it tracks the same reference")
             alt = self.fallback_config()  # unknown knobs raise here
             if alt is not None:
                 try:
