@@ -601,6 +601,23 @@ def test_a_failed_clip_is_corrected_once_more_with_the_fallback_knobs():
     assert both.track.physics_steps == first.track.physics_steps + tighter.track.physics_steps
 
 
+def test_the_first_attempt_gives_up_for_the_fallback_after_fallback_after_retries():
+    m = _short()
+    strict = dict(samples=8, horizon=4, knots=2, error_limit=0.01)
+    one = correct_motion(m, config=MPCConfig(**strict, retries=1, fallback=None), seed=3)
+    assert not one.track.success and one.row["retries"] == 1
+    got = correct_motion(m, config=MPCConfig(**strict, retries=3, fallback={"error_limit": 0.5}, fallback_after=1),
+                         seed=3)
+    want = correct_motion(m, config=MPCConfig(**{**strict, "error_limit": 0.5}, retries=3, fallback=None), seed=3)
+    fb = got.row["fallback"]
+    assert fb["used"] and fb["other_retries"] == 1 and fb["other_physics_steps"] == one.track.physics_steps
+    np.testing.assert_array_equal(got.track.qpos, want.track.qpos)  # the fallback keeps all its retries
+    assert got.row["retries"] == want.row["retries"]
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValidationError, match="fallback_after"):
+            MPCConfig(fallback_after=bad).validate()
+
+
 def test_the_run_report_shows_retries_and_the_fallback(tmp_path):
     f = tmp_path / "clip.npz"
     save_motion(_short(), f)

@@ -134,6 +134,9 @@ class MPCConfig:
     #: knobs changed for one more attempt, from the start of the clip, when a clip still fails after its retries
     #: (``correct_motion``; None or {}: none). The default corrects a clip that fails pruned once more unpruned
     fallback: dict | None = field(default_factory=lambda: {"prune_steps": []})
+    #: with a fallback, the first attempt gives up after this many retries (None: after ``retries``); the fallback
+    #: attempt has all ``retries``. 3: no kick or walk needed more than 3 pruned retries (3 seeds, docs/correct.md)
+    fallback_after: int | None = 3
 
     def __post_init__(self):
         if isinstance(self.prune_steps, (list, np.ndarray)):  # JSON / TOML give lists
@@ -202,6 +205,9 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: prune_keep must be in (0, 1], got {self.prune_keep}")
         if self.retries < 0 or self.backtrack_s <= 0:
             raise ValidationError("MPCConfig: retries must be >= 0 and backtrack_s > 0")
+        if self.fallback_after is not None and (isinstance(self.fallback_after, bool) or not isinstance(
+                self.fallback_after, (int, np.integer)) or self.fallback_after < 0):
+            raise ValidationError(f"MPCConfig: fallback_after must be an integer >= 0 or null, got {self.fallback_after!r}")
         if self.fallback is not None:
             if not isinstance(self.fallback, dict):
                 raise ValidationError(f"MPCConfig: fallback must be a table of knobs or null, got {self.fallback!r}")

@@ -123,17 +123,20 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.control_hz:g} Hz)")
+    alt = cfg.fallback_config() if bundle is None else None
     if bundle is not None:
         from physaug.physics.ppo.correct import PPOTracker
 
         tracker = PPOTracker(bundle, hum, mpc_config=cfg, nthread=cfg.nthread)
     else:
-        tracker = MPCTracker(hum, cfg)
+        first_cfg = cfg  # with a fallback, the first attempt gives up after `fallback_after` retries
+        if alt is not None and cfg.fallback_after is not None:
+            first_cfg = dataclasses.replace(cfg, retries=min(cfg.retries, cfg.fallback_after))
+        tracker = MPCTracker(hum, first_cfg)
     try:
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
         tracker.close()
-    alt = cfg.fallback_config() if bundle is None else None
     if alt is not None and not tr.success:  # one more attempt from the start with the fallback knobs
         first = tr
         if progress is not None:  # the frames of the first attempt are done again
