@@ -2,7 +2,9 @@
 
 Prints ``name: value`` lines:
   physics_only_env_steps_per_s the ceiling: the config's humanoids (n_envs), 4 substeps, mujoco.rollout on
-                               2 threads, no numpy/policy
+                               2 threads, no numpy/policy (physics_only_sim_warnings: MuJoCo's
+                               unstable-simulation resets in it; training runs log theirs per iteration
+                               in progress.csv, sim_warnings)
   train_env_steps_per_s        lean batched PPO (physaug.physics.ppo), whole training loop (motion
                                generation + rollout + update), 2 physics threads, the kick config's envs
   rollout_env_steps_per_s      the same run, the rollout phase alone
@@ -225,10 +227,15 @@ def throughput(args, hum, held, train_m, spec) -> None:
 
     ctrl = pd_targets(env.ref_qpos[np.arange(ne), env.frame], np.zeros((ne, 45)))
     reps = 20 if args.quick else 60
-    t = time.perf_counter()
-    for _ in range(reps):
-        env.sim.step(ctrl, env.nsub)
-    print(f"physics_only_env_steps_per_s: {ne * reps / (time.perf_counter() - t):.0f}")
+    from physaug.physics.sim import MujocoWarnings
+
+    with MujocoWarnings() as warns:  # counted, not printed (humanoids that fall and blow up are reset by MuJoCo)
+        t = time.perf_counter()
+        for _ in range(reps):
+            env.sim.step(ctrl, env.nsub)
+        dt = time.perf_counter() - t
+    print(f"physics_only_env_steps_per_s: {ne * reps / dt:.0f}")
+    print(f"physics_only_sim_warnings: {warns.count}")
     print(f"n_envs: {ne}")
     env.close()
 

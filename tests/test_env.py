@@ -126,3 +126,34 @@ def test_simulator_interface(setup):
     sim.step(ctrl, 10)
     assert sim.qpos.shape == (3, 67) and np.allclose(sim.qpos[0], sim.qpos[2])
     assert sim.state[0, 0] == pytest.approx(10 * sim.dt)
+
+
+def test_mujoco_warnings_are_counted_not_printed_and_the_handler_restored():
+    import mujoco
+    from mujoco import rollout
+
+    from physaug.physics.sim import MujocoWarnings
+
+    # a lone free ball, every copy started at an absurd speed: MuJoCo warns once per copy (bad qacc), resets it
+    # to rest, and the ball then falls quietly: 8 copies, exactly 8 warnings
+    m = mujoco.MjModel.from_xml_string('<mujoco><option timestep="0.01"/><worldbody><body><freejoint/>'
+                                       '<geom size="0.1" mass="1"/></body></worldbody></mujoco>')
+    d = mujoco.MjData(m)
+    d.qvel[:] = 1e30
+    kind = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    st = np.zeros(mujoco.mj_stateSize(m, kind))
+    mujoco.mj_getState(m, d, st, kind)
+    seen = []
+    mujoco.set_mju_user_warning(seen.append)  # an outer handler, to be restored
+    try:
+        with MujocoWarnings() as w:
+            with rollout.Rollout(nthread=2) as pool:
+                pool.rollout([m] * 8, [mujoco.MjData(m) for _ in range(2)], np.tile(st, (8, 1)), None, nstep=5)
+        assert w.count == 8 and "unstable" in w.last.lower()
+        assert seen == []  # nothing reached the outer handler inside the block
+        d2 = mujoco.MjData(m)
+        d2.qvel[:] = 1e30
+        mujoco.mj_step(m, d2)  # after the block the outer handler gets the warning again
+        assert len(seen) == 1 and w.count == 8
+    finally:
+        mujoco.set_mju_user_warning(None)

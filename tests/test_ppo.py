@@ -162,6 +162,11 @@ def test_training_smoke_end_to_end(setup, tmp_path):
     assert any((tmp_path / "tb").iterdir())  # TensorBoard event file
     lines = (tmp_path / "progress.csv").read_text().splitlines()
     assert len(lines) == 4 and "eval/mean_reward" in lines[0]
+    import csv
+
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert all(int(r["sim_warnings"]) >= 0 for r in rows)  # MuJoCo's warnings counted per iteration
+    assert s["sim_warnings"] == sum(int(r["sim_warnings"]) for r in rows)
 
 
 def _params(path):

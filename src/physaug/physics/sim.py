@@ -19,6 +19,36 @@ import numpy as np
 from physaug.errors import ValidationError
 
 
+class MujocoWarnings:
+    """Context manager: MuJoCo's warnings are counted instead of printed while it is active.
+
+    MuJoCo prints each warning (e.g. "Nan, Inf or huge value in QACC ... The simulation is unstable", after which
+    it resets that ``MjData``) to stdout; during PPO training that is hundreds of lines over the progress bar.
+    Inside the block they go to ``count`` and ``last`` (the latest message); on exit the previous handler (or
+    MuJoCo's default) is restored. The handler is process-wide; ``mujoco.rollout``'s threads call it too."""
+
+    def __init__(self):
+        self.count = 0
+        self.last: str | None = None
+        self._prev = None
+
+    def _on_warning(self, msg: str) -> None:
+        self.count += 1
+        self.last = msg
+
+    def __enter__(self) -> "MujocoWarnings":
+        import mujoco
+
+        self._prev = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(self._on_warning)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        import mujoco
+
+        mujoco.set_mju_user_warning(self._prev)
+
+
 class RolloutPoolOwner:
     """Owns a ``mujoco.rollout.Rollout`` thread pool in ``self._pool`` (or None) and closes it."""
 

@@ -143,6 +143,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
 
     from physaug.humanoid import build_humanoid
     from physaug.io.atomic import atomic_write
+    from physaug.physics.sim import MujocoWarnings
     from physaug.io.manifest import write_run_info
     from physaug.physics.ppo.correct import FORMAT, save_policy, track
     from physaug.physics.ppo.policy import ActorCritic
@@ -240,9 +241,11 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         save_policy(out / "policy.pt", ac, env_cfg, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
 
     last_row: dict = {}
+    warns = MujocoWarnings().__enter__()  # unstable-simulation warnings counted per iteration, not printed
     try:
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
             t0 = time.perf_counter()
+            warn0 = warns.count
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
             ep_returns, ep_lens, ep_means = [], [], []
@@ -316,6 +319,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     reached = {"iteration": it, "env_steps": steps, "wall_s": elapsed, "eval_mean_reward": mr}
                     save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, env_cfg, humanoid_desc,
                                 {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
+            row["sim_warnings"] = warns.count - warn0  # MuJoCo's unstable-simulation resets in this iteration
             logger.write(row, steps)
             last_row = row
             bar.update(T * n)
@@ -327,11 +331,15 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                 break
         save_ckpt()
     finally:
+        warns.__exit__(None, None, None)
         bar.close()
         logger.close()
         env.close()
+    if warns.count:
+        log.info("MuJoCo warned %d times in this run (each resets one humanoid and ends its episode); last: %s",
+                 warns.count, (warns.last or "").strip())
     summary = {"iterations": it, "env_steps": steps, "wall_s": elapsed, "best_eval_mean_reward": best,
-               "reached": reached, "last": last_row}
+               "reached": reached, "last": last_row, "sim_warnings": warns.count}
     from physaug.io.atomic import atomic_write_json
 
     atomic_write_json(out / "summary.json", json.loads(json.dumps(summary, default=float)))
