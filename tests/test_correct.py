@@ -643,3 +643,8 @@ def test_no_fallback_when_it_would_change_nothing():
     assert MPCConfig(fallback=None).fallback_config() is None and MPCConfig(fallback={}).fallback_config() is None
     assert MPCConfig(prune_steps=[3, 6], fallback={"prune_steps": "auto"}).fallback_config() is None
     assert MPCConfig().fallback_config().prune_plan() == ()
+
+
+def test_correct_motion_refuses_a_bad_fallback_before_tracking():
+    with pytest.raises(ValidationError, match="fallback"):
+        correct_motion(_short(), config=MPCConfig(samples=8, horizon=4, knots=2, fallback=[1]), seed=3)

@@ -300,6 +300,7 @@ class MPCTracker(RolloutPoolOwner):
 
         self.cfg = config or MPCConfig()
         self.cfg.validate()
+        self._prune_plan = self.cfg.prune_plan()  # "auto" resolved once
         self.humanoid = humanoid
         self.m = humanoid.compile()
         self.m.opt.timestep = 1.0 / self.cfg.sim_hz
@@ -415,7 +416,7 @@ class MPCTracker(RolloutPoolOwner):
         alive = np.arange(K)
         ctrl = np.empty((K, 1, NU))
         out = np.empty((K, nsub, self.nstate))
-        cuts = set(self.cfg.prune_plan()) if prune is not None else set()
+        cuts = set(self._prune_plan) if prune is not None else set()
         steps = 0
         for h in range(H):
             if h in cuts:
@@ -490,7 +491,6 @@ class MPCTracker(RolloutPoolOwner):
         if T < 2:
             raise ValidationError("MPC: reference has fewer than 2 frames")
         t0 = time.perf_counter()
-        prune_plan = c.prune_plan()
         rng = np.random.default_rng(seed)
         hm = self.humanoid
         K, H, nsub = c.samples, c.horizon, self.nsub
@@ -547,7 +547,7 @@ class MPCTracker(RolloutPoolOwner):
             fbt = {k: v[tf] for k, v in fbr.items()}
             feet0 = hm.fk_mat(state[1:1 + NQ])[0][self._feet, :2]
             prune = None
-            if prune_plan:
+            if self._prune_plan:
                 def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
                     return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs, feet0))
             alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune)

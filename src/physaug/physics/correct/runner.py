@@ -123,7 +123,10 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.control_hz:g} Hz)")
-    alt = cfg.fallback_config() if bundle is None else None
+    alt = None
+    if bundle is None:
+        cfg.validate()  # the fallback knobs are read before the tracker would validate them
+        alt = cfg.fallback_config()
     if bundle is not None:
         from physaug.physics.ppo.correct import PPOTracker
 
@@ -143,18 +146,17 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
             progress(-(len(first.qpos) - 1))
         tracker = MPCTracker(hum, alt)
         try:
-            tr = tracker.track(ref, seed=seed, progress=progress)
+            second = tracker.track(ref, seed=seed, progress=progress)
         finally:
             tracker.close()
-        used = len(tr.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
-        if not used:
-            first, tr = tr, first
-        tr.physics_steps += first.physics_steps  # the cost of both attempts
-        tr.wall_s += first.wall_s
+        used = len(second.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
+        tr, other = (second, first) if used else (first, second)
+        tr.physics_steps += other.physics_steps  # the cost of both attempts
+        tr.wall_s += other.wall_s
         tr.info["fallback"] = {"knobs": dict(cfg.fallback), "used": used,
-                               "other_failed_frame": first.failed_frame, "other_failure": first.info.get("failure"),
-                               "other_retries": int(first.info.get("retries", 0)),
-                               "other_physics_steps": int(first.physics_steps)}
+                               "other_failed_frame": other.failed_frame, "other_failure": other.info.get("failure"),
+                               "other_retries": int(other.info.get("retries", 0)),
+                               "other_physics_steps": int(other.physics_steps)}
     # joints the humanoid lacks (clavicles, second spine bone, toes, fingers) keep the source's motion
     back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
                         like=src_ctrl)
