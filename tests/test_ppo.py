@@ -166,7 +166,24 @@ def test_training_smoke_end_to_end(setup, tmp_path):
 
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert all(int(r["sim_warnings"]) >= 0 for r in rows)  # MuJoCo's warnings counted per iteration
-    assert s["sim_warnings"] == sum(int(r["sim_warnings"]) for r in rows)
+    assert s["sim_warnings"] == s["sim_warnings_warmup"] + sum(int(r["sim_warnings"]) for r in rows)
+
+
+def test_training_counts_the_warm_ups_sim_warnings(setup, tmp_path):
+    """A root force of 1e9 N per unit action blows every humanoid up in the observation warm-up: MuJoCo's
+    warnings are counted there too (not printed), apart from the iteration rows, and its handler is restored."""
+    import csv
+
+    import mujoco
+
+    hum, ref = setup
+    before = mujoco.get_mju_user_warning()
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, warmup_steps=4, residual_force=True,
+                                                 residual_scale=1e9), progress=False)
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert s["sim_warnings_warmup"] >= 8  # each of the 8 humanoids, at least once
+    assert s["sim_warnings"] == s["sim_warnings_warmup"] + sum(int(r["sim_warnings"]) for r in rows)
+    assert mujoco.get_mju_user_warning() is before
 
 
 def _params(path):
@@ -377,6 +394,8 @@ def test_cli_train_policy_from_a_cvae(tmp_path, tiny_cvae, sample_dir):
     import json
 
     from physaug.cli import main
+    from physaug.errors import ValidationError
+    from physaug.physics.ppo.sources import CVAESource
 
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(_TINY_TOML)
@@ -398,3 +417,9 @@ def test_cli_train_policy_from_a_cvae(tmp_path, tiny_cvae, sample_dir):
     assert not (tmp_path / "bad" / "policy.pt").exists()
     assert main(["train-policy", "--source", "cvae", "--cvae", str(tmp_path / "nope.pt"), "--label", "x",
                  "--config", str(cfg), "--out", str(tmp_path / "bad2")]) == 1
+    # a label the model was not trained on is refused before anything is written (run.json included)
+    assert main(["train-policy", "--source", "cvae", "--cvae", str(tiny_cvae), "--label", "grabHighR",
+                 "--config", str(cfg), "--out", str(tmp_path / "bad3")]) == 1
+    assert not (tmp_path / "bad3").exists()
+    with pytest.raises(ValidationError, match="grabHighR.*not one the model was trained on"):
+        CVAESource(build_humanoid(None), tiny_cvae, "grabHighR")

@@ -132,6 +132,9 @@ class CVAESource:
         self.humanoid, self.label, self.fps, self.seed = humanoid, label, float(fps), int(seed)
         self.bundle = load_model(model_path)
         self.model_path = str(model_path)
+        if label not in self.bundle.classes:  # refused here, before the trainer writes anything
+            raise ValidationError(f"{model_path}: class {label!r} is not one the model was trained on "
+                                  f"({', '.join(self.bundle.classes)})")
         self.skeleton = skeleton
         self.batch = max(1, int(batch))
         self.calls = 0

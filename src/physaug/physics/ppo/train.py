@@ -15,6 +15,7 @@ iteration), TensorBoard event files under ``tb/`` (when ``tensorboard`` is insta
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -200,49 +201,55 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         env.load(idx, refs, ids)
         env.reset_idx(idx)
 
-    start(np.arange(cfg.n_envs))
-    obs = env.obs()
-    if ck is None:  # observation statistics from a short warm-up with the initial policy (not trained on)
-        with torch.no_grad():
-            for _ in range(cfg.warmup_steps):
-                ac.norm.update(obs)
-                a = ac.mu(ac.norm(torch.as_tensor(obs, dtype=torch.float32))).numpy().astype(np.float64)
-                _, term, trunc, _ = env.step(np.clip(a, -np.pi, np.pi))
-                rows = np.flatnonzero(term | trunc)
-                if len(rows):
-                    start(rows)
-                obs = env.obs()
-    T, n, A = cfg.n_steps, cfg.n_envs, env.act_dim
-    buf_obs = np.zeros((T, n, env.obs_dim), dtype=np.float32)
-    buf_next = np.zeros((T, n, env.obs_dim), dtype=np.float32)
-    buf_act = np.zeros((T, n, A), dtype=np.float32)
-    buf_logp = np.zeros((T, n), dtype=np.float32)
-    buf_val = np.zeros((T, n))
-    buf_rew = np.zeros((T, n))
-    buf_term = np.zeros((T, n), dtype=bool)
-    buf_done = np.zeros((T, n), dtype=bool)
-    ep_ret = np.zeros(n)
-    ep_len = np.zeros(n, dtype=int)
-    logger = _Logger(out, tensorboard)
-    bar = tqdm(total=cfg.total_steps, initial=min(steps, cfg.total_steps), unit="step", desc="train-policy",
-               disable=not progress, smoothing=0.1)
-    env_cfg = cfg.env_dict()
-    meta = {"source": describe or {}, "train": cfg.to_dict()}
+    # MuJoCo's unstable-simulation warnings (the warm-up's too) are counted, not printed; the bar, the logger
+    # and the environments are closed however the run ends
+    with contextlib.ExitStack() as stack:
+        warns = stack.enter_context(MujocoWarnings())
+        stack.callback(env.close)
+        start(np.arange(cfg.n_envs))
+        obs = env.obs()
+        if ck is None:  # observation statistics from a short warm-up with the initial policy (not trained on)
+            with torch.no_grad():
+                for _ in range(cfg.warmup_steps):
+                    ac.norm.update(obs)
+                    a = ac.mu(ac.norm(torch.as_tensor(obs, dtype=torch.float32))).numpy().astype(np.float64)
+                    _, term, trunc, _ = env.step(np.clip(a, -np.pi, np.pi))
+                    rows = np.flatnonzero(term | trunc)
+                    if len(rows):
+                        start(rows)
+                    obs = env.obs()
+        warmup_warnings = warns.count
+        T, n, A = cfg.n_steps, cfg.n_envs, env.act_dim
+        buf_obs = np.zeros((T, n, env.obs_dim), dtype=np.float32)
+        buf_next = np.zeros((T, n, env.obs_dim), dtype=np.float32)
+        buf_act = np.zeros((T, n, A), dtype=np.float32)
+        buf_logp = np.zeros((T, n), dtype=np.float32)
+        buf_val = np.zeros((T, n))
+        buf_rew = np.zeros((T, n))
+        buf_term = np.zeros((T, n), dtype=bool)
+        buf_done = np.zeros((T, n), dtype=bool)
+        ep_ret = np.zeros(n)
+        ep_len = np.zeros(n, dtype=int)
+        logger = _Logger(out, tensorboard)
+        stack.callback(logger.close)
+        bar = tqdm(total=cfg.total_steps, initial=min(steps, cfg.total_steps), unit="step", desc="train-policy",
+                   disable=not progress, smoothing=0.1)
+        stack.callback(bar.close)
+        env_cfg = cfg.env_dict()
+        meta = {"source": describe or {}, "train": cfg.to_dict()}
 
-    def save_ckpt():
-        obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_cfg,
-               "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
-               "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
-               "pool_rng": pool.rng.bit_generator.state,
-               "source_state": source.state() if hasattr(source, "state") else None,
-               "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
-               "reached": reached}
-        atomic_write(ck_path, lambda p: torch.save(obj, p))
-        save_policy(out / "policy.pt", ac, env_cfg, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
+        def save_ckpt():
+            obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_cfg,
+                   "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
+                   "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
+                   "pool_rng": pool.rng.bit_generator.state,
+                   "source_state": source.state() if hasattr(source, "state") else None,
+                   "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
+                   "reached": reached}
+            atomic_write(ck_path, lambda p: torch.save(obj, p))
+            save_policy(out / "policy.pt", ac, env_cfg, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
 
-    last_row: dict = {}
-    warns = MujocoWarnings().__enter__()  # unstable-simulation warnings counted per iteration, not printed
-    try:
+        last_row: dict = {}
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
             t0 = time.perf_counter()
             warn0 = warns.count
@@ -330,16 +337,12 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
             if stop_at_threshold and reached is not None:
                 break
         save_ckpt()
-    finally:
-        warns.__exit__(None, None, None)
-        bar.close()
-        logger.close()
-        env.close()
     if warns.count:
         log.info("MuJoCo warned %d times in this run (each resets one humanoid and ends its episode); last: %s",
                  warns.count, (warns.last or "").strip())
     summary = {"iterations": it, "env_steps": steps, "wall_s": elapsed, "best_eval_mean_reward": best,
-               "reached": reached, "last": last_row, "sim_warnings": warns.count}
+               "reached": reached, "last": last_row, "sim_warnings": warns.count,
+               "sim_warnings_warmup": warmup_warnings}  # this run's total; the warm-up's share is in no iteration row
     from physaug.io.atomic import atomic_write_json
 
     atomic_write_json(out / "summary.json", json.loads(json.dumps(summary, default=float)))
