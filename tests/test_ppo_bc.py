@@ -97,3 +97,93 @@ def test_collect_and_clone_fit_the_demonstrations(kick_ref):
     assert np.allclose(ac.norm.mean.numpy(), d.obs.mean(0), atol=1e-3)
     with pytest.raises(ValidationError):
         collect(hum, [ref], {**env_cfg, "residual_force": True})
+
+
+# -- DAgger ---------------------------------------------------------------------------------------
+_ENV = {"control_hz": 30.0, "sim_hz": 240.0, "ff_clip": 0.5, "feedforward": True, "reference_feet": "source"}
+_SMALL = {"samples": 8, "horizon": 4, "knots": 2}
+
+
+def test_max_steps_is_the_head_of_the_full_run(kick_ref):
+    """The oracle: the uncut run with the same seed; its first k steps, bit for bit."""
+    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.ppo.bc import mpc_config_for
+
+    hum, ref = kick_ref
+    tk = MPCTracker(hum, mpc_config_for(_ENV, retries=0, fallback=None, **_SMALL))
+    full = tk.track(ref, seed=5)
+    head = tk.track(ref, seed=5, max_steps=4)
+    tk.close()
+    assert full.failed_frame is None or full.failed_frame > 4
+    assert head.qpos.shape[0] == 5 and head.ctrl.shape == (4, 45) and not head.success
+    np.testing.assert_array_equal(head.qpos, full.qpos[:5])
+    np.testing.assert_array_equal(head.ctrl, full.ctrl[:4])
+    assert head.physics_steps < full.physics_steps
+
+
+def test_relabelled_actions_replay_the_corrector_from_a_visited_state(kick_ref):
+    """The corrector plans from an off-reference state (the reference's frame-6 state with the pelvis
+    turned 0.1 rad and pushed 3 cm); its label, stepped in the environment from that same state,
+    must retrace the corrector's step, and the observation must be the environment's own."""
+    from physaug.physics.ppo.bc import relabel, start_at
+    from physaug.physics.ppo.stream import StreamEnv
+
+    hum, ref = kick_ref
+    t = 6
+    q = ref.qpos[t].copy()
+    q[0] += 0.03
+    q[3:7] = R.mul(q[3:7], R.from_rotvec(np.array([0.0, 0.0, 0.1])))
+    v = ref.qvel[t].copy()
+    cut = start_at(ref, t, q, v)
+    assert cut.n_frames == ref.n_frames - t
+    np.testing.assert_array_equal(cut.qpos[0], q)
+    np.testing.assert_array_equal(cut.qpos[1:], ref.qpos[t + 1:])
+    assert len(cut.meta.get("contact", [])) in (0, cut.n_frames)
+    with pytest.raises(ValidationError):
+        start_at(ref, ref.n_frames - 1, q, v)
+    d = relabel(hum, [ref], [(0, t, q, v)], _ENV, steps=2, mpc_overrides=_SMALL)
+    assert d.act.shape == (2, 45) and d.obs.shape[0] == 2
+    env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=1, random_start=False,
+                    feedforward=True, fall_tol=10.0, drift_tol=10.0)
+    env.load([0], [ref])
+    env.reset_idx(np.array([0]), start=np.array([t]))
+    env.sim.set_state(q[None], v[None])
+    np.testing.assert_allclose(env.obs()[0], d.obs[0], atol=1e-5)
+    env.step(d.act[:1].astype(np.float64))
+    np.testing.assert_allclose(env.obs()[0], d.obs[1], atol=1e-4)
+    env.close()
+
+
+def test_visited_states_stop_before_the_fall():
+    from types import SimpleNamespace
+
+    from physaug.physics.ppo.bc import visited_states
+
+    q = np.arange(20 * 67, dtype=float).reshape(20, 67)
+    v = np.zeros((20, 51))
+    runs = [SimpleNamespace(qpos=q[:8], qvel=v[:8], fell_at=7), SimpleNamespace(qpos=q, qvel=v, fell_at=None)]
+    vis = visited_states(runs, every=3)
+    assert [(i, t) for i, t, _, _ in vis] == [(0, 0), (0, 3), (0, 6), (1, 0), (1, 3), (1, 6), (1, 9), (1, 12),
+                                              (1, 15), (1, 18)]
+    np.testing.assert_array_equal(vis[1][2], q[3])
+
+
+def test_dagger_adds_the_policys_states_and_refits(kick_ref):
+    from physaug.physics.env import OBS_DIM
+    from physaug.physics.ppo.bc import collect, dagger
+    from physaug.physics.ppo.policy import ActorCritic
+
+    hum, ref = kick_ref
+    d0 = collect(hum, [ref], _ENV, mpc_overrides=_SMALL)
+
+    def make_ac():
+        torch.manual_seed(0)
+        return ActorCritic(OBS_DIM, 45, (32, 32))
+
+    rows = []
+    best, data, out = dagger(make_ac, hum, [ref], _ENV, demos=d0, rounds=1, every=4, steps=2, epochs=3,
+                             mpc_overrides=_SMALL, eval_refs=[ref], report=rows.append)
+    assert out == rows and [r["round"] for r in rows] == [0, 1]
+    assert rows[0]["pairs"] == len(d0.act) < rows[1]["pairs"] == len(data.act)
+    assert all(np.isfinite(r["heldout_mean_reward"]) for r in rows)
+    assert best is not None

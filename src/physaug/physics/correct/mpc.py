@@ -482,8 +482,11 @@ class MPCTracker(RolloutPoolOwner):
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
 
-    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None) -> TrackResult:
-        """Run the controller along ``ref`` (at ``control_hz``) from its first frame."""
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None) -> TrackResult:
+        """Run the controller along ``ref`` (at ``control_hz``) from its first frame.
+
+        ``max_steps``: stop after this many control steps (the rest of ``ref`` is still the horizon's
+        target; None: to the end). A stopped run is not a success."""
         c = self.cfg
         if abs(ref.fps - c.control_hz) > 1e-6:
             raise ValidationError(f"MPC: reference at {ref.fps} fps, expected control_hz {c.control_hz}")
@@ -532,7 +535,8 @@ class MPCTracker(RolloutPoolOwner):
         back = max(1, int(round(c.backtrack_s * c.control_hz)))
         mbuf = (np.empty((1, H, self.nstate)), np.empty((1, H, NU)))  # the MPPI mean's rollout
         n_best = n_mean = n_plans = 0  # replannings won by the nominal plan, executed as the MPPI mean, in all
-        while t < T - 1:
+        t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
+        while t < t_stop:
             saved[t] = (state.copy(), plan.copy())
             n_plans += 1
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
@@ -573,7 +577,7 @@ class MPCTracker(RolloutPoolOwner):
                         sel = (Sm[0], mbuf[1][0], Um)
                         n_mean += 1
             S_sel, C_sel, U_sel = sel
-            n_exec = min(c.replan_every, T - 1 - t)
+            n_exec = min(c.replan_every, t_stop - t)
             qpos_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1:1 + NQ]
             qvel_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1 + NQ:1 + NQ + NV]
             ctrl_out[t:t + n_exec] = C_sel[:n_exec]

@@ -153,3 +153,126 @@ def clone(ac, demos: Demonstrations, *, epochs: int = 50, lr: float = 1e-3, batc
             tot += float(loss.detach()) * len(i)
         losses.append(tot / N)
     return {"loss_first": losses[0], "loss_last": losses[-1], "epochs": int(epochs)}
+
+
+# -- DAgger: the corrector labels the states the policy itself visits -------------------------------------
+def start_at(ref, t: int, qpos: np.ndarray, qvel: np.ndarray):
+    """``ref`` from frame ``t`` on, with its first state replaced by ``(qpos, qvel)`` (so that the sampling
+    corrector, which starts from a reference's first state, plans from a visited state). Per-frame
+    arrays in ``ref.meta`` (e.g. ``contact``) are cut the same way."""
+    import dataclasses
+
+    T = ref.n_frames
+    if not 0 <= t < T - 1:
+        raise ValidationError(f"start_at: frame {t} is not before the last of {T} frames")
+    q = ref.qpos[t:].copy()
+    v = ref.qvel[t:].copy()
+    q[0], v[0] = qpos, qvel
+    meta = {k: (np.asarray(x)[t:] if isinstance(x, np.ndarray) and x.shape[:1] == (T,) else x)
+            for k, x in dict(ref.meta or {}).items()}
+    return dataclasses.replace(ref, qpos=q, qvel=v, com=ref.com[t:], xpos=ref.xpos[t:], xquat=ref.xquat[t:],
+                               meta=meta)
+
+
+def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *, steps: int = 3,
+            mpc_overrides: dict | None = None, seed: int = 0, progress: bool = False) -> Demonstrations:
+    """Expert pairs at visited states: for each ``(i, t, qpos, qvel)`` (reference ``refs[i]``, frame ``t``),
+    the sampling corrector plans from that state for ``steps`` control steps (no retries); each step it
+    took is a pair (the environment's observation of its state, its servo goal as the environment's
+    action), up to a failure."""
+    from tqdm import tqdm
+
+    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+    from physaug.physics.env import observation
+
+    cfg = mpc_config_for(env_cfg, **{"retries": 0, "fallback": None, **(mpc_overrides or {})})
+    t0 = time.perf_counter()
+    obs, act, rew = [], [], []
+    ffs: dict[int, np.ndarray | None] = {}
+    tracker = MPCTracker(humanoid, cfg)
+    try:
+        for k, (i, t, qpos, qvel) in enumerate(tqdm(visits, desc="dagger: relabel", unit="state",
+                                                     disable=not progress)):
+            ref = refs[i]
+            T = ref.n_frames
+            if i not in ffs:
+                ffs[i] = (feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd,
+                                              float(env_cfg.get("ff_clip", 0.5))) if env_cfg.get("feedforward") else None)
+            tr = tracker.track(start_at(ref, int(t), qpos, qvel), seed=seed * 100_003 + k, max_steps=steps)
+            n = len(tr.qpos) - 1 if tr.failed_frame is None else max(0, tr.failed_frame - 1)
+            if n < 1:
+                continue
+            ff = None if ffs[i] is None else ffs[i][t:]
+            act.append(expert_actions(ref.qpos[t:], tr.ctrl[:n], ff))
+            f = t + np.arange(n)
+            nxt = np.minimum(f + 1, T - 1)
+            obs.append(observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)))
+            rew.append(tr.reward[1:n + 1])
+    finally:
+        tracker.close()
+    if not act:
+        raise ValidationError("DAgger: the sampling corrector produced no transitions from the visited states")
+    return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
+                          np.concatenate(rew), len(visits), 0, time.perf_counter() - t0, np.zeros(0))
+
+
+def merge(a: Demonstrations, b: Demonstrations) -> Demonstrations:
+    """The pairs of both (the per-motion figures are ``a``'s)."""
+    return Demonstrations(np.concatenate([a.obs, b.obs]), np.concatenate([a.act, b.act]),
+                          np.concatenate([a.reward, b.reward]), a.motions, a.successes, a.seconds + b.seconds,
+                          a.motion_rewards)
+
+
+def visited_states(results, every: int = 3) -> list[tuple]:
+    """``(i, t, qpos, qvel)`` every ``every`` frames of each policy run (``physaug.physics.ppo.correct.track``
+    results, in reference order), up to the frame before its fall."""
+    out = []
+    for i, r in enumerate(results):
+        end = (r.fell_at if r.fell_at is not None else r.qpos.shape[0] - 1)
+        for t in range(0, max(0, end), max(1, int(every))):
+            out.append((i, t, r.qpos[t].copy(), r.qvel[t].copy()))
+    return out
+
+
+def dagger(make_ac, humanoid, refs: Sequence, env_cfg: dict, *, demos: Demonstrations, rounds: int = 4,
+           every: int = 3, steps: int = 3, epochs: int = 20, mpc_overrides: dict | None = None, seed: int = 0,
+           eval_refs: Sequence | None = None, progress: bool = False, report=None):
+    """DAgger (Ross et al. 2011) with the sampling corrector as the expert.
+
+    Round 0 fits a fresh policy (``make_ac()``) to ``demos`` (the corrector's own trajectories,
+    :func:`collect`). Each round then runs the latest policy on ``refs`` from frame 0, has the corrector
+    label every ``every``-th state it visited before falling (:func:`relabel`, ``steps`` control steps
+    from each), adds those pairs and fits a fresh policy to all of them. ``eval_refs``: tracked after
+    each fit; ``report(row)`` gets one dict per fit. Returns ``(best policy, all pairs, rows)``, the best
+    by the held-out mean reward (by the training refs' when there are none)."""
+    from physaug.physics.ppo.correct import track
+
+    rows = []
+    best, best_score = None, -np.inf
+    data = demos
+    ac = None
+    for rnd in range(int(rounds) + 1):
+        if rnd > 0:
+            vis = visited_states(tr, every)  # the latest policy's runs on the training refs
+            new = relabel(humanoid, refs, vis, env_cfg, steps=steps, mpc_overrides=mpc_overrides,
+                          seed=seed + rnd, progress=progress)
+            data = merge(data, new)
+        ac = make_ac()
+        fit = clone(ac, data, epochs=epochs, seed=seed + rnd)
+        row = {"round": rnd, "pairs": int(len(data.act)), "train_mse": fit["loss_last"],
+               "seconds": round(data.seconds, 1)}
+        tr = track(ac, humanoid, refs, env_cfg)
+        row["train_mean_reward"] = float(np.mean([r.mean_reward for r in tr]))
+        row["train_fall_frame"] = float(np.mean([r.fell_at if r.fell_at is not None else r.qpos.shape[0] for r in tr]))
+        score = row["train_mean_reward"]
+        if eval_refs:
+            ev = track(ac, humanoid, eval_refs, env_cfg)
+            row["heldout_mean_reward"] = float(np.mean([r.mean_reward for r in ev]))
+            row["heldout_fall_frames"] = [r.fell_at for r in ev]
+            score = row["heldout_mean_reward"]
+        if score > best_score:
+            best, best_score = ac, score
+        rows.append(row)
+        if report is not None:
+            report(row)
+    return best, data, rows

@@ -1,0 +1,101 @@
+"""Diagnosis: what the stance foot and the servos do while the sampling corrector tracks a kick.
+
+For the first ``--clips`` HDM05 kickLFront1Reps takes of benchmarks/correct.py (clip i: planner seed i, as
+there), the corrector's first pass (no retries, no fallback; ``--config`` overrides) is replayed substep by
+substep, and over the control frames where the reference stands on one foot (its contact labels) it prints
+``name: value`` lines:
+
+  single_stance_frames          such frames, all clips
+  stance_foot_airborne_frac     fraction whose last substep has no floor contact on the stance foot box
+  stance_foot_edge_frac         ... has 1-2 contacts (an edge or a corner; a flat box sole gives 4)
+  stance_foot_tilt_deg_mean     mean angle between the stance foot's up axis and the vertical
+  saturated_servo_frac_swing_leg   fraction of (substep, servo) pairs of the swing leg at their torque limit
+  saturated_servo_frac_stance_leg  ... of the stance leg
+  saturated_servo_frac_torso       ... of abdomen and chest
+  first_pass_failures           clips whose first pass failed, and at which frame
+Usage: python benchmarks/correct_stance.py [--clips 6] [--config '{"ff_clip": 1.0}']
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--clips", type=int, default=6)
+    ap.add_argument("--config", default="{}", help="JSON dict of MPCConfig overrides")
+    args = ap.parse_args(argv)
+    import mujoco
+
+    import correct as B
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.kinematics.fk import resample
+    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+
+    cfg = MPCConfig.from_dict({"retries": 0, "fallback": None, **json.loads(args.config)})
+    print(f"config_overrides: {json.loads(args.config)}")
+    kicks = B.sets(False, None)["kicks"][:args.clips]
+    frames = air = edge = 0
+    tilt = []
+    sat = {"swing_leg": [], "stance_leg": [], "torso": []}
+    fails = []
+    for i, m in enumerate(kicks):
+        hum = build_humanoid(m.skeleton)
+        ref = Retargeter(hum, m.skeleton).to_reference(resample(m, cfg.control_hz), feet=cfg.reference_feet)
+        tk = MPCTracker(hum, cfg)
+        tr = tk.track(ref, seed=i)
+        if tr.failed_frame is not None:
+            fails.append((i, int(tr.failed_frame)))
+        mm, d = tk.m, mujoco.MjData(tk.m)
+        d.qpos[:], d.qvel[:] = tr.qpos[0], tr.qvel[0]
+        act = [mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(mm.nu)]
+        lim = mm.actuator_forcerange[:, 1]
+        geom = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_foot") for s in "lr"}
+        body = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_foot") for s in "lr"}
+        contact = np.asarray(ref.meta["contact"], dtype=float)
+        for t in range(len(tr.ctrl)):
+            c = contact[t + 1] > 0.5
+            single = c[0] != c[1]
+            st = "l" if c[0] else "r"
+            sw = "r" if st == "l" else "l"
+            groups = {"swing_leg": [j for j, n in enumerate(act) if n.startswith(sw + "_") and "arm" not in n
+                                    and "hand" not in n],
+                      "stance_leg": [j for j, n in enumerate(act) if n.startswith(st + "_") and "arm" not in n
+                                     and "hand" not in n],
+                      "torso": [j for j, n in enumerate(act) if n.startswith(("abdomen", "chest"))]}
+            d.ctrl[:] = tr.ctrl[t]
+            for _ in range(tk.nsub):
+                mujoco.mj_step(mm, d)
+                if single:
+                    at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
+                    for g, js in groups.items():
+                        sat[g].append(at[js].mean())
+            if single:
+                frames += 1
+                n = sum(1 for k in range(d.ncon) if geom[st] in (d.contact[k].geom1, d.contact[k].geom2))
+                air += n == 0
+                edge += 1 <= n <= 2
+                up = d.xmat[body[st]].reshape(3, 3)[:, 2]
+                tilt.append(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
+        tk.close()
+    print(f"clips: {len(kicks)}")
+    print(f"single_stance_frames: {frames}")
+    print(f"stance_foot_airborne_frac: {air / max(frames, 1):.3f}")
+    print(f"stance_foot_edge_frac: {edge / max(frames, 1):.3f}")
+    print(f"stance_foot_tilt_deg_mean: {np.mean(tilt):.1f}")
+    for g, v in sat.items():
+        print(f"saturated_servo_frac_{g}: {np.mean(v):.3f}")
+    print(f"first_pass_failures: {fails}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
