@@ -379,7 +379,8 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
 
 
 @pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
-                                 {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1}])
+                                 {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
+                                 {"w_lift": -1.0}, {"lift_tol": -0.01}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
@@ -648,3 +649,46 @@ def test_no_fallback_when_it_would_change_nothing():
 def test_correct_motion_refuses_a_bad_fallback_before_tracking():
     with pytest.raises(ValidationError, match="fallback"):
         correct_motion(_short(), config=MPCConfig(samples=8, horizon=4, knots=2, fallback=[1]), seed=3)
+
+
+def test_lift_cost_is_the_hinge_on_each_stance_foots_lowest_sole_corner():
+    """The oracle: MuJoCo's own foot-box geoms (mj_kinematics, geom_xpos + geom_xmat * size corners), not the
+    humanoid's FK; only the feet the reference has in contact count, and only above lift_tol."""
+    import mujoco
+
+    from physaug import rotations as Rot
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    base = MPCTracker(hum, MPCConfig(samples=2, horizon=2, knots=2))
+    lift = MPCTracker(hum, MPCConfig(samples=2, horizon=2, knots=2, w_lift=1000.0, lift_tol=0.01))
+    rng = np.random.default_rng(0)
+    K, H = 3, 2
+    qpos = np.tile(hum.rest_qpos(), (K, H, 1))
+    qpos[..., 2] += rng.uniform(-0.02, 0.08, size=(K, H))  # some below the floor, some within tol, some above
+    qpos[..., 7:] = Rot.from_rotvec(0.15 * rng.standard_normal((K, H, 15, 3))).reshape(K, H, 60)
+    qvel = np.zeros((K, H, 51))
+    U = np.zeros((K, H, 45))
+    T = 4
+    refs = {"qpos": np.tile(hum.rest_qpos(), (T, 1)), "qvel": np.zeros((T, 51)), "com": np.zeros((T, 3)),
+            "xpos": np.zeros((T, 16, 3)), "up": np.tile([0.0, 0.0, 1.0], (T, 1)),
+            "contact": np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.0, 0.0]])}
+    t_idx = np.array([0, 2])
+    diff = lift._stage_cost(qpos, qvel, U, t_idx, refs) - base._stage_cost(qpos, qvel, U, t_idx, refs)
+    m, d = lift.m, mujoco.MjData(lift.m)
+    gid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_foot") for s in "lr"]
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
+    want = np.zeros((K, H))
+    for k in range(K):
+        for h in range(H):
+            d.qpos[:] = qpos[k, h]
+            mujoco.mj_kinematics(m, d)
+            for f, g in enumerate(gid):
+                corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
+                want[k, h] += 1000.0 * refs["contact"][t_idx[h], f] * max(corners[:, 2].min() - 0.01, 0.0) ** 2
+    want[:, -1] *= 1.0 + lift.cfg.w_terminal
+    np.testing.assert_allclose(diff, want, rtol=1e-6, atol=1e-9)
+    assert (want > 0).any() and (want == 0).any()
+    base.close()
+    lift.close()

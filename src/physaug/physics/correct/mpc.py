@@ -108,6 +108,9 @@ class MPCConfig:
     w_com: float = 50.0  #: horizontal CoM error^2 (m^2)
     w_ctrl: float = 0.01  #: mean squared offset (rad^2)
     w_slip: float = 0.0  #: horizontal speed^2 (m^2/s^2) of the feet the reference has in contact (weighted by contact)
+    #: squared height (m^2) above ``lift_tol`` of the lowest sole corner of each foot the reference has in contact
+    w_lift: float = 0.0
+    lift_tol: float = 0.01  #: m
     w_terminal: float = 2.0  #: extra weight on the last step of the horizon
     #: MPPI-style averaging (Williams et al. 2017): > 0 also rolls out the cost-weighted mean of the samples,
     #: weights ``exp(-(J - J_min) / (mppi_temperature * std J))``, and executes it where it scores better than
@@ -187,6 +190,8 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: stance_noise must be in [0, 1], got {self.stance_noise}")
         if self.w_local < 0 or self.ff_lead < 0:
             raise ValidationError("MPCConfig: w_local and ff_lead must be >= 0")
+        if not (self.w_lift >= 0 and self.lift_tol >= 0):
+            raise ValidationError(f"MPCConfig: w_lift and lift_tol must be >= 0, got {self.w_lift}, {self.lift_tol}")
         bad = sorted(set(self.ff_lead_scale) - set(_GROUP.values()))
         if bad:
             raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
@@ -477,7 +482,11 @@ class MPCTracker(RolloutPoolOwner):
             prev = np.concatenate([np.broadcast_to(feet0, f.shape[:1] + (1,) + f.shape[2:]), f[:, :-1]], axis=1)
             v2 = np.sum((f - prev) ** 2, axis=-1) * c.control_hz ** 2  # [K, H, 2]
             e_slip = np.sum(v2 * refs["contact"][t_idx][None], axis=-1)
-        cost = (-c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
+        e_lift = 0.0
+        if c.w_lift:
+            low = hm.foot_corners(qpos, xpos, xmat)[..., 2].reshape(qpos.shape[:-1] + (2, 8)).min(axis=-1)
+            e_lift = np.sum(np.maximum(low - c.lift_tol, 0.0) ** 2 * refs["contact"][t_idx][None], axis=-1)
+        cost = (c.w_lift * e_lift - c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
                 + c.w_ctrl * e_u + c.w_slip * e_slip)
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
