@@ -240,7 +240,7 @@ def test_contact_reference_puts_flat_stance_feet_on_the_floor():
     w = ref.meta["contact"]
     assert w.shape == (ref.n_frames, 2) and (w.max(axis=1) > 0.5).mean() > 0.9  # a kick: one foot always down
     corners = hum.foot_corners(ref.qpos)
-    assert corners[..., 2].min() > -1e-6
+    assert corners[..., 2].min() > -5e-4  # the smoothed swing clearance leaves at most a fraction of a mm
     for k, sl in enumerate((slice(0, 8), slice(8, 16))):
         st = w[:, k] > 0.99
         assert st.sum() >= 5
@@ -692,3 +692,45 @@ def test_lift_cost_is_the_hinge_on_each_stance_foots_lowest_sole_corner():
     assert (want > 0).any() and (want == 0).any()
     base.close()
     lift.close()
+
+
+def test_swing_clearance_lifts_a_dipping_foot_smoothly():
+    """Closed form: a swing foot dipping 3 cm below the floor in one frame. The per-frame lift (the old rule) is a
+    3 cm spike, a 6 cm second difference (54 m/s^2 at 30 Hz); the smoothed clearance lifts that frame by at least
+    95 % of it (a Gaussian of sigma r/2 over a plateau of 2r + 1 frames: erf(sqrt 2) = 0.954), changes nothing more
+    than r + 3 sigma frames away, and its second difference is a fifth of the spike's or less."""
+    from physaug.humanoid import mapping as MP
+
+    T = 41
+    low = np.full((T, 2), 0.05)
+    low[20, 1] = -0.03
+    dz = np.zeros(T)
+    out = MP.swing_clearance(dz, low, 30.0)
+    assert out[20] >= 0.95 * 0.03 and out.max() <= 0.03 + 1e-12
+    np.testing.assert_array_equal(out[:15], 0.0)
+    np.testing.assert_array_equal(out[26:], 0.0)
+    spike = dz + np.maximum(0.0, -low.min(axis=-1) - dz)
+    assert np.abs(np.diff(out, 2)).max() <= 0.2 * np.abs(np.diff(spike, 2)).max()
+    # nothing to clear: unchanged
+    np.testing.assert_array_equal(MP.swing_clearance(dz + 0.01, np.full((T, 2), 0.02), 30.0), dz + 0.01)
+
+
+@pytest.mark.parametrize("which", ["kick", "walk"])
+def test_contact_reference_keeps_the_sources_vertical_accelerations(which, cmu_walk):
+    """Oracle: the source-feet reference of the same clip (one global placement, the mocap's own vertical
+    motion). Placing the stance feet on the floor frame by frame must not add vertical jerks the body cannot
+    make: the CoM's vertical acceleration (interior frames, 30 Hz) stays within 1.5x the source's at the 95th
+    percentile, and below -g (faster than a free fall) in no more than 2 % of the frames."""
+    from physaug.humanoid import Retargeter, build_humanoid
+
+    m = load_motion(SAMPLE) if which == "kick" else cmu_walk
+    hum = build_humanoid(m.skeleton)
+    rt = Retargeter(hum, m.skeleton)
+
+    def acc(feet):
+        ref = rt.to_reference(m, fps=30.0, feet=feet)
+        return (np.diff(ref.com[:, 2], 2) * 900.0)[5:-5]
+
+    a, a0 = acc("contact"), acc("source")
+    assert np.percentile(np.abs(a), 95) <= 1.5 * np.percentile(np.abs(a0), 95) + 1.0
+    assert np.mean(a < -9.81) <= 0.02

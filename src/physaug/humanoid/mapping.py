@@ -407,7 +407,7 @@ class Retargeter:
         corners = self.model.foot_corners(qpos, xpos, xmat)
         low = np.stack([corners[:, :8, 2].min(-1), corners[:, 8:, 2].min(-1)], axis=-1)
         dz = stance_placement(low, w, motion.fps)
-        dz = np.maximum(dz, -low.min(axis=-1))  # and no foot below the floor (a swing foot may dip)
+        dz = swing_clearance(dz, low, motion.fps)  # and no foot (a dipping swing foot) below the floor
         qpos[:, 2] += dz
         qvel = qvel_from_qpos(qpos, motion.fps)
         xpos, xquat = self.model.fk(qpos)
@@ -539,6 +539,24 @@ def stance_placement(low: np.ndarray, w: np.ndarray, fps: float, *, max_shift: f
     dz = _smooth(dz, 1.5 * fps / 30.0)
     med = float(np.median(dz))
     return np.clip(dz, med - max_shift, med + max_shift)
+
+
+def swing_clearance(dz: np.ndarray, low: np.ndarray, fps: float) -> np.ndarray:
+    """``dz [T]`` raised, smoothly, where a foot would be below the floor (``low [T, 2]``: each foot's lowest
+    box corner before the shift).
+
+    The lift a frame needs, ``max(0, -min(low) - dz)``, is dilated over +-2 frames (at 30 Hz) and smoothed
+    with a Gaussian of half that, so a swing foot dipping below the floor for a frame lifts the body over
+    a few frames instead of in one (a per-frame lift put the reference's centre of mass through vertical
+    accelerations beyond g). The smoothing keeps at least 95 % of a single frame's lift, so a fraction of
+    a millimetre of penetration may remain."""
+    need = np.maximum(0.0, -low.min(axis=-1) - dz)
+    if not need.any():
+        return dz
+    r = max(1, int(round(2 * fps / 30.0)))
+    pad = np.concatenate([np.zeros(r), need, np.zeros(r)])
+    dil = np.max(np.stack([pad[i:i + len(need)] for i in range(2 * r + 1)]), axis=0)
+    return dz + _smooth(dil, r / 2.0)
 
 
 def retarget(motion: Motion, model: HumanoidModel, **kw) -> ReferenceTrajectory:
