@@ -551,7 +551,7 @@ def test_pruned_tracking_counts_its_steps_and_is_deterministic():
     assert a.row["success"] and a.track.info["retries"] == 0
     # 8 samples for step 0, 4 for steps 1-2, 2 for step 3; 8 substeps (240 / 30) each
     assert a.track.physics_steps == (8 + 4 * 2 + 2) * 8 * a.track.info["replannings"]
-    plain = correct_motion(m, config=FAST, seed=3)
+    plain = correct_motion(m, config=dataclasses.replace(FAST, prune_steps=()), seed=3)  # unpruned
     assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
 
 
