@@ -80,14 +80,41 @@ def mpc_config_for(env_cfg: dict, **overrides):
     return MPCConfig.from_dict(kw)
 
 
+def _kept(tr) -> int:
+    """Transitions of a corrector run that count: all of them, or those before the failed frame's."""
+    return len(tr.qpos) - 1 if tr.failed_frame is None else max(0, tr.failed_frame - 1)
+
+
+def _env_feedforward(tracker, humanoid, ref, env_cfg: dict):
+    """``[T, 45]`` the environment's feed-forward offsets for ``ref`` (None without one). Not the tracker's
+    own: with mpc_overrides of ff_lead or ff_lead_scale the two differ, and the actions must reproduce the
+    goals in the environment."""
+    from physaug.physics.correct.mpc import feedforward_targets
+
+    if not env_cfg.get("feedforward"):
+        return None
+    return feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd, float(env_cfg.get("ff_clip", 0.5)))
+
+
+def _pairs(tr, ref, n: int, ff, t: int = 0):
+    """(observations, actions, rewards) of the first ``n`` transitions of corrector run ``tr``, which started at
+    frame ``t`` of ``ref`` (``ff``: the environment's feed-forward for the whole of ``ref``, or None)."""
+    from physaug.physics.env import observation
+
+    T = ref.n_frames
+    a = expert_actions(ref.qpos[t:], tr.ctrl[:n], None if ff is None else ff[t:])
+    f = t + np.arange(n)
+    nxt = np.minimum(f + 1, T - 1)
+    return observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)), a, tr.reward[1:n + 1]
+
+
 def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | None = None, seed: int = 0,
             progress: bool = False) -> Demonstrations:
     """Track each reference with the sampling corrector on ``humanoid`` and the environment's physics
     (``env_cfg``, :meth:`TrainConfig.env_dict`); keep every executed transition up to a failure."""
     from tqdm import tqdm
 
-    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
-    from physaug.physics.env import observation
+    from physaug.physics.correct.mpc import MPCTracker
 
     if env_cfg.get("residual_force"):
         raise ValidationError("behaviour cloning: the sampling corrector applies no residual root force; "
@@ -101,21 +128,14 @@ def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | No
         for k, ref in enumerate(tqdm(refs, desc="bc: sampling corrector", unit="motion", disable=not progress)):
             tr = tracker.track(ref, seed=seed * 100_003 + k)
             succ += int(tr.success)
-            n = len(tr.qpos) - 1 if tr.failed_frame is None else max(0, tr.failed_frame - 1)
+            n = _kept(tr)
             per.append(float(np.sum(tr.reward[1:n + 1])) / max(ref.n_frames - 1, 1))
             if n < 1:
                 continue
-            # the environment's feed-forward (not the tracker's own: with mpc_overrides of ff_lead or
-            # ff_lead_scale the two differ, and the actions must reproduce the goals in the environment)
-            ff = (feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd, float(env_cfg.get("ff_clip", 0.5)))
-                  if env_cfg.get("feedforward") else None)
-            a = expert_actions(ref.qpos, tr.ctrl[:n], ff)
-            T = ref.n_frames
-            f = np.arange(n)
-            nxt = np.minimum(f + 1, T - 1)
-            obs.append(observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)))
+            o, a, r = _pairs(tr, ref, n, _env_feedforward(tracker, humanoid, ref, env_cfg))
+            obs.append(o)
             act.append(a)
-            rew.append(tr.reward[1:n + 1])
+            rew.append(r)
     finally:
         tracker.close()
     if not act:
@@ -182,8 +202,7 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
     action), up to a failure."""
     from tqdm import tqdm
 
-    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
-    from physaug.physics.env import observation
+    from physaug.physics.correct.mpc import MPCTracker
 
     cfg = mpc_config_for(env_cfg, **{"retries": 0, "fallback": None, **(mpc_overrides or {})})
     t0 = time.perf_counter()
@@ -194,20 +213,16 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
         for k, (i, t, qpos, qvel) in enumerate(tqdm(visits, desc="dagger: relabel", unit="state",
                                                      disable=not progress)):
             ref = refs[i]
-            T = ref.n_frames
             if i not in ffs:
-                ffs[i] = (feedforward_targets(tracker.m, ref, humanoid.kp, humanoid.kd,
-                                              float(env_cfg.get("ff_clip", 0.5))) if env_cfg.get("feedforward") else None)
+                ffs[i] = _env_feedforward(tracker, humanoid, ref, env_cfg)
             tr = tracker.track(start_at(ref, int(t), qpos, qvel), seed=seed * 100_003 + k, max_steps=steps)
-            n = len(tr.qpos) - 1 if tr.failed_frame is None else max(0, tr.failed_frame - 1)
+            n = _kept(tr)
             if n < 1:
                 continue
-            ff = None if ffs[i] is None else ffs[i][t:]
-            act.append(expert_actions(ref.qpos[t:], tr.ctrl[:n], ff))
-            f = t + np.arange(n)
-            nxt = np.minimum(f + 1, T - 1)
-            obs.append(observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)))
-            rew.append(tr.reward[1:n + 1])
+            o, a, r = _pairs(tr, ref, n, ffs[i], int(t))
+            obs.append(o)
+            act.append(a)
+            rew.append(r)
     finally:
         tracker.close()
     if not act:
