@@ -67,7 +67,27 @@ def test_short_clip_succeeds_and_is_deterministic():
 
     rt = Retargeter(build_humanoid(m.skeleton), m.skeleton)
     sim = rt.to_motion(a.track.qpos, 30.0, offset=a.reference.offset, like=m.slice(0, None, 4))
-    np.testing.assert_allclose(a.motion.positions()[::4], sim.positions(), atol=1e-9)
+    # ... except the toe tips, which the toe floor (on by default) lifts onto the simulated floor
+    from physaug.conventions import UP_AXIS
+    from physaug.humanoid import detect_convention
+
+    conv = detect_convention(m.skeleton)
+    tips = [m.skeleton.index(conv.keypoints[f"toe_end_{s}"]) for s in "lr"]
+    rest = [j for j in range(m.skeleton.n_joints) if j not in tips]
+    got, want = a.motion.positions()[::4], sim.positions()
+    np.testing.assert_allclose(got[:, rest], want[:, rest], atol=1e-9)
+    lifted = ~np.isclose(got[:, tips], want[:, tips], atol=1e-9).all(axis=-1)
+    assert a.row["toe_floor_frames"] >= lifted.sum()
+    assert np.all(got[:, tips, UP_AXIS][lifted] >= a.floor_sim - 1e-9)  # lifted tips: on or above the floor
+    assert np.all(want[:, tips, UP_AXIS][lifted] < a.floor_sim)  # and only tips that were below it
+    off = correct_motion(m, config=dataclasses.replace(FAST, toe_floor=False), seed=3)
+    np.testing.assert_array_equal(off.track.qpos, a.track.qpos)  # the toe floor does not touch the physics
+    np.testing.assert_allclose(off.motion.positions()[::4], want, atol=1e-9)
+    assert off.row["toe_floor_frames"] == 0
+    # at the output's 120 Hz too (the frames between control steps are interpolated, then lifted again)
+    assert (a.motion.positions()[:, tips, UP_AXIS] - a.floor_sim).min() > -1e-9
+    assert (off.motion.positions()[:, tips, UP_AXIS] - a.floor_sim).min() < -1e-3
+    assert a.after["penetration_mm"] < off.after["penetration_mm"]
     assert np.all(a.track.body_error < 0.5) and np.isfinite(a.row["mpjpe_m"])
     assert set(a.before) == set(a.after) and "skate_mm_per_frame" in a.after
     assert a.row["residual_forces"] is False

@@ -193,3 +193,53 @@ def test_round_trip_every_cgspeed_clip(shared_data):
         err, _, _ = _round_trip_error(m, build_humanoid(m.skeleton))
         worst = max(worst, float(err.max()))
     assert worst < 0.01, worst
+
+
+@pytest.mark.parametrize("clip", ["hdm_kick", "cmu_walk"])
+def test_floor_toes_puts_the_tips_on_the_floor_by_the_smallest_bend(clip, request):
+    """Oracle: a brute-force scan of the flexion angle. Below a floor raised into the toes' range, every toe tip
+    ends on the floor, by the smallest turn (within 0.2 deg of the scan), about the toe's own dof axis (the
+    rotation stays in its dof subspace), and nothing but the tips moves."""
+    from physaug import rotations as R
+    from physaug.conventions import UP_AXIS
+    from physaug.humanoid.mapping import TOE_FLEX_MAX_DEG, floor_toes
+    from physaug.io.asfamc import local_to_dofs
+    from physaug.kinematics.fk import fk
+
+    m = request.getfixturevalue(clip)
+    sk = m.skeleton
+    conv = detect_convention(sk)
+    toes = [sk.index(conv.keypoints[f"toe_{s}"]) for s in "lr"]
+    tips = [sk.index(conv.keypoints[f"toe_end_{s}"]) for s in "lr"]
+    p0 = m.positions()
+    floor = float(np.percentile(p0[:, tips, UP_AXIS], 40))  # 40 % of the tips below it
+    out, n = floor_toes(m, floor)
+    p1 = out.positions()
+    below = p0[:, tips, UP_AXIS] < floor
+    assert n == int(below.sum()) > 0
+    keep = [k for k in range(sk.n_joints) if k not in tips]
+    np.testing.assert_allclose(p1[:, keep], p0[:, keep], atol=1e-12)  # only the tips move
+    np.testing.assert_array_equal(out.rotations[~below.any(axis=1)], m.rotations[~below.any(axis=1)])
+    turn = np.degrees(np.stack([R.angle_between(out.rotations[:, j], m.rotations[:, j]) for j in toes], axis=1))
+    reached = np.abs(p1[:, tips, UP_AXIS] - floor) < 1e-9
+    assert np.all(reached[below] | (np.abs(turn[below] - TOE_FLEX_MAX_DEG) < 1e-6))
+    assert reached[below].mean() > 0.75  # the rest need more than the largest bend
+    # the rotation stays in the toe's dof subspace: its Euler projection rebuilds it
+    dofs = local_to_dofs(sk, out.rotations)
+    for j in toes:
+        c = sk.axes[j]
+        back = R.mul(R.mul(c, R.from_euler(dofs[j], sk.rot_orders[j])), R.conj(c))
+        assert np.all(R.angle_between(back, out.rotations[:, j]) < 1e-7)
+    # brute force: the smallest turn about the dof axis that lifts the tip to the floor
+    _, glob = fk(sk, m.rotations, m.root_pos)
+    scan = np.radians(np.arange(-TOE_FLEX_MAX_DEG, TOE_FLEX_MAX_DEG + 1e-9, 0.05))
+    for side, (j, e) in enumerate(zip(toes, tips)):
+        a_loc = R.apply(sk.axes[j], np.eye(3)["xyz".index(sk.rot_orders[j])])
+        for t in np.nonzero(below[:, side] & reached[:, side])[0][:20]:
+            d = p0[t, e] - p0[t, j]
+            h = p0[t, j, UP_AXIS] + R.apply(R.from_rotvec(scan[:, None] * R.apply(glob[t, j], a_loc)), d)[:, UP_AXIS]
+            best = np.degrees(np.min(np.abs(scan[h >= floor])))
+            assert abs(turn[t, side] - best) < 0.2
+    # a floor below every tip changes nothing
+    same, n0 = floor_toes(m, float(p0[..., UP_AXIS].min()) - 0.01)
+    assert n0 == 0 and same is m

@@ -562,3 +562,71 @@ def swing_clearance(dz: np.ndarray, low: np.ndarray, fps: float) -> np.ndarray:
 def retarget(motion: Motion, model: HumanoidModel, **kw) -> ReferenceTrajectory:
     """Shortcut: ``Retargeter(model, motion.skeleton).to_reference(motion, **kw)``."""
     return Retargeter(model, motion.skeleton).to_reference(motion, **kw)
+
+
+#: deg, the most a toe is flexed by :func:`floor_toes` (a human toe dorsiflexes to about 60-70 deg)
+TOE_FLEX_MAX_DEG = 60.0
+
+
+def floor_toes(motion: Motion, floor: float, *, max_flex_deg: float = TOE_FLEX_MAX_DEG) -> tuple[Motion, int]:
+    """The motion with each toe bent up, where its tip would be below ``floor`` (m, physaug up axis), so that
+    the tip rests on the floor; and the number of (frame, toe) pairs changed.
+
+    The humanoid has one rigid box per foot and no toes, so a corrected motion's toes are not simulated:
+    :meth:`Retargeter.to_motion` gives them the source's local rotation, and where the simulated foot tilts
+    onto its front edge (heel off, as in push-off) a toe held at that angle would pass through the floor.
+    A real toe bends there. Per frame and side, the toe joint (convention keypoint ``toe``) is turned about
+    its flexion axis by the smallest angle that puts its end site (``toe_end``) at the floor's height, at most
+    ``max_flex_deg``; nothing else moves (the toe joint's own position is untouched, joints above it too).
+    The flexion axis is the joint's dof axis when it has one dof (ASF ``ltoes``: ``rx``), so the rotation
+    stays in the joint's dof subspace; with two or three dofs it is the horizontal axis across the toe.
+    A toe joint without dofs, or whose end site is not its child, is left as it is."""
+    from physaug.conventions import UP_AXIS
+
+    sk = motion.skeleton
+    try:
+        conv = detect_convention(sk)
+    except PhysaugError:
+        return motion, 0
+    rots = np.array(motion.rotations, dtype=float)
+    pos, glob = fk(sk, rots, motion.root_pos)
+    up = np.zeros(3)
+    up[UP_AXIS] = 1.0
+    lim = np.deg2rad(float(max_flex_deg))
+    changed = 0
+    for s in "lr":
+        names = conv.keypoints.get(f"toe_{s}"), conv.keypoints.get(f"toe_end_{s}")
+        if None in names or not all(n in sk.joint_names for n in names):
+            continue
+        j, e = sk.index(names[0]), sk.index(names[1])
+        order = sk.rot_orders[j]
+        if sk.parents[e] != j or not order:
+            continue
+        below = np.nonzero(pos[:, e, UP_AXIS] < floor)[0]
+        if not len(below):
+            continue
+        d = pos[below, e] - pos[below, j]  # [n, 3] the toe segment, world frame
+        if len(order) == 1:  # its dof axis, in the joint's frame, then in the world
+            a_loc = np.broadcast_to(R.apply(sk.axes[j], np.eye(3)["xyz".index(order)]), d.shape)
+            a = R.apply(glob[below, j], a_loc)
+        else:
+            a = np.cross(d, up)
+            n = np.linalg.norm(a, axis=-1, keepdims=True)
+            ok = n[:, 0] > 1e-9
+            below, d, a = below[ok], d[ok], a[ok] / n[ok]
+            a_loc = R.apply(R.conj(glob[below, j]), a)
+        # tip height after a turn by t about a (Rodrigues): A + B cos t + C sin t = floor
+        par = np.sum(a * d, axis=-1, keepdims=True) * a
+        A = pos[below, j, UP_AXIS] + par[:, UP_AXIS]
+        B = (d - par)[:, UP_AXIS]
+        C = np.cross(a, d)[:, UP_AXIS]
+        rho = np.hypot(B, C)
+        phi = np.arctan2(C, B)
+        c = np.arccos(np.clip((floor - A) / np.maximum(rho, 1e-12), -1.0, 1.0))  # 0 when out of reach: highest tip
+        cand = np.angle(np.exp(1j * np.stack([phi + c, phi - c])))
+        t = np.clip(np.take_along_axis(cand, np.argmin(np.abs(cand), axis=0)[None], axis=0)[0], -lim, lim)
+        rots[below, j] = R.normalize(R.mul(rots[below, j], R.from_rotvec(t[:, None] * a_loc)))
+        changed += len(below)
+    if not changed:
+        return motion, 0
+    return motion.replace(rotations=rots), changed

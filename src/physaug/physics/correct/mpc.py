@@ -125,6 +125,9 @@ class MPCConfig:
     prune_keep: float = 0.5
     reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
+    #: bend each toe of the corrected motion up where its tip would be below the simulated floor (the humanoid has
+    #: no toes: ``mapping.floor_toes``; False: the toes keep the source's local rotation, tips may pass the floor)
+    toe_floor: bool = True
     # failure
     fall_height: float = 0.35  #: m, pelvis height deviation from the reference that counts as a fall
     fall_angle_deg: float = 60.0  #: pelvis up-vector deviation from the reference's that counts as a fall

@@ -98,6 +98,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     """Correct one Motion by physics (see docs/correct.md)."""
     from physaug.evaluate.plausibility import estimate_floor, plausibility
     from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.humanoid.mapping import floor_toes
     from physaug.kinematics.fk import resample
     from physaug.physics.correct.mpc import MPCConfig, MPCTracker
     from physaug.types import Motion
@@ -164,12 +165,15 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     meta = dict(back.meta)
     meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
     out = Motion(sk3, back.fps, back.root_pos, back.rotations, label=motion.label, source=motion.source, meta=meta)
+    floor_sim = simulated_floor(rt, ref)
+    toe_frames = 0
+    if cfg.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
+        out, toe_frames = floor_toes(out, floor_sim)
     # root-aligned per-body error (MPJPE): the pelvis translated onto the reference's
     xpos, _ = hum.fk_mat(tr.qpos)
     rx = ref.xpos[:len(tr.qpos)]
     mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
     floor = float(estimate_floor(motion))
-    floor_sim = simulated_floor(rt, ref)
     before = plausibility(src_ctrl, floor)  # the input against its own estimated floor
     after = plausibility(out, floor_sim)  # the corrected motion against the floor it was simulated on
     succ = np.asarray(tr.body_error)
@@ -187,10 +191,13 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": floor, "floor_sim_m": floor_sim,
         "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
         "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
+        "toe_floor_frames": int(toe_frames),  # (control frame, toe) pairs whose toe was bent up onto the floor
     }
     # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
     if abs(out.fps - motion.fps) > 1e-9:
         out = resample(out, motion.fps)
+        if cfg.toe_floor:  # interpolated frames between two bent toes may dip again
+            out, _ = floor_toes(out, floor_sim)
     row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames)})
     if bundle is not None:
         row.update({"policy": bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
