@@ -400,7 +400,7 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
 
 @pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
                                  {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
-                                 {"w_lift": -1.0}, {"lift_tol": -0.01}])
+                                 {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 

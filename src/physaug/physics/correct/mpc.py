@@ -240,6 +240,8 @@ class MPCConfig:
             raise ValidationError("MPCConfig: foot_torsion and foot_roll must be >= 0")
         if self.impratio <= 0 or self.noslip_iterations < 0:
             raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
+        if not isinstance(self.toe_floor, (bool, np.bool_)):
+            raise ValidationError(f"MPCConfig: toe_floor must be true or false, got {self.toe_floor!r}")
         if self.reference_feet not in ("contact", "source"):
             raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
