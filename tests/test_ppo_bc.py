@@ -141,8 +141,11 @@ def test_relabelled_actions_replay_the_corrector_from_a_visited_state(kick_ref):
     assert len(cut.meta.get("contact", [])) in (0, cut.n_frames)
     with pytest.raises(ValidationError):
         start_at(ref, ref.n_frames - 1, q, v)
-    d = relabel(hum, [ref], [(0, t, q, v)], _ENV, steps=2, mpc_overrides=_SMALL)
-    assert d.act.shape == (2, 45) and d.obs.shape[0] == 2
+    upside = q.copy()
+    upside[3:7] = R.mul(q[3:7], R.from_rotvec(np.array([np.pi / 2, 0.0, 0.0])))  # tipped over: fails at once
+    d = relabel(hum, [ref], [(0, t, q, v), (0, t, upside, v)], _ENV, steps=2, mpc_overrides=_SMALL)
+    assert d.act.shape == (2, 45) and d.obs.shape[0] == 2  # the tipped-over visit gives no pair
+    assert (d.motions, d.successes) == (2, 1)
     env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=1, random_start=False,
                     feedforward=True, fall_tol=10.0, drift_tol=10.0)
     env.load([0], [ref])

@@ -35,8 +35,8 @@ class Demonstrations:
     obs: np.ndarray  #: [N, 237] environment observations of the corrector's states
     act: np.ndarray  #: [N, 45] the corrector's servo goals in the environment's action convention
     reward: np.ndarray  #: [N] the paper's per-step reward of the transitions
-    motions: int  #: motions tracked
-    successes: int  #: of which tracked to the end without failing
+    motions: int  #: motions tracked (``relabel``: visited states planned from)
+    successes: int  #: of which tracked to the end without failing (``relabel``: planned ``steps`` without failing)
     seconds: float  #: wall time of the collection
     #: per motion: the reward summed over its kept transitions / (frames - 1), the policy's tracking
     #: metric (steps after a failure count 0)
@@ -199,7 +199,8 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
     """Expert pairs at visited states: for each ``(i, t, qpos, qvel)`` (reference ``refs[i]``, frame ``t``),
     the sampling corrector plans from that state for ``steps`` control steps (no retries); each step it
     took is a pair (the environment's observation of its state, its servo goal as the environment's
-    action), up to a failure."""
+    action), up to a failure. ``motions`` of the result counts the visits, ``successes`` those planned for all
+    ``steps`` without a failure."""
     from tqdm import tqdm
 
     from physaug.physics.correct.mpc import MPCTracker
@@ -208,6 +209,7 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
     t0 = time.perf_counter()
     obs, act, rew = [], [], []
     ffs: dict[int, np.ndarray | None] = {}
+    done = 0  # visits planned for all their steps without a failure
     tracker = MPCTracker(humanoid, cfg)
     try:
         for k, (i, t, qpos, qvel) in enumerate(tqdm(visits, desc="dagger: relabel", unit="state",
@@ -216,6 +218,7 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
             if i not in ffs:
                 ffs[i] = _env_feedforward(tracker, humanoid, ref, env_cfg)
             tr = tracker.track(start_at(ref, int(t), qpos, qvel), seed=seed * 100_003 + k, max_steps=steps)
+            done += tr.failed_frame is None
             n = _kept(tr)
             if n < 1:
                 continue
@@ -228,7 +231,7 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
     if not act:
         raise ValidationError("DAgger: the sampling corrector produced no transitions from the visited states")
     return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
-                          np.concatenate(rew), len(visits), 0, time.perf_counter() - t0, np.zeros(0))
+                          np.concatenate(rew), len(visits), done, time.perf_counter() - t0, np.zeros(0))
 
 
 def merge(a: Demonstrations, b: Demonstrations) -> Demonstrations:
