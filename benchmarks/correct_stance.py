@@ -9,6 +9,14 @@ substep, and over the control frames where the reference stands on one foot (its
   stance_foot_airborne_frac     fraction whose last substep has no floor contact on the stance foot box
   stance_foot_edge_frac         ... has 1-2 contacts (an edge or a corner; a flat box sole gives 4)
   stance_foot_tilt_deg_mean     mean angle between the stance foot's up axis and the vertical
+  stance_ankle_speed_mps_mean   horizontal speed of the stance foot body's origin (the ankle) over the control
+                                step, in the frames where the foot touches the floor at the frame's end: it
+                                moves when the foot rolls about a contact, too
+  stance_foot_slip_mps_mean / _p90   horizontal speed of the foot box at its contact points (the slip), at the
+                                frame's end, averaged over the contacts
+  stance_foot_light_frac        of those frames, the fraction where the floor carries less than half the body's
+                                weight on the stance foot (normal contact force at the frame's end)
+  stance_foot_slip_mps_mean_light / _loaded   the mean slip in light and in loaded frames
   saturated_servo_frac_swing_leg   fraction of (substep, servo) pairs of the swing leg at their torque limit
   saturated_servo_frac_stance_leg  ... of the stance leg
   saturated_servo_frac_torso       ... of abdomen and chest
@@ -45,6 +53,7 @@ def main(argv=None) -> int:
     kicks = B.sets(False, None)["kicks"][:args.clips]
     frames = air = edge = 0
     tilt = []
+    speed, slip, load = [], [], []  # per single-stance frame with the stance foot in contact
     sat = {"swing_leg": [], "stance_leg": [], "torso": []}
     fails = []
     for i, m in enumerate(kicks):
@@ -55,6 +64,8 @@ def main(argv=None) -> int:
         if tr.failed_frame is not None:
             fails.append((i, int(tr.failed_frame)))
         mm, d = tk.m, mujoco.MjData(tk.m)
+        weight = float(mm.body_subtreemass[0] * -mm.opt.gravity[2])
+        e = mujoco.MjData(mm)  # scratch: quantities of the current state
         d.qpos[:], d.qvel[:] = tr.qpos[0], tr.qvel[0]
         act = [mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(mm.nu)]
         lim = mm.actuator_forcerange[:, 1]
@@ -72,6 +83,9 @@ def main(argv=None) -> int:
                                      and "hand" not in n],
                       "torso": [j for j, n in enumerate(act) if n.startswith(("abdomen", "chest"))]}
             d.ctrl[:] = tr.ctrl[t]
+            e.qpos[:], e.qvel[:] = d.qpos, d.qvel
+            mujoco.mj_kinematics(mm, e)
+            p0 = e.xpos[body[st]][:2].copy()
             for _ in range(tk.nsub):
                 mujoco.mj_step(mm, d)
                 if single:
@@ -82,6 +96,25 @@ def main(argv=None) -> int:
                 frames += 1
                 n = sum(1 for k in range(d.ncon) if geom[st] in (d.contact[k].geom1, d.contact[k].geom2))
                 air += n == 0
+                # the state at the frame's end, its contacts, forces and velocities computed afresh (after mj_step
+                # MjData holds those of the step's start)
+                e.qpos[:], e.qvel[:], e.ctrl[:], e.qacc_warmstart[:] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
+                mujoco.mj_forward(mm, e)
+                ks = [k for k in range(e.ncon) if geom[st] in (e.contact[k].geom1, e.contact[k].geom2)]
+                if ks:  # the foot's speed over the control step, its slip at the contacts, the floor's normal force
+                    f6, v6 = np.zeros(6), np.zeros(6)
+                    fn = 0.0
+                    # 6-D velocity at the body's centre of mass (xipos), world orientation
+                    mujoco.mj_objectVelocity(mm, e, mujoco.mjtObj.mjOBJ_BODY, body[st], v6, 0)
+                    vp = []
+                    for k in ks:
+                        mujoco.mj_contactForce(mm, e, k, f6)
+                        fn += f6[0]
+                        r = e.contact[k].pos - e.xipos[body[st]]
+                        vp.append(np.linalg.norm((v6[3:] + np.cross(v6[:3], r))[:2]))
+                    speed.append(np.linalg.norm(e.xpos[body[st]][:2] - p0) * cfg.control_hz)
+                    slip.append(float(np.mean(vp)))
+                    load.append(fn / weight)
                 edge += 1 <= n <= 2
                 up = d.xmat[body[st]].reshape(3, 3)[:, 2]
                 tilt.append(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
@@ -91,6 +124,14 @@ def main(argv=None) -> int:
     print(f"stance_foot_airborne_frac: {air / max(frames, 1):.3f}")
     print(f"stance_foot_edge_frac: {edge / max(frames, 1):.3f}")
     print(f"stance_foot_tilt_deg_mean: {np.mean(tilt):.1f}")
+    speed, slip, load = np.asarray(speed), np.asarray(slip), np.asarray(load)
+    light = load < 0.5
+    print(f"stance_ankle_speed_mps_mean: {speed.mean():.3f}")
+    print(f"stance_foot_slip_mps_mean: {slip.mean():.3f}")
+    print(f"stance_foot_slip_mps_p90: {np.percentile(slip, 90):.3f}")
+    print(f"stance_foot_light_frac: {light.mean():.3f}")
+    for name, sel in (("light", light), ("loaded", ~light)):
+        print(f"stance_foot_slip_mps_mean_{name}: {slip[sel].mean() if sel.any() else float('nan'):.3f}")
     for g, v in sat.items():
         print(f"saturated_servo_frac_{g}: {np.mean(v):.3f}")
     print(f"first_pass_failures: {fails}")
