@@ -17,6 +17,10 @@ substep, and over the control frames where the reference stands on one foot (its
   stance_foot_light_frac        of those frames, the fraction where the floor carries less than half the body's
                                 weight on the stance foot (normal contact force at the frame's end)
   stance_foot_slip_mps_mean_light / _loaded   the mean slip in light and in loaded frames
+  stance_foot_friction_use_mean  over the stance foot's contacts in those frames: tangential / (mu x normal) force
+                                (tangential: |f1| + |f2| for MuJoCo's pyramidal cone, whose limit that is; the norm
+                                for an elliptic cone)
+  stance_foot_friction_at_limit_frac   the fraction of those contacts above 0.95 of their friction cone
   saturated_servo_frac_swing_leg   fraction of (substep, servo) pairs of the swing leg at their torque limit
   saturated_servo_frac_stance_leg  ... of the stance leg
   saturated_servo_frac_torso       ... of abdomen and chest
@@ -54,6 +58,7 @@ def main(argv=None) -> int:
     frames = air = edge = 0
     tilt = []
     speed, slip, load = [], [], []  # per single-stance frame with the stance foot in contact
+    use = []  # per stance-foot contact in those frames: |tangential force| / (mu * normal force)
     sat = {"swing_leg": [], "stance_leg": [], "torso": []}
     fails = []
     for i, m in enumerate(kicks):
@@ -108,8 +113,12 @@ def main(argv=None) -> int:
                     mujoco.mj_objectVelocity(mm, e, mujoco.mjtObj.mjOBJ_BODY, body[st], v6, 0)
                     vp = []
                     for k in ks:
-                        mujoco.mj_contactForce(mm, e, k, f6)
+                        mujoco.mj_contactForce(mm, e, k, f6)  # contact frame: normal, then the two tangents
                         fn += f6[0]
+                        if f6[0] > 1e-9:  # a pyramidal cone's limit is |f1| + |f2| = mu fn, an elliptic one's the norm
+                            ft = (abs(f6[1]) + abs(f6[2]) if mm.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
+                                  else np.hypot(f6[1], f6[2]))
+                            use.append(ft / (e.contact[k].friction[0] * f6[0]))
                         r = e.contact[k].pos - e.xipos[body[st]]
                         vp.append(np.linalg.norm((v6[3:] + np.cross(v6[:3], r))[:2]))
                     speed.append(np.linalg.norm(e.xpos[body[st]][:2] - p0) * cfg.control_hz)
@@ -130,6 +139,9 @@ def main(argv=None) -> int:
     print(f"stance_foot_slip_mps_mean: {slip.mean():.3f}")
     print(f"stance_foot_slip_mps_p90: {np.percentile(slip, 90):.3f}")
     print(f"stance_foot_light_frac: {light.mean():.3f}")
+    use = np.asarray(use)
+    print(f"stance_foot_friction_use_mean: {use.mean():.3f}")
+    print(f"stance_foot_friction_at_limit_frac: {np.mean(use > 0.95):.3f}")
     for name, sel in (("light", light), ("loaded", ~light)):
         print(f"stance_foot_slip_mps_mean_{name}: {slip[sel].mean() if sel.any() else float('nan'):.3f}")
     for g, v in sat.items():
