@@ -491,8 +491,8 @@ class MPCTracker(RolloutPoolOwner):
         if c.w_lift:
             low = hm.foot_corners(qpos, xpos, xmat)[..., 2].reshape(qpos.shape[:-1] + (2, 8)).min(axis=-1)
             e_lift = np.sum(np.maximum(low - c.lift_tol, 0.0) ** 2 * refs["contact"][t_idx][None], axis=-1)
-        cost = (c.w_lift * e_lift - c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
-                + c.w_ctrl * e_u + c.w_slip * e_slip)
+        cost = (-c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
+                + c.w_ctrl * e_u + c.w_slip * e_slip + c.w_lift * e_lift)
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
 

@@ -108,6 +108,15 @@ def _pairs(tr, ref, n: int, ff, t: int = 0):
     return observation(tr.qpos[:n], tr.qvel[:n], ref.qpos[nxt], ref.qvel[nxt], f / (T - 1)), a, tr.reward[1:n + 1]
 
 
+def _demos(obs, act, rew, motions: int, successes: int, t0: float, per: np.ndarray, empty: str) -> Demonstrations:
+    """The collected per-run ``(obs, act, rew)`` lists stacked into Demonstrations (``empty``: the error when
+    no run gave a pair; ``t0``: the collection's start, ``time.perf_counter``)."""
+    if not act:
+        raise ValidationError(empty)
+    return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
+                          np.concatenate(rew), motions, successes, time.perf_counter() - t0, per)
+
+
 def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | None = None, seed: int = 0,
             progress: bool = False) -> Demonstrations:
     """Track each reference with the sampling corrector on ``humanoid`` and the environment's physics
@@ -138,10 +147,8 @@ def collect(humanoid, refs: Sequence, env_cfg: dict, *, mpc_overrides: dict | No
             rew.append(r)
     finally:
         tracker.close()
-    if not act:
-        raise ValidationError("behaviour cloning: the sampling corrector produced no transitions")
-    return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
-                          np.concatenate(rew), len(refs), succ, time.perf_counter() - t0, np.asarray(per))
+    return _demos(obs, act, rew, len(refs), succ, t0, np.asarray(per),
+                  "behaviour cloning: the sampling corrector produced no transitions")
 
 
 def clone(ac, demos: Demonstrations, *, epochs: int = 50, lr: float = 1e-3, batch: int = 256, seed: int = 0) -> dict:
@@ -228,10 +235,8 @@ def relabel(humanoid, refs: Sequence, visits: Sequence[tuple], env_cfg: dict, *,
             rew.append(r)
     finally:
         tracker.close()
-    if not act:
-        raise ValidationError("DAgger: the sampling corrector produced no transitions from the visited states")
-    return Demonstrations(np.concatenate(obs).astype(np.float32), np.concatenate(act).astype(np.float32),
-                          np.concatenate(rew), len(visits), done, time.perf_counter() - t0, np.zeros(0))
+    return _demos(obs, act, rew, len(visits), done, t0, np.zeros(0),
+                  "DAgger: the sampling corrector produced no transitions from the visited states")
 
 
 def merge(a: Demonstrations, b: Demonstrations) -> Demonstrations:
