@@ -754,3 +754,24 @@ def test_contact_reference_keeps_the_sources_vertical_accelerations(which, cmu_w
     a, a0 = acc("contact"), acc("source")
     assert np.percentile(np.abs(a), 95) <= 1.5 * np.percentile(np.abs(a0), 95) + 1.0
     assert np.mean(a < -9.81) <= 0.02
+
+
+def test_a_rollout_that_blows_up_stays_non_finite():
+    """MuJoCo resets a diverged simulation to the rest pose by default, a finite state that could score well;
+    the tracker turns that off, so a diverged sample's states stay non-finite: its cost becomes inf and an executed
+    step that diverged is a "nan" failure."""
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import NQ, NV, MPCTracker
+
+    K, H = 2, 3
+    tk = MPCTracker(build_humanoid(None), MPCConfig(samples=K, horizon=H))
+    try:
+        state, base_q, ff, fb = _stand_rollout_inputs(tk, K, H)
+        bad = state.copy()
+        bad[1 + NQ:1 + NQ + NV] = 1e30  # qvel
+        S = np.empty((K, H, tk.nstate))
+        tk._rollout(bad, base_q, ff, fb, S, None)
+        assert not np.isfinite(S[:, -1, 1:1 + NQ]).all()
+        assert tk._failed(S[0, -1, 1:1 + NQ], None, H - 1, 0.5) == "nan"
+    finally:
+        tk.close()

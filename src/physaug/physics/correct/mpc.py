@@ -333,6 +333,9 @@ class MPCTracker(RolloutPoolOwner):
                            else mujoco.mjtCone.mjCONE_PYRAMIDAL)
         self.m.opt.impratio = float(self.cfg.impratio)
         self.m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
+        # a rollout that blows up must stay non-finite (its cost inf, the executed step a "nan" failure), not be
+        # reset silently to the model's rest pose by MuJoCo
+        self.m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.m, self._spec)
