@@ -769,9 +769,15 @@ def test_a_rollout_that_blows_up_stays_non_finite():
         state, base_q, ff, fb = _stand_rollout_inputs(tk, K, H)
         bad = state.copy()
         bad[1 + NQ:1 + NQ + NV] = 1e30  # qvel
+        good = np.empty((K, H, tk.nstate))
+        tk._rollout(state, base_q, ff, fb, good, None)
         S = np.empty((K, H, tk.nstate))
         tk._rollout(bad, base_q, ff, fb, S, None)
         assert not np.isfinite(S[:, -1, 1:1 + NQ]).all()
         assert tk._failed(S[0, -1, 1:1 + NQ], None, H - 1, 0.5) == "nan"
+        # the diverged rollout leaves nothing behind in the rollout threads' data (warm start included)
+        again = np.empty((K, H, tk.nstate))
+        tk._rollout(state, base_q, ff, fb, again, None)
+        np.testing.assert_array_equal(again, good)
     finally:
         tk.close()
