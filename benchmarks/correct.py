@@ -12,6 +12,9 @@ and fallback attempts included: the part of the speed that does not depend on th
 fallback_clips (clips that failed and were corrected once more with MPCConfig.fallback), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
+skate_contact_mm (in -> out, reduction): skating on the reference's contact labels instead of a height test
+(plausibility.contact_skating: the foot joints' horizontal displacement per frame while the reference has that
+foot in contact), so that input and output are scored on the same frames and joints.
 
 --against JSON corrects every clip a second time with another set of overrides, back to back with the first
 (alternating which goes first), and prints per set ``against_success_rate``, ``against_mpjpe_cm``,
@@ -217,8 +220,10 @@ def main(argv=None) -> int:
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated
         print(f"{name}_physics_steps_per_motion_s: {_steps_per_motion_s(rows):.0f}")
-        for key, lab in (("skate_mm_per_frame", "skate_mm"), ("penetration_mm", "penetration_mm"),
-                         ("floating_mm", "floating_mm")):
+        for key, lab in (("skate_mm_per_frame", "skate_mm"), ("skate_contact_mm_per_frame", "skate_contact_mm"),
+                         ("penetration_mm", "penetration_mm"), ("floating_mm", "floating_mm")):
+            if not all(key in r["before"] and key in r["after"] for r in prow):
+                continue  # skating on contacts needs the reference's contact labels (reference_feet "contact")
             b, a = avg(key, "before"), avg(key, "after")
             red = 100.0 * (b - a) / b if b > 0.1 else float("nan")  # nan: the input has (almost) none
             print(f"{name}_{lab}_in: {b:.2f}")

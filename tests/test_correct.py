@@ -90,6 +90,15 @@ def test_short_clip_succeeds_and_is_deterministic():
     assert a.after["penetration_mm"] < off.after["penetration_mm"]
     assert np.all(a.track.body_error < 0.5) and np.isfinite(a.row["mpjpe_m"])
     assert set(a.before) == set(a.after) and "skate_mm_per_frame" in a.after
+    # skating on the reference's contact labels: the input's and the output's on the same frames and joints
+    from physaug.evaluate.plausibility import contact_skating, foot_joints
+
+    lab = np.asarray(a.reference.meta["contact"])
+    fj = foot_joints(m.skeleton)
+    assert a.before["skate_contact_mm_per_frame"] == pytest.approx(
+        contact_skating(m.slice(0, None, 4).positions()[:, fj], lab, [0, 0, 0, 1, 1, 1]))
+    assert a.after["skate_contact_mm_per_frame"] == pytest.approx(
+        contact_skating(got[:, fj], lab[:len(got)], [0, 0, 0, 1, 1, 1]))
     assert a.row["residual_forces"] is False
 
 

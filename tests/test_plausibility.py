@@ -99,3 +99,37 @@ def test_real_clip_and_floor(hdm_kick):
     r = plausibility(hdm_kick, floor)
     assert r["penetration_mm"] < 5 and r["floating_mm"] < 200
     assert 0 <= r["skate_ratio"] <= 1 and r["jerk"] > 0 and r["peak_ang_acc"] > 0
+
+
+def test_contact_skating_counts_only_labelled_pairs_closed_form():
+    """Closed form: a foot joint sliding 3 mm a frame along x while labelled in contact gives 3 mm/frame;
+    pairs with the label in one frame only, and the other foot's joints, do not count."""
+    from physaug.errors import ValidationError
+    from physaug.evaluate.plausibility import contact_skating
+
+    T = 6
+    p = np.zeros((T, 2, 3))
+    p[:, 0, 0] = 0.003 * np.arange(T)  # left foot joint slides 3 mm a frame
+    p[:, 1, 2] = 0.5 * np.arange(T)  # right foot joint moves fast, never labelled
+    p[:, :, 1] = np.linspace(0.0, 1.0, T)[:, None]  # vertical motion never counts
+    contact = np.zeros((T, 2))
+    contact[1:5, 0] = 1.0  # pairs (1,2), (2,3), (3,4) labelled on both ends; (0,1) and (4,5) on one end
+    assert contact_skating(p, contact, [0, 1]) == pytest.approx(3.0)
+    p[0, 0, 0] = -1.0  # a jump into a half-labelled pair changes nothing
+    p[5, 0, 0] = 9.0
+    assert contact_skating(p, contact, [0, 1]) == pytest.approx(3.0)
+    assert contact_skating(p, np.zeros((T, 2)), [0, 1]) == 0.0
+    with pytest.raises(ValidationError):
+        contact_skating(p, contact[:-1], [0, 1])
+
+
+def test_plausibility_reports_contact_skating_when_given_labels(cmu_walk):
+    from physaug.evaluate.plausibility import contact_skating, estimate_floor, foot_joints, plausibility
+
+    m = cmu_walk
+    floor = estimate_floor(m)
+    assert "skate_contact_mm_per_frame" not in plausibility(m, floor)
+    contact = np.ones((m.n_frames, 2))
+    got = plausibility(m, floor, contact=contact)["skate_contact_mm_per_frame"]
+    want = contact_skating(m.positions()[:, foot_joints(m.skeleton)], contact, [0, 0, 0, 1, 1, 1])
+    assert got == pytest.approx(want) and got > 0

@@ -19,6 +19,11 @@ instead of body-mesh vertices (docs/humanoid.md has the details):
   fraction of frame pairs in which some foot joint in contact moves
   horizontally faster than ``skid_speed`` (0.5 m/s = GMD's 2.5 cm per frame at
   20 fps).
+* **skating on contacts** (when contact labels are given): over each foot's joints (ankle, toe, toe tip)
+  and adjacent frame pairs in which *the labels* (e.g. the physics reference's contact weights) have that foot
+  in contact in both frames, the mean horizontal displacement, in mm per frame. No height test: an input and
+  its corrected version are scored on the same frames and joints (the height test above selects different
+  joints when two skeletons' feet sit at different heights above their floors).
 * **jerk**: mean over frames and joints of ``|d^3 p / dt^3|`` (m/s^3, third
   finite differences of global joint positions).
 * **peak angular acceleration**: the largest ``|d omega / dt|`` (rad/s^2) over
@@ -79,6 +84,23 @@ def foot_skating(foot_positions: np.ndarray, fps: float, floor: float, *, contac
     return mm, ratio
 
 
+def contact_skating(foot_positions: np.ndarray, contact: np.ndarray, side: Sequence[int]) -> float:
+    """Mean horizontal displacement (mm per frame) of foot joints ``[T, F, 3]`` over the frame pairs in which
+    their foot is labelled in contact (``contact [T, S]`` >= 0.5 in both frames; joint ``f`` belongs to foot
+    ``side[f]``); 0 when no pair is labelled."""
+    p = np.asarray(foot_positions, dtype=float)
+    c = np.asarray(contact, dtype=float)
+    if c.ndim != 2 or c.shape[0] != p.shape[0]:
+        raise ValidationError(f"contact_skating: contact shape {c.shape} does not match {p.shape[0]} frames")
+    if p.shape[0] < 2:
+        return 0.0
+    on = c >= 0.5
+    both = (on[1:] & on[:-1])[:, list(side)]  # [T-1, F]
+    horiz = [a for a in range(3) if a != UP_AXIS]
+    disp = np.linalg.norm(p[1:, :, horiz] - p[:-1, :, horiz], axis=-1)
+    return float(disp[both].mean() * 1000.0) if both.any() else 0.0
+
+
 def jerk(positions: np.ndarray, fps: float) -> float:
     """Mean ``|d^3 p/dt^3|`` (m/s^3) over frames and joints; positions ``[T, J, 3]``."""
     p = np.asarray(positions, dtype=float)
@@ -105,15 +127,19 @@ def peak_angular_acceleration(rotations: np.ndarray, fps: float, joints: Sequenc
 
 
 def plausibility(motion: Motion, floor: float, *, feet: Sequence[int] | None = None,
-                 contact_height: float = CONTACT_HEIGHT, skid_speed: float = SKID_SPEED) -> dict[str, float]:
+                 contact_height: float = CONTACT_HEIGHT, skid_speed: float = SKID_SPEED,
+                 contact: np.ndarray | None = None) -> dict[str, float]:
     """All metrics of ``motion`` above a floor at height ``floor`` (m, physaug Y).
 
     Args:
         feet: foot joint indices for skating (default: :func:`foot_joints`).
+        contact: optional ``[T, 2]`` contact labels (left, right foot) per frame of ``motion``: adds
+            ``skate_contact_mm_per_frame`` (:func:`contact_skating` on the default foot joints).
 
     Returns:
         ``penetration_mm``, ``penetration_max_mm``, ``floating_mm``, ``skate_mm_per_frame``,
-        ``skate_ratio``, ``jerk`` (m/s^3), ``peak_ang_acc`` (rad/s^2), ``fps``, ``frames``.
+        ``skate_ratio``, ``jerk`` (m/s^3), ``peak_ang_acc`` (rad/s^2), ``fps``, ``frames``
+        (and ``skate_contact_mm_per_frame`` with ``contact``).
     """
     if not np.isfinite(floor):
         raise ValidationError(f"plausibility: floor must be finite, got {floor}")
@@ -123,12 +149,16 @@ def plausibility(motion: Motion, floor: float, *, feet: Sequence[int] | None = N
     sk_mm, sk_ratio = foot_skating(pos[:, feet], motion.fps, floor, contact_height=contact_height,
                                    skid_speed=skid_speed)
     moving = [j for j, o in enumerate(motion.skeleton.rot_orders) if o or j == 0]
-    return {
+    out = {
         "penetration_mm": pen, "penetration_max_mm": pen_max, "floating_mm": floating(pos, floor),
         "skate_mm_per_frame": sk_mm, "skate_ratio": sk_ratio, "jerk": jerk(pos, motion.fps),
         "peak_ang_acc": peak_angular_acceleration(motion.rotations, motion.fps, moving),
         "fps": motion.fps, "frames": motion.n_frames,
     }
+    if contact is not None:
+        out["skate_contact_mm_per_frame"] = contact_skating(pos[:, foot_joints(motion.skeleton)], contact,
+                                                            [0, 0, 0, 1, 1, 1])
+    return out
 
 
 def estimate_floor(motion: Motion, q: float = 1.0) -> float:

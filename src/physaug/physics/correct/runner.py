@@ -174,8 +174,12 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     rx = ref.xpos[:len(tr.qpos)]
     mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
     floor = float(estimate_floor(motion))
-    before = plausibility(src_ctrl, floor)  # the input against its own estimated floor
-    after = plausibility(out, floor_sim)  # the corrected motion against the floor it was simulated on
+    # skating on the reference's contact labels scores input and output on the same frames and joints
+    contact = ref.meta.get("contact") if hasattr(ref.meta, "get") else None
+    contact = None if contact is None else np.asarray(contact, dtype=float)
+    before = plausibility(src_ctrl, floor, contact=contact)  # the input against its own estimated floor
+    after = plausibility(out, floor_sim,  # the corrected motion against the floor it was simulated on
+                         contact=None if contact is None else contact[:out.n_frames])
     succ = np.asarray(tr.body_error)
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
