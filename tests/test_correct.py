@@ -409,7 +409,8 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
 
 @pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
                                  {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
-                                 {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1}])
+                                 {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1},
+                                 {"foot_gain": 0.0}, {"foot_gain": float("nan")}, {"gain_scale": -1.0}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
@@ -790,3 +791,38 @@ def test_a_rollout_that_blows_up_stays_non_finite():
         np.testing.assert_array_equal(again, good)
     finally:
         tk.close()
+
+
+def test_foot_gain_scales_only_the_ankle_servos():
+    """Oracle: MuJoCo's own actuator forces for the same state and targets; the ankle servos' are foot_gain
+    times the plain model's, every other servo's the same; the feed-forward's kp / kd agree with the model."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.humanoid.mjcf import JOINT_BODIES
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    plain = MPCTracker(hum, MPCConfig(samples=2))
+    soft = MPCTracker(hum, MPCConfig(samples=2, foot_gain=0.3))
+    try:
+        rng = np.random.default_rng(0)
+        forces = []
+        for tk in (plain, soft):
+            d = mujoco.MjData(tk.m)
+            d.qpos[:] = hum.rest_qpos()
+            d.qvel[:] = 0.3 * rng.standard_normal(tk.m.nv) if not forces else qvel
+            qvel = d.qvel.copy()
+            d.ctrl[:] = 0.2 if not forces else ctrl
+            ctrl = d.ctrl.copy()
+            mujoco.mj_forward(tk.m, d)
+            forces.append(d.actuator_force.copy())
+        foot = np.array([b.endswith("_foot") for b in JOINT_BODIES]).repeat(3)
+        assert np.abs(forces[0][foot]).min() > 1.0  # the ankles do push
+        np.testing.assert_allclose(forces[1][foot], 0.3 * forces[0][foot], rtol=1e-9)
+        np.testing.assert_array_equal(forces[1][~foot], forces[0][~foot])
+        np.testing.assert_allclose(soft.kp[foot[::3]], 0.3 * plain.kp[foot[::3]])
+        np.testing.assert_array_equal(soft.kd[~foot[::3]], plain.kd[~foot[::3]])
+    finally:
+        plain.close()
+        soft.close()

@@ -97,6 +97,9 @@ class MPCConfig:
     foot_torsion: float | None = None  #: m, torsional friction of the foot boxes (None: the model's, 0.005)
     foot_roll: float | None = None  #: m, rolling friction of the foot boxes (None: the model's, 0.0001)
     gain_scale: float = 1.0  #: servo kp and kv of the tracker's model scaled by this (torque limits unchanged)
+    #: servo kp and kv of the two ankles (the foot boxes' ball joints) times this, on top of gain_scale: a compliant
+    #: ankle lets a planted foot settle on the floor instead of rocking on its edges (docs/correct.md)
+    foot_gain: float = 1.0
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
@@ -199,6 +202,10 @@ class MPCConfig:
         if bad:
             raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
                                   f"(known: {sorted(set(_GROUP.values()))})")
+        if not (np.isfinite(self.foot_gain) and self.foot_gain > 0 and np.isfinite(self.gain_scale)
+                and self.gain_scale > 0):
+            raise ValidationError(f"MPCConfig: gain_scale and foot_gain must be > 0, got {self.gain_scale}, "
+                                  f"{self.foot_gain}")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
@@ -321,6 +328,14 @@ class MPCTracker(RolloutPoolOwner):
             self.m.actuator_biasprm[:, 1:3] *= g
         self.kp = np.asarray(humanoid.kp, dtype=float) * self.cfg.gain_scale
         self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
+        if self.cfg.foot_gain != 1.0:
+            g = float(self.cfg.foot_gain)
+            for j, b in enumerate(JOINT_BODIES):
+                if b.endswith("_foot"):
+                    self.kp[j] *= g
+                    self.kd[j] *= g
+                    self.m.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
+                    self.m.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
         feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
