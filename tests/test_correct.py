@@ -410,7 +410,8 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
 @pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
                                  {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
                                  {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1},
-                                 {"foot_gain": 0.0}, {"foot_gain": float("nan")}, {"gain_scale": -1.0}])
+                                 {"foot_gain": 0.0}, {"foot_gain": float("nan")}, {"gain_scale": -1.0},
+                                 {"foot_gain_swing": 0.0}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
@@ -826,3 +827,46 @@ def test_foot_gain_scales_only_the_ankle_servos():
     finally:
         plain.close()
         soft.close()
+
+
+def test_swing_foot_gain_applies_in_the_phase_the_reference_gives():
+    """Oracles: with both feet in contact the rollout is the plain tracker's bit for bit; with both in swing it is
+    that of a tracker whose ankles are scaled for good (foot_gain); with one in swing MuJoCo's actuator forces of
+    that ankle only are scaled."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.humanoid.mjcf import JOINT_BODIES
+    from physaug.physics.correct.mpc import NU, MPCTracker
+
+    hum = build_humanoid(None)
+    K, H = 3, 2
+    plain = MPCTracker(hum, MPCConfig(samples=K, horizon=H))
+    both = MPCTracker(hum, MPCConfig(samples=K, horizon=H, foot_gain=0.3))
+    swing = MPCTracker(hum, MPCConfig(samples=K, horizon=H, foot_gain_swing=0.3))
+    try:
+        state, base_q, ff, fb = _stand_rollout_inputs(swing, K, H)
+
+        def roll(tk, contact):
+            S = np.empty((K, H, tk.nstate))
+            tk._rollout(state, base_q, ff, dict(fb, contact=np.tile(contact, (H, 1))), S, np.empty((K, H, NU)))
+            return S
+
+        np.testing.assert_array_equal(roll(swing, [1.0, 1.0]), roll(plain, [1.0, 1.0]))
+        np.testing.assert_array_equal(roll(swing, [0.0, 0.0]), roll(both, [0.0, 0.0]))
+        assert not np.array_equal(roll(swing, [0.0, 0.0]), roll(plain, [0.0, 0.0]))
+        m_lr = swing._phase_models[(1, 0)][0]  # left stance, right swing
+        forces = []
+        for m in (plain.m, m_lr):
+            d = mujoco.MjData(m)
+            d.qpos[:] = hum.rest_qpos()
+            d.ctrl[:] = 0.2
+            mujoco.mj_forward(m, d)
+            forces.append(d.actuator_force.copy())
+        right = np.repeat([b == "r_foot" for b in JOINT_BODIES], 3)
+        np.testing.assert_allclose(forces[1][right], 0.3 * forces[0][right], rtol=1e-9)
+        np.testing.assert_array_equal(forces[1][~right], forces[0][~right])
+        assert swing._phase_models[(1, 1)][0] is swing.m
+    finally:
+        for tk in (plain, both, swing):
+            tk.close()

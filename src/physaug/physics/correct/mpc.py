@@ -31,6 +31,7 @@ joint servos and ground contact alone.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass, field
@@ -100,6 +101,10 @@ class MPCConfig:
     #: servo kp and kv of the two ankles (the foot boxes' ball joints) times this, on top of gain_scale: a compliant
     #: ankle lets a planted foot settle on the floor instead of rocking on its edges (docs/correct.md)
     foot_gain: float = 1.0
+    #: ... and times this for a foot the reference has in swing at that control step (contact weight < 0.5): the
+    #: stance ankle stays stiff for balance, the swing ankle follows its target without slamming into its torque
+    #: limit (1: the same gains in both phases)
+    foot_gain_swing: float = 1.0
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
@@ -202,10 +207,9 @@ class MPCConfig:
         if bad:
             raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
                                   f"(known: {sorted(set(_GROUP.values()))})")
-        if not (np.isfinite(self.foot_gain) and self.foot_gain > 0 and np.isfinite(self.gain_scale)
-                and self.gain_scale > 0):
-            raise ValidationError(f"MPCConfig: gain_scale and foot_gain must be > 0, got {self.gain_scale}, "
-                                  f"{self.foot_gain}")
+        if not all(np.isfinite(g) and g > 0 for g in (self.gain_scale, self.foot_gain, self.foot_gain_swing)):
+            raise ValidationError(f"MPCConfig: gain_scale, foot_gain and foot_gain_swing must be > 0, got "
+                                  f"{self.gain_scale}, {self.foot_gain}, {self.foot_gain_swing}")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
@@ -301,6 +305,11 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
     return np.clip(off, -clip, clip)
 
 
+def _phase(w) -> tuple[int, int]:
+    """(left, right) stance flags of contact weights ``w [2]`` (1: weight >= 0.5)."""
+    return int(w[0] >= 0.5), int(w[1] >= 0.5)
+
+
 def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """``log(q^ exp(a))``: ref joint quats ``[..., 15, 4]``, offsets ``[..., 45]`` -> servo goals ``[..., 45]``."""
     lead = offsets.shape[:-1]
@@ -336,6 +345,23 @@ class MPCTracker(RolloutPoolOwner):
                     self.kd[j] *= g
                     self.m.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
                     self.m.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
+        # per (left, right) phase, 1 = the reference has that foot in contact: the model and the servo gains
+        # (only one model when the swing gain is 1)
+        self._phase_models: dict[tuple[int, int], tuple] = {}
+        for phase in ((0, 0), (0, 1), (1, 0), (1, 1)):
+            if self.cfg.foot_gain_swing == 1.0 or all(phase):
+                self._phase_models[phase] = (self.m, self.kp, self.kd)
+                continue
+            mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
+            for side, stance in zip("lr", phase):
+                if not stance:
+                    g = float(self.cfg.foot_gain_swing)
+                    j = JOINT_BODIES.index(f"{side}_foot")
+                    kpv[j] *= g
+                    kdv[j] *= g
+                    mv.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
+                    mv.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
+            self._phase_models[phase] = (mv, kpv, kdv)
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
         feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
@@ -456,7 +482,8 @@ class MPCTracker(RolloutPoolOwner):
             ctrl[:k, 0] = R.to_rotvec(q).reshape(k, NU) + ff[h]
             if C_buf is not None:
                 C_buf[alive, h] = ctrl[:k, 0]
-            self._pool.rollout([self.m] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
+            mk = self._phase_models[_phase(fb["contact"][h])][0]
+            self._pool.rollout([mk] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
             st = out[:k, -1].copy()
             st[:, 0] = 0.0
             S_buf[alive, h] = st
@@ -541,7 +568,15 @@ class MPCTracker(RolloutPoolOwner):
         fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
         if c.feedforward:
             lead = c.ff_lead * np.array([c.ff_lead_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
-            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, lead)[pad]
+            # the servo offsets that give the reference's torques, with each frame's phase gains
+            ffp = {ph: feedforward_targets(mv, ref, kpv, kdv, c.ff_clip, lead)
+                   for ph, (mv, kpv, kdv) in self._phase_models.items() if mv is not self.m}
+            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, lead)
+            for t_, w_ in enumerate(contact):
+                ph = _phase(w_)
+                if ph in ffp:
+                    ff[t_] = ffp[ph][t_]
+            ff = ff[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))
