@@ -11,6 +11,10 @@ the frame pairs in which the contact reference labels a foot in contact (weight 
   <set>_pivot_speed_mps_mean / _p50    horizontal speed of the slowest of the foot box's 8 corners (the pivot a
                                        rolling foot keeps still), contact reference
   <set>_pivot_speed_source_mps_mean    the same for the round-trip reference (the source's own foot rotation)
+  <set>_stance_travel_cm_p50 / _p90    per stance phase (a run of labelled frames), how far the contact
+                                       reference's ankle moves horizontally from its first frame to its last
+  <set>_input_stance_height_cm_ankle / _toe / _toe_end   median height of the input's foot joints above its
+                                       estimated floor (plausibility.estimate_floor) while labelled in contact
 
 A flat foot whose ankle moves slides; a foot that rolls over its heel or toes keeps a pivot corner still.
 Usage: python benchmarks/reference_slip.py [--clips 6]
@@ -38,10 +42,13 @@ def main(argv=None) -> int:
     from physaug.humanoid.mjcf import BODY_NAMES
     from physaug.kinematics.fk import resample
 
+    from physaug.conventions import UP_AXIS
+    from physaug.evaluate.plausibility import estimate_floor, foot_joints
+
     feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
     sets = bench.sets(False, None)
     for name in ("kicks", "walks", "ik_kicks"):
-        ankle, pivot, pivot_src = [], [], []
+        ankle, pivot, pivot_src, travel, heights = [], [], [], [], []
         for m in sets[name][:args.clips]:
             hum = build_humanoid(m.skeleton)
             rt = Retargeter(hum, m.skeleton)
@@ -51,6 +58,14 @@ def main(argv=None) -> int:
             both = (w[1:] >= 0.5) & (w[:-1] >= 0.5)  # [T-1, 2]
             a = np.linalg.norm(np.diff(ref.xpos[:, feet, :2], axis=0), axis=-1) * src.fps
             ankle.append(a[both])
+            for k in range(2):
+                idx = np.flatnonzero(w[:, k] >= 0.5)
+                for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1) if len(idx) else []:
+                    xy = ref.xpos[run, feet[k], :2]
+                    travel.append(100.0 * np.linalg.norm(xy[-1] - xy[0]))
+            y = src.positions()[:, foot_joints(m.skeleton), UP_AXIS] - estimate_floor(m)  # [T, 6]
+            on = np.repeat(w >= 0.5, 3, axis=1)  # ankle, toe, toe tip of the left foot, then the right
+            heights.append([100.0 * np.median(np.r_[y[on[:, i], i], y[on[:, i + 3], i + 3]]) for i in range(3)])
             for r, acc in ((ref, pivot), (rt.to_reference(src, feet="source"), pivot_src)):
                 xpos, xmat = hum.fk_mat(r.qpos)
                 c = hum.foot_corners(r.qpos, xpos, xmat).reshape(len(r.qpos), 2, 8, 3)
@@ -63,6 +78,11 @@ def main(argv=None) -> int:
         print(f"{name}_pivot_speed_mps_mean: {pivot.mean():.3f}")
         print(f"{name}_pivot_speed_mps_p50: {np.median(pivot):.3f}")
         print(f"{name}_pivot_speed_source_mps_mean: {pivot_src.mean():.3f}")
+        print(f"{name}_stance_travel_cm_p50: {np.median(travel):.1f}")
+        print(f"{name}_stance_travel_cm_p90: {np.percentile(travel, 90):.1f}")
+        h = np.median(np.asarray(heights), axis=0)  # the median over clips
+        for lab, v in zip(("ankle", "toe", "toe_end"), h):
+            print(f"{name}_input_stance_height_cm_{lab}: {v:.1f}")
     return 0
 
 
