@@ -48,23 +48,18 @@ def main(argv=None) -> int:
     timed = {"rollout": 0.0, "track": 0.0, "track_cpu": 0.0, "rollout_cpu": 0.0}
     orig_rollout, orig_track = mjr.Rollout.rollout, MPCTracker.track
 
-    def rollout(self, *a, **k):
-        t0, c0 = time.perf_counter(), time.thread_time()
-        try:
-            return orig_rollout(self, *a, **k)
-        finally:
-            timed["rollout"] += time.perf_counter() - t0
-            timed["rollout_cpu"] += time.thread_time() - c0
+    def timed_by(fn, key):
+        """``fn`` adding its wall and thread-CPU seconds to ``timed[key]`` and ``timed[key + "_cpu"]``."""
+        def wrapper(self, *a, **k):
+            t0, c0 = time.perf_counter(), time.thread_time()
+            try:
+                return fn(self, *a, **k)
+            finally:
+                timed[key] += time.perf_counter() - t0
+                timed[key + "_cpu"] += time.thread_time() - c0
+        return wrapper
 
-    def track(self, *a, **k):
-        t0, c0 = time.perf_counter(), time.thread_time()
-        try:
-            return orig_track(self, *a, **k)
-        finally:
-            timed["track"] += time.perf_counter() - t0
-            timed["track_cpu"] += time.thread_time() - c0
-
-    mjr.Rollout.rollout, MPCTracker.track = rollout, track
+    mjr.Rollout.rollout, MPCTracker.track = timed_by(orig_rollout, "rollout"), timed_by(orig_track, "track")
     steps = 0
     try:
         for _ in range(args.repeat):

@@ -807,15 +807,13 @@ def test_foot_gain_scales_only_the_ankle_servos():
     plain = MPCTracker(hum, MPCConfig(samples=2))
     soft = MPCTracker(hum, MPCConfig(samples=2, foot_gain=0.3))
     try:
-        rng = np.random.default_rng(0)
+        qvel = 0.3 * np.random.default_rng(0).standard_normal(plain.m.nv)
         forces = []
-        for tk in (plain, soft):
+        for tk in (plain, soft):  # the same state and servo goals in both models
             d = mujoco.MjData(tk.m)
             d.qpos[:] = hum.rest_qpos()
-            d.qvel[:] = 0.3 * rng.standard_normal(tk.m.nv) if not forces else qvel
-            qvel = d.qvel.copy()
-            d.ctrl[:] = 0.2 if not forces else ctrl
-            ctrl = d.ctrl.copy()
+            d.qvel[:] = qvel
+            d.ctrl[:] = 0.2
             mujoco.mj_forward(tk.m, d)
             forces.append(d.actuator_force.copy())
         foot = np.array([b.endswith("_foot") for b in JOINT_BODIES]).repeat(3)
@@ -870,3 +868,29 @@ def test_swing_foot_gain_applies_in_the_phase_the_reference_gives():
     finally:
         for tk in (plain, both, swing):
             tk.close()
+
+
+def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
+    """Oracle: the offsets of frame t with per-frame gains are those computed with frame t's gains for the whole
+    clip (the contact-phase gains of foot_gain_swing)."""
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+
+    m = _short()
+    hum = build_humanoid(m.skeleton)
+    ref = Retargeter(hum, m.skeleton).to_reference(m, fps=30.0, feet="contact")
+    tk = MPCTracker(hum, MPCConfig(samples=2))
+    try:
+        soft_kp, soft_kd = tk.kp * 0.3, tk.kd * 0.3
+        T = ref.n_frames
+        pick = np.arange(T) % 2 == 1
+        kp_t = np.where(pick[:, None], soft_kp, tk.kp)
+        kd_t = np.where(pick[:, None], soft_kd, tk.kd)
+        got = feedforward_targets(tk.m, ref, kp_t, kd_t, 0.5)
+        stiff = feedforward_targets(tk.m, ref, tk.kp, tk.kd, 0.5)
+        soft = feedforward_targets(tk.m, ref, soft_kp, soft_kd, 0.5)
+        np.testing.assert_array_equal(got[~pick], stiff[~pick])
+        np.testing.assert_array_equal(got[pick], soft[pick])
+        assert not np.array_equal(stiff, soft)
+    finally:
+        tk.close()

@@ -144,7 +144,8 @@ def plausibility(motion: Motion, floor: float, *, feet: Sequence[int] | None = N
     if not np.isfinite(floor):
         raise ValidationError(f"plausibility: floor must be finite, got {floor}")
     pos, _ = fk(motion.skeleton, motion.rotations, motion.root_pos)
-    feet = foot_joints(motion.skeleton) if feet is None else list(feet)
+    own_feet = foot_joints(motion.skeleton)  # ankle, toe, toe tip: left, then right
+    feet = own_feet if feet is None else list(feet)
     pen, pen_max = ground_penetration(pos, floor)
     sk_mm, sk_ratio = foot_skating(pos[:, feet], motion.fps, floor, contact_height=contact_height,
                                    skid_speed=skid_speed)
@@ -156,8 +157,7 @@ def plausibility(motion: Motion, floor: float, *, feet: Sequence[int] | None = N
         "fps": motion.fps, "frames": motion.n_frames,
     }
     if contact is not None:
-        out["skate_contact_mm_per_frame"] = contact_skating(pos[:, foot_joints(motion.skeleton)], contact,
-                                                            [0, 0, 0, 1, 1, 1])
+        out["skate_contact_mm_per_frame"] = contact_skating(pos[:, own_feet], contact, [0, 0, 0, 1, 1, 1])
     return out
 
 

@@ -280,7 +280,8 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
     """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
 
     ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
-    of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``.
+    of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``; ``kp`` and ``kd``
+    are per joint ``[15]`` or per frame and joint ``[T, 15]`` (gains that change with the contact phase).
     The 6 root components of ``tau`` (the residual the actuators cannot supply) are
     ignored."""
     import mujoco
@@ -298,11 +299,21 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
         d.qacc[:] = qacc[t]
         mujoco.mj_inverse(mjmodel, d)
         tau[t] = d.qfrc_inverse
-    kp3 = np.repeat(kp, 3)
-    kd3 = np.repeat(kd, 3)
-    lead3 = np.repeat(np.broadcast_to(np.asarray(lead, dtype=float), kp.shape), 3)
+    kp3 = np.repeat(kp, 3, axis=-1)
+    kd3 = np.repeat(kd, 3, axis=-1)
+    lead3 = np.repeat(np.broadcast_to(np.asarray(lead, dtype=float), kp.shape[-1:]), 3)
     off = (tau[:, 6:] + lead3 * kd3 * ref.qvel[:, 6:]) / kp3
     return np.clip(off, -clip, clip)
+
+
+def _scale_servos(model, kp: np.ndarray, kd: np.ndarray, joints, g: float) -> None:
+    """Scale, in place, the PD servos of ball joints ``joints`` (indices into JOINT_BODIES) by ``g``: their kp
+    and kv in ``model`` (its three position actuators each) and in the gain arrays ``kp`` / ``kd [15]``."""
+    for j in joints:
+        kp[j] *= g
+        kd[j] *= g
+        model.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
+        model.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
 
 
 def _phase(w) -> tuple[int, int]:
@@ -337,30 +348,19 @@ class MPCTracker(RolloutPoolOwner):
             self.m.actuator_biasprm[:, 1:3] *= g
         self.kp = np.asarray(humanoid.kp, dtype=float) * self.cfg.gain_scale
         self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
+        ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
         if self.cfg.foot_gain != 1.0:
-            g = float(self.cfg.foot_gain)
-            for j, b in enumerate(JOINT_BODIES):
-                if b.endswith("_foot"):
-                    self.kp[j] *= g
-                    self.kd[j] *= g
-                    self.m.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
-                    self.m.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
+            _scale_servos(self.m, self.kp, self.kd, ankles, float(self.cfg.foot_gain))
         # per (left, right) phase, 1 = the reference has that foot in contact: the model and the servo gains
-        # (only one model when the swing gain is 1)
+        # (the tracker's own when no foot is in swing or the swing gain is 1)
         self._phase_models: dict[tuple[int, int], tuple] = {}
         for phase in ((0, 0), (0, 1), (1, 0), (1, 1)):
             if self.cfg.foot_gain_swing == 1.0 or all(phase):
                 self._phase_models[phase] = (self.m, self.kp, self.kd)
                 continue
             mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
-            for side, stance in zip("lr", phase):
-                if not stance:
-                    g = float(self.cfg.foot_gain_swing)
-                    j = JOINT_BODIES.index(f"{side}_foot")
-                    kpv[j] *= g
-                    kdv[j] *= g
-                    mv.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
-                    mv.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
+            _scale_servos(mv, kpv, kdv, [a for a, stance in zip(ankles, phase) if not stance],
+                          float(self.cfg.foot_gain_swing))
             self._phase_models[phase] = (mv, kpv, kdv)
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
@@ -568,15 +568,10 @@ class MPCTracker(RolloutPoolOwner):
         fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
         if c.feedforward:
             lead = c.ff_lead * np.array([c.ff_lead_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
-            # the servo offsets that give the reference's torques, with each frame's phase gains
-            ffp = {ph: feedforward_targets(mv, ref, kpv, kdv, c.ff_clip, lead)
-                   for ph, (mv, kpv, kdv) in self._phase_models.items() if mv is not self.m}
-            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, lead)
-            for t_, w_ in enumerate(contact):
-                ph = _phase(w_)
-                if ph in ffp:
-                    ff[t_] = ffp[ph][t_]
-            ff = ff[pad]
+            # the servo offsets that give the reference's torques, with each frame's contact-phase gains
+            gains = [self._phase_models[_phase(w)][1:] for w in contact]
+            kp_t, kd_t = (np.stack([g[i] for g in gains]) for i in (0, 1))
+            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead)[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))
