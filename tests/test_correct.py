@@ -894,3 +894,29 @@ def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
         assert not np.array_equal(stiff, soft)
     finally:
         tk.close()
+
+
+def test_swing_phase_models_carry_every_option_of_the_tracker_model():
+    """The per-phase copies (foot_gain_swing) are made after the contact, solver and auto-reset options are set:
+    each phase's model equals the tracker's own in all of them (it once missed them, being copied first)."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    cfg = MPCConfig(samples=2, horizon=2, foot_gain_swing=0.5, contact_timeconst=0.03, foot_condim=4,
+                    foot_torsion=0.02, foot_roll=0.001, cone="elliptic", impratio=2.0, noslip_iterations=2)
+    tk = MPCTracker(build_humanoid(None), cfg)
+    try:
+        feet = [mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
+        assert tk.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        copies = [mv for ph, (mv, _, _) in tk._phase_models.items() if mv is not tk.m]
+        assert len(copies) == 3  # every phase with a foot in swing
+        for mv in copies:
+            for name in ("disableflags", "cone", "impratio", "noslip_iterations", "timestep"):
+                assert getattr(mv.opt, name) == getattr(tk.m.opt, name), name
+            np.testing.assert_array_equal(mv.geom_solref, tk.m.geom_solref)
+            np.testing.assert_array_equal(mv.geom_condim[feet], [4, 4])
+            np.testing.assert_array_equal(mv.geom_friction, tk.m.geom_friction)
+    finally:
+        tk.close()

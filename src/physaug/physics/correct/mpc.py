@@ -351,17 +351,6 @@ class MPCTracker(RolloutPoolOwner):
         ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
         if self.cfg.foot_gain != 1.0:
             _scale_servos(self.m, self.kp, self.kd, ankles, float(self.cfg.foot_gain))
-        # per (left, right) phase, 1 = the reference has that foot in contact: the model and the servo gains
-        # (the tracker's own when no foot is in swing or the swing gain is 1)
-        self._phase_models: dict[tuple[int, int], tuple] = {}
-        for phase in ((0, 0), (0, 1), (1, 0), (1, 1)):
-            if self.cfg.foot_gain_swing == 1.0 or all(phase):
-                self._phase_models[phase] = (self.m, self.kp, self.kd)
-                continue
-            mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
-            _scale_servos(mv, kpv, kdv, [a for a, stance in zip(ankles, phase) if not stance],
-                          float(self.cfg.foot_gain_swing))
-            self._phase_models[phase] = (mv, kpv, kdv)
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
         feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
@@ -377,6 +366,18 @@ class MPCTracker(RolloutPoolOwner):
         # a rollout that blows up must stay non-finite (its cost inf, the executed step a "nan" failure), not be
         # reset silently to the model's rest pose by MuJoCo
         self.m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        # per (left, right) phase, 1 = the reference has that foot in contact: the model and the servo gains
+        # (the tracker's own when no foot is in swing or the swing gain is 1); the copies are made after every
+        # option above is set, so that each phase's model has them all
+        self._phase_models: dict[tuple[int, int], tuple] = {}
+        for phase in ((0, 0), (0, 1), (1, 0), (1, 1)):
+            if self.cfg.foot_gain_swing == 1.0 or all(phase):
+                self._phase_models[phase] = (self.m, self.kp, self.kd)
+                continue
+            mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
+            _scale_servos(mv, kpv, kdv, [a for a, stance in zip(ankles, phase) if not stance],
+                          float(self.cfg.foot_gain_swing))
+            self._phase_models[phase] = (mv, kpv, kdv)
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.m, self._spec)
