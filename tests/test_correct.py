@@ -910,7 +910,7 @@ def test_swing_phase_models_carry_every_option_of_the_tracker_model():
     try:
         feet = [mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
         assert tk.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
-        copies = [mv for ph, (mv, _, _) in tk._phase_models.items() if mv is not tk.m]
+        copies = [mv for mv, _, _ in tk._phase_models.values() if mv is not tk.m]
         assert len(copies) == 3  # every phase with a foot in swing
         for mv in copies:
             for name in ("disableflags", "cone", "impratio", "noslip_iterations", "timestep"):
