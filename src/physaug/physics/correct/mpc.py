@@ -342,12 +342,10 @@ class MPCTracker(RolloutPoolOwner):
         self.m = humanoid.compile()
         self.m.opt.timestep = 1.0 / self.cfg.sim_hz
         self.nsub = int(round(self.cfg.sim_hz / self.cfg.control_hz))
+        self.kp = np.array(humanoid.kp, dtype=float)
+        self.kd = np.array(humanoid.kd, dtype=float)
         if self.cfg.gain_scale != 1.0:
-            g = float(self.cfg.gain_scale)
-            self.m.actuator_gainprm[:, 0] *= g
-            self.m.actuator_biasprm[:, 1:3] *= g
-        self.kp = np.asarray(humanoid.kp, dtype=float) * self.cfg.gain_scale
-        self.kd = np.asarray(humanoid.kd, dtype=float) * self.cfg.gain_scale
+            _scale_servos(self.m, self.kp, self.kd, range(len(JOINT_BODIES)), float(self.cfg.gain_scale))
         ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
         if self.cfg.foot_gain != 1.0:
             _scale_servos(self.m, self.kp, self.kd, ankles, float(self.cfg.foot_gain))
