@@ -24,6 +24,11 @@ substep, and over the control frames where the reference stands on one foot (its
   saturated_servo_frac_swing_leg   fraction of (substep, servo) pairs of the swing leg at their torque limit
   saturated_servo_frac_stance_leg  ... of the stance leg
   saturated_servo_frac_torso       ... of abdomen and chest
+  chattering_servo_frac_swing_leg / _stance_leg / _torso   ... at a torque limit in this substep and at the other
+                                limit in the previous one (the torque flips between its limits: the
+                                discretisation artefact that ``kv_cap`` removes, docs/correct.md)
+  reward_pose_mean / _vel_mean / _com_mean   the paper's three reward factors, mean over every simulated frame
+  vel_err_feet_share            the two ankles' share of the velocity error (the sum over joints in r_v)
   first_pass_failures           clips whose first pass failed, and at which frame
 Usage: python benchmarks/correct_stance.py [--clips 6] [--config '{"ff_clip": 1.0}']
 """
@@ -50,7 +55,9 @@ def main(argv=None) -> int:
     import correct as B
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.kinematics.fk import resample
+    from physaug.humanoid.mjcf import JOINT_BODIES
     from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+    from physaug.physics.rewards import humanoid_reward, split_state
 
     cfg = MPCConfig.from_dict({"retries": 0, "fallback": None, **json.loads(args.config)})
     print(f"config_overrides: {json.loads(args.config)}")
@@ -60,6 +67,9 @@ def main(argv=None) -> int:
     speed, slip, load = [], [], []  # per single-stance frame with the stance foot in contact
     use = []  # per stance-foot contact in those frames: |tangential force| / (mu * normal force)
     sat = {"swing_leg": [], "stance_leg": [], "torso": []}
+    chat = {g: [] for g in sat}
+    terms = {"pose": [], "vel": [], "com": []}
+    feet_share = []
     fails = []
     for i, m in enumerate(kicks):
         hum = build_humanoid(m.skeleton)
@@ -68,6 +78,15 @@ def main(argv=None) -> int:
         tr = tk.track(ref, seed=i)
         if tr.failed_frame is not None:
             fails.append((i, int(tr.failed_frame)))
+        n = len(tr.qpos)
+        _, tm = humanoid_reward(tr.qpos, tr.qvel, hum.com(tr.qpos), ref.qpos[:n], ref.qvel[:n], ref.com[:n])
+        for k in terms:
+            terms[k].append(tm[k])
+        _, w = split_state(tr.qpos, tr.qvel)
+        _, rw = split_state(ref.qpos[:n], ref.qvel[:n])
+        ev = np.sum((w - rw) ** 2, axis=-1).sum(axis=0)  # [16]: root, then the 15 joints
+        feet = [1 + JOINT_BODIES.index("l_foot"), 1 + JOINT_BODIES.index("r_foot")]
+        feet_share.append((ev[feet].sum(), ev.sum()))
         mm, d = tk.m, mujoco.MjData(tk.m)
         weight = float(mm.body_subtreemass[0] * -mm.opt.gravity[2])
         e = mujoco.MjData(mm)  # scratch: quantities of the current state
@@ -77,6 +96,7 @@ def main(argv=None) -> int:
         geom = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_foot") for s in "lr"}
         body = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_foot") for s in "lr"}
         contact = np.asarray(ref.meta["contact"], dtype=float)
+        prev = np.zeros(mm.nu, dtype=bool), np.zeros(mm.nu)  # the previous substep: at a limit, force
         for t in range(len(tr.ctrl)):
             c = contact[t + 1] > 0.5
             single = c[0] != c[1]
@@ -93,10 +113,13 @@ def main(argv=None) -> int:
             p0 = e.xpos[body[st]][:2].copy()
             for _ in range(tk.nsub):
                 mujoco.mj_step(mm, d)
+                at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
+                flip = at & prev[0] & (np.sign(d.actuator_force) == -np.sign(prev[1]))
+                prev = at, d.actuator_force.copy()
                 if single:
-                    at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
                     for g, js in groups.items():
                         sat[g].append(at[js].mean())
+                        chat[g].append(flip[js].mean())
             if single:
                 frames += 1
                 n = sum(1 for k in range(d.ncon) if geom[st] in (d.contact[k].geom1, d.contact[k].geom2))
@@ -146,6 +169,12 @@ def main(argv=None) -> int:
         print(f"stance_foot_slip_mps_mean_{name}: {slip[sel].mean() if sel.any() else float('nan'):.3f}")
     for g, v in sat.items():
         print(f"saturated_servo_frac_{g}: {np.mean(v):.3f}")
+    for g, v in chat.items():
+        print(f"chattering_servo_frac_{g}: {np.mean(v):.3f}")
+    for k, v in terms.items():
+        print(f"reward_{k}_mean: {np.concatenate(v).mean():.3f}")
+    fs = np.asarray(feet_share)
+    print(f"vel_err_feet_share: {fs[:, 0].sum() / fs[:, 1].sum():.3f}")
     print(f"first_pass_failures: {fails}")
     return 0
 

@@ -411,7 +411,7 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
                                  {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
                                  {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1},
                                  {"foot_gain": 0.0}, {"foot_gain": float("nan")}, {"gain_scale": -1.0},
-                                 {"foot_gain_swing": 0.0}])
+                                 {"foot_gain_swing": 0.0}, {"kv_cap": -1.0}, {"kv_cap": float("inf")}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
@@ -804,8 +804,9 @@ def test_foot_gain_scales_only_the_ankle_servos():
     from physaug.physics.correct.mpc import MPCTracker
 
     hum = build_humanoid(None)
-    plain = MPCTracker(hum, MPCConfig(samples=2))
-    soft = MPCTracker(hum, MPCConfig(samples=2, foot_gain=0.3))
+    # no damping cap: the cap would bound the ankles' kv in both models alike (tested below)
+    plain = MPCTracker(hum, MPCConfig(samples=2, kv_cap=0.0))
+    soft = MPCTracker(hum, MPCConfig(samples=2, foot_gain=0.3, kv_cap=0.0))
     try:
         qvel = 0.3 * np.random.default_rng(0).standard_normal(plain.m.nv)
         forces = []
@@ -920,3 +921,85 @@ def test_swing_phase_models_carry_every_option_of_the_tracker_model():
             np.testing.assert_array_equal(mv.geom_friction, tk.m.geom_friction)
     finally:
         tk.close()
+
+
+def test_kv_cap_bounds_each_servos_damping_and_nothing_else():
+    """Oracle: MuJoCo's own actuator forces. With zero position error the servo force is ``-kv qdot``: capped, each
+    joint's is ``min(kv, kv_cap 2 I / dt) / kv`` times the plain model's (``I`` the smallest diagonal inertia of
+    its three dofs at the rest pose); with a position error and no velocity the forces are the plain model's (kp
+    unchanged). ``kv_cap`` 0 leaves the model as built."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    plain = MPCTracker(hum, MPCConfig(samples=2, kv_cap=0.0))
+    capped = MPCTracker(hum, MPCConfig(samples=2, kv_cap=1.0))
+    assert MPCConfig().kv_cap == 1.0  # the default
+    try:
+        dt = plain.m.opt.timestep
+        inertia = plain.m.dof_M0[6:].reshape(15, 3).min(axis=1)
+        expect = np.minimum(1.0, 2.0 * inertia / dt / plain.kd)
+        assert (expect < 1.0).any() and (expect == 1.0).any()  # the light joints are capped, the heavy ones not
+        qvel = np.random.default_rng(0).standard_normal(plain.m.nv)
+
+        def force(tk, ctrl_offset, v):
+            d = mujoco.MjData(tk.m)
+            d.qpos[:] = hum.rest_qpos()
+            d.qvel[:] = v
+            mujoco.mj_kinematics(tk.m, d)
+            mujoco.mj_forward(tk.m, d)
+            d.ctrl[:] = d.actuator_length + ctrl_offset
+            mujoco.mj_forward(tk.m, d)
+            return d.actuator_force.copy()
+
+        damp = [force(tk, 0.0, 0.01 * qvel) for tk in (plain, capped)]
+        np.testing.assert_allclose(damp[1], damp[0] * np.repeat(expect, 3), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(capped.kd, plain.kd * expect, rtol=1e-12)
+        np.testing.assert_array_equal(capped.kp, plain.kp)
+        spring = [force(tk, 0.01, 0.0) for tk in (plain, capped)]
+        np.testing.assert_array_equal(spring[1], spring[0])
+        np.testing.assert_array_equal(plain.m.actuator_biasprm, hum.compile().actuator_biasprm)  # 0: as built
+        np.testing.assert_array_equal(plain.kd, hum.kd)
+    finally:
+        for tk in (plain, capped):
+            tk.close()
+
+
+def test_a_capped_servo_does_not_chatter_at_its_torque_limit():
+    """A free foot (the humanoid in the air) whose ankle target jumps 1 rad: the plain servo's torque flips between
+    its limits from one physics step to the next many times (MuJoCo's implicit step drops a clamped actuator's
+    damping), the capped one's at most twice, and it settles on the target."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.humanoid.mjcf import JOINT_BODIES
+    from physaug.physics.correct.mpc import MPCTracker
+
+    hum = build_humanoid(None)
+    flips, err = {}, {}
+    for cap in (0.0, 1.0):
+        tk = MPCTracker(hum, MPCConfig(samples=2, kv_cap=cap))
+        try:
+            d = mujoco.MjData(tk.m)
+            d.qpos[:] = hum.rest_qpos()
+            d.qpos[2] += 5.0  # no contact within the 0.4 s
+            mujoco.mj_forward(tk.m, d)
+            a = 3 * JOINT_BODIES.index("l_foot") + 1
+            d.ctrl[:] = d.actuator_length
+            d.ctrl[a] += 1.0
+            lim = tk.m.actuator_forcerange[a, 1]
+            f = []
+            for _ in range(96):
+                mujoco.mj_step(tk.m, d)
+                f.append(d.actuator_force[a])
+            f = np.array(f)
+            at = np.abs(f) >= lim * (1 - 1e-9)
+            flips[cap] = int(np.sum(at[1:] & at[:-1] & (np.sign(f[1:]) != np.sign(f[:-1]))))
+            err[cap] = abs(d.ctrl[a] - d.actuator_length[a])
+        finally:
+            tk.close()
+    assert flips[0.0] >= 8, flips
+    assert flips[1.0] <= 2, flips
+    assert err[1.0] < 1e-3, err

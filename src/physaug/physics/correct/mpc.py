@@ -105,6 +105,13 @@ class MPCConfig:
     #: stance ankle stays stiff for balance, the swing ankle follows its target without slamming into its torque
     #: limit (1: the same gains in both phases)
     foot_gain_swing: float = 1.0
+    #: cap each servo's kv at ``kv_cap * 2 I / dt`` (``I`` the smallest of its joint's three diagonal inertias at
+    #: the rest pose, armature included; ``dt`` the physics step); 0: no cap. Above ``2 I / dt`` a servo at its
+    #: torque limit chatters: MuJoCo drops the damping of a clamped actuator from the implicit step, the light foot
+    #: overshoots the servo's linear band in one step and the torque flips between its limits every step. 1 (the
+    #: default since 2026-12-17, tenth session) caps the feet, hands, forearms, upper arms and shins
+    #: (docs/correct.md "Servos that chattered at their torque limit")
+    kv_cap: float = 1.0
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
@@ -210,6 +217,8 @@ class MPCConfig:
         if not all(np.isfinite(g) and g > 0 for g in (self.gain_scale, self.foot_gain, self.foot_gain_swing)):
             raise ValidationError(f"MPCConfig: gain_scale, foot_gain and foot_gain_swing must be > 0, got "
                                   f"{self.gain_scale}, {self.foot_gain}, {self.foot_gain_swing}")
+        if not (np.isfinite(self.kv_cap) and self.kv_cap >= 0):
+            raise ValidationError(f"MPCConfig: kv_cap must be >= 0, got {self.kv_cap}")
         if self.mppi_temperature < 0:
             raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
@@ -316,6 +325,29 @@ def _scale_servos(model, kp: np.ndarray, kd: np.ndarray, joints, g: float) -> No
         model.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
 
 
+def cap_servo_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
+    """Cap, in place, the kv of every ball joint's three servos at ``cap * 2 I / dt`` (``I``: the smallest of
+    the joint's diagonal inertias ``dof_M0``, armature included; ``dt``: ``model.opt.timestep``), in ``model``
+    and in the gain array ``kd [15]``. Returns the factor applied to each joint (1: unchanged).
+
+    Why: a position servo's force is ``kp (u - q) - kv qdot``, clamped to ``forcerange``; MuJoCo's implicit step
+    keeps ``-kv`` in the mass matrix only while the force is unclamped. At the limit the step is explicit, and the
+    velocity jumps ``F dt / I``; if that exceeds the servo's linear band in velocity, ``2 F / kv``, the next
+    step is clamped at the other limit, and so on: the torque flips between its limits every step. The band holds
+    the jump while ``kv <= 2 I / dt``."""
+    factor = np.ones(len(kd))
+    if cap <= 0:
+        return factor
+    dt = float(model.opt.timestep)
+    for j in range(len(kd)):
+        lim = cap * 2.0 * float(model.dof_M0[6 + 3 * j:9 + 3 * j].min()) / dt
+        if kd[j] > lim:
+            factor[j] = lim / kd[j]
+            kd[j] = lim
+            model.actuator_biasprm[3 * j:3 * j + 3, 2] *= factor[j]
+    return factor
+
+
 def _phase(w) -> tuple[int, int]:
     """(left, right) stance flags of contact weights ``w [2]`` (1: weight >= 0.5)."""
     return int(w[0] >= 0.5), int(w[1] >= 0.5)
@@ -375,7 +407,10 @@ class MPCTracker(RolloutPoolOwner):
             mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
             _scale_servos(mv, kpv, kdv, [a for a, stance in zip(ankles, phase) if not stance],
                           float(self.cfg.foot_gain_swing))
+            cap_servo_damping(mv, kdv, float(self.cfg.kv_cap))
             self._phase_models[phase] = (mv, kpv, kdv)
+        # the damping cap comes last, in every phase's model: it bounds the scaled gains
+        cap_servo_damping(self.m, self.kd, float(self.cfg.kv_cap))
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.m, self._spec)
