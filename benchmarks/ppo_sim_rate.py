@@ -7,6 +7,8 @@ alone) from frame 0 on the 5 held-out actor-tr kicks, for each physics rate and 
 prints ``name: value`` lines: the mean per-step reward (eqs. 14-17, steps after a fall count 0) and the
 mean frame of the fall. Nothing is trained. Usage: python benchmarks/ppo_sim_rate.py [--rates 120 240 480]
 [--ff-clips 0.5 1.0] (the feed-forward clamp, rad; names get an ``_ff<clip>`` suffix when more than one is given)
+[--kv-caps 0 1] (the environment's servo damping cap, ``kv_cap``; names get a ``_kvcap<c>`` suffix when more than
+one is given)
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ def main(argv=None) -> int:
     ap.add_argument("--rates", type=float, nargs="+", default=[120.0, 240.0, 480.0])
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml")
     ap.add_argument("--ff-clips", type=float, nargs="+", help="feed-forward clamps to compare (default: the config's)")
+    ap.add_argument("--kv-caps", type=float, nargs="+", help="servo damping caps to compare (default: the config's)")
     ap.add_argument("--feet", nargs="+", default=["source", "contact"], choices=["source", "contact"])
     args = ap.parse_args(argv)
 
@@ -41,14 +44,16 @@ def main(argv=None) -> int:
     hum = build_humanoid(None)
     sources = {feet: ClipSource.from_motions(hum, held_m, feet=feet).refs for feet in args.feet}
     clips = args.ff_clips or [cfg.ff_clip]
+    caps = args.kv_caps or [cfg.kv_cap]
     probe = StreamEnv(hum, next(iter(sources.values()))[0], 1, residual_force=cfg.residual_force)  # sizes
     ac = B.zero_action(ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden))
     probe.close()
     for feet, held in sources.items():
-        for hz, clip in [(hz, clip) for hz in args.rates for clip in clips]:
-            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip))
+        for hz, clip, cap in [(hz, clip, cap) for hz in args.rates for clip in clips for cap in caps]:
+            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip), kv_cap=float(cap))
             res = track(ac, hum, held, env)
-            name = f"zero_action_{feet}_{int(hz)}hz" + (f"_ff{clip:g}" if len(clips) > 1 else "")
+            name = (f"zero_action_{feet}_{int(hz)}hz" + (f"_ff{clip:g}" if len(clips) > 1 else "")
+                    + (f"_kvcap{cap:g}" if len(caps) > 1 else ""))
             print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
             fell = [r.fell_at if r.fell_at is not None else r.qpos.shape[0] for r in res]
             print(f"{name}_mean_fall_frame: {np.mean(fell):.1f}")

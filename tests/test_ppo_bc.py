@@ -40,26 +40,27 @@ def kick_ref(hdm_kick):
     return hum, Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="source")
 
 
-@pytest.mark.parametrize("feedforward", [True, False])
-def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward):
+@pytest.mark.parametrize("feedforward,kv_cap", [(True, 0.0), (False, 0.0), (True, 1.0)])
+def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, kv_cap):
     """The oracle is the corrector's own simulated trajectory: the environment, given the expert
-    actions from the corrector's start state, must retrace it."""
+    actions from the corrector's start state, must retrace it (also with the servos' kv capped in both)."""
     from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
     from physaug.physics.ppo.bc import expert_actions, mpc_config_for
     from physaug.physics.ppo.stream import StreamEnv
 
     hum, ref = kick_ref
     env_cfg = {"control_hz": 30.0, "sim_hz": 240.0, "ff_clip": 0.5, "feedforward": feedforward,
-               "reference_feet": "source"}
+               "reference_feet": "source", "kv_cap": kv_cap}
     tk = MPCTracker(hum, mpc_config_for(env_cfg, samples=8, horizon=4, knots=2))
+    assert (tk.kd < hum.kd).any() == (kv_cap > 0)
     tr = tk.track(ref, seed=0)
-    ff = feedforward_targets(tk.m, ref, hum.kp, hum.kd, 0.5) if feedforward else None
+    ff = feedforward_targets(tk.m, ref, hum.kp, tk.kd, 0.5) if feedforward else None
     tk.close()
     n = len(tr.qpos) - 1
     assert n >= 10 and tr.ctrl.shape == (n, 45)
     a = expert_actions(ref.qpos, tr.ctrl, ff)
     env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=1, random_start=False,
-                    feedforward=feedforward, fall_tol=10.0, drift_tol=10.0)
+                    feedforward=feedforward, fall_tol=10.0, drift_tol=10.0, kv_cap=kv_cap)
     env.load([0], [ref])
     env.reset_idx(np.array([0]), start=np.array([0]))
     err = []
@@ -190,3 +191,29 @@ def test_dagger_adds_the_policys_states_and_refits(kick_ref):
     assert rows[0]["pairs"] == len(d0.act) < rows[1]["pairs"] == len(data.act)
     assert all(np.isfinite(r["heldout_mean_reward"]) for r in rows)
     assert best is not None
+
+
+def test_environment_servo_cap_is_the_correctors(kick_ref):
+    """The PPO environment's kv_cap gives its model the sampling corrector's servos at the same physics rate
+    (kp untouched), the policy's environment settings record it, and a negative cap is refused."""
+    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+    from physaug.physics.ppo.stream import StreamEnv
+    from physaug.physics.ppo.train import TrainConfig
+
+    hum, ref = kick_ref
+    tk = MPCTracker(hum, MPCConfig(samples=2, sim_hz=240.0, kv_cap=1.0))
+    env = StreamEnv(hum, ref, 2, sim_hz=240.0, nthread=1, kv_cap=1.0)
+    plain = StreamEnv(hum, ref, 2, sim_hz=240.0, nthread=1)
+    try:
+        np.testing.assert_allclose(env.sim.mjmodel.actuator_biasprm, tk.m.actuator_biasprm, rtol=1e-12)
+        np.testing.assert_allclose(env.kd, tk.kd, rtol=1e-12)
+        assert (env.kd < hum.kd).any()
+        np.testing.assert_array_equal(env.sim.mjmodel.actuator_gainprm, plain.sim.mjmodel.actuator_gainprm)
+        np.testing.assert_array_equal(plain.kd, hum.kd)  # 0 (the default): the model's servos
+    finally:
+        tk.close()
+        env.close()
+        plain.close()
+    assert TrainConfig(kv_cap=1.0).env_dict()["kv_cap"] == 1.0
+    with pytest.raises(ValidationError, match="kv_cap"):
+        StreamEnv(hum, ref, 1, nthread=1, kv_cap=-1.0)

@@ -335,16 +335,27 @@ def cap_servo_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
     velocity jumps ``F dt / I``; if that exceeds the servo's linear band in velocity, ``2 F / kv``, the next
     step is clamped at the other limit, and so on: the torque flips between its limits every step. The band holds
     the jump while ``kv <= 2 I / dt``."""
+    factor = damping_cap_factor(model, kd, cap)
+    capped = factor < 1.0
+    kd[capped] = _damping_limit(model, len(kd), cap)[capped]
+    model.actuator_biasprm[:, 2] *= np.repeat(factor, 3)
+    return factor
+
+
+def _damping_limit(model, n: int, cap: float) -> np.ndarray:
+    """``[n]`` ``cap * 2 I / dt`` of the first ``n`` ball joints (the smallest diagonal inertia of each)."""
+    return cap * 2.0 * model.dof_M0[6:6 + 3 * n].reshape(n, 3).min(axis=1) / float(model.opt.timestep)
+
+
+def damping_cap_factor(model, kd: np.ndarray, cap: float) -> np.ndarray:
+    """``[15]`` the factors :func:`cap_servo_damping` would apply to the gains ``kd`` in ``model`` (1: not capped;
+    all 1 when ``cap`` is 0)."""
     factor = np.ones(len(kd))
     if cap <= 0:
         return factor
-    dt = float(model.opt.timestep)
-    for j in range(len(kd)):
-        lim = cap * 2.0 * float(model.dof_M0[6 + 3 * j:9 + 3 * j].min()) / dt
-        if kd[j] > lim:
-            factor[j] = lim / kd[j]
-            kd[j] = lim
-            model.actuator_biasprm[3 * j:3 * j + 3, 2] *= factor[j]
+    lim = _damping_limit(model, len(kd), cap)
+    big = np.asarray(kd) > lim
+    factor[big] = lim[big] / np.asarray(kd)[big]
     return factor
 
 

@@ -94,12 +94,15 @@ class StreamEnv(_Core):
             (:func:`physaug.physics.correct.mpc.feedforward_targets`: ``mj_inverse`` torques / kp
             plus the servo velocity lead, clamped to ``ff_clip`` rad) to every PD target; the
             policy's action is then a correction on top of it.
+        kv_cap: cap each servo's kv at ``kv_cap x 2 I / dt``, as the sampling corrector does
+            (:func:`physaug.physics.correct.mpc.cap_servo_damping`; 0, the default: the model's kv).
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
                  sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
-                 residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5):
+                 residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
+                 kv_cap: float = 0.0):
         super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
                          random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol)
         self.residual_force = bool(residual_force)
@@ -109,6 +112,13 @@ class StreamEnv(_Core):
             self.sim.close()
             cls = ResidualSimulator if self.residual_force else OffsetSimulator
             self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
+        from physaug.physics.correct.mpc import cap_servo_damping
+
+        if not (np.isfinite(kv_cap) and kv_cap >= 0):
+            raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
+        self.kv_cap = float(kv_cap)
+        self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
+        cap_servo_damping(self.sim.mjmodel, self.kd, self.kv_cap)
         L = first.n_frames
         self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
         self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)
@@ -166,12 +176,12 @@ class StreamEnv(_Core):
             self.slot_id[i] = -1 if ids is None else int(ids[k])
 
     def _ff(self, r: ReferenceTrajectory) -> np.ndarray:
-        key = (id(self.model), self.ff_clip, self.sim.dt)
+        key = (id(self.model), self.ff_clip, self.sim.dt, self.kv_cap)
         per = _FF_CACHE.setdefault(r, {})  # a pooled motion is loaded many times: compute once
         if key not in per:
             from physaug.physics.correct.mpc import feedforward_targets
 
-            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.model.kd, self.ff_clip)
+            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip)
         return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
