@@ -336,10 +336,17 @@ def cap_servo_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
     step is clamped at the other limit, and so on: the torque flips between its limits every step. The band holds
     the jump while ``kv <= 2 I / dt``."""
     factor = damping_cap_factor(model, kd, cap)
-    capped = factor < 1.0
-    kd[capped] = _damping_limit(model, len(kd), cap)[capped]
+    kd[:] = capped_damping(model, kd, cap)
     model.actuator_biasprm[:, 2] *= np.repeat(factor, 3)
     return factor
+
+
+def capped_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
+    """``[15]`` the gains ``kd`` as :func:`cap_servo_damping` leaves them (a new array; ``model`` untouched)."""
+    kd = np.array(kd, dtype=float)
+    capped = damping_cap_factor(model, kd, cap) < 1.0
+    kd[capped] = _damping_limit(model, len(kd), cap)[capped]
+    return kd
 
 
 def _damping_limit(model, n: int, cap: float) -> np.ndarray:

@@ -90,12 +90,11 @@ def _env_feedforward(tracker, humanoid, ref, env_cfg: dict):
     """``[T, 45]`` the environment's feed-forward offsets for ``ref`` (None without one). Not the tracker's
     own: with mpc_overrides of ff_lead or ff_lead_scale the two differ, and the actions must reproduce the
     goals in the environment."""
-    from physaug.physics.correct.mpc import damping_cap_factor, feedforward_targets
+    from physaug.physics.correct.mpc import capped_damping, feedforward_targets
 
     if not env_cfg.get("feedforward"):
         return None
-    kd = np.asarray(humanoid.kd, dtype=float)
-    kd = kd * damping_cap_factor(tracker.m, kd, float(env_cfg.get("kv_cap", 0.0)))  # the environment's servos
+    kd = capped_damping(tracker.m, humanoid.kd, float(env_cfg.get("kv_cap", 0.0)))  # the environment's servos
     return feedforward_targets(tracker.m, ref, humanoid.kp, kd, float(env_cfg.get("ff_clip", 0.5)))
 
 
