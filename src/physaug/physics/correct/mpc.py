@@ -109,7 +109,7 @@ class MPCConfig:
     #: the rest pose, armature included; ``dt`` the physics step); 0: no cap. Above ``2 I / dt`` a servo at its
     #: torque limit chatters: MuJoCo drops the damping of a clamped actuator from the implicit step, the light foot
     #: overshoots the servo's linear band in one step and the torque flips between its limits every step. 1 (the
-    #: default since 2026-12-17, tenth session) caps the feet, hands, forearms, upper arms and shins
+    #: default since 2026-12-17, tenth session) caps the feet, forearms, upper arms and shins
     #: (docs/correct.md "Servos that chattered at their torque limit")
     kv_cap: float = 1.0
     nthread: int = 2
