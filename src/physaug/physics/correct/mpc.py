@@ -325,45 +325,33 @@ def _scale_servos(model, kp: np.ndarray, kd: np.ndarray, joints, g: float) -> No
         model.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
 
 
-def cap_servo_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
-    """Cap, in place, the kv of every ball joint's three servos at ``cap * 2 I / dt`` (``I``: the smallest of
-    the joint's diagonal inertias ``dof_M0``, armature included; ``dt``: ``model.opt.timestep``), in ``model``
-    and in the gain array ``kd [15]``. Returns the factor applied to each joint (1: unchanged).
+def cap_servo_damping(model, kd: np.ndarray, cap: float) -> None:
+    """Cap, in place, the kv of every ball joint's three servos at ``cap * 2 I / dt`` (:func:`capped_damping`), in
+    ``model`` and in the gain array ``kd [15]``.
 
     Why: a position servo's force is ``kp (u - q) - kv qdot``, clamped to ``forcerange``; MuJoCo's implicit step
     keeps ``-kv`` in the mass matrix only while the force is unclamped. At the limit the step is explicit, and the
     velocity jumps ``F dt / I``; if that exceeds the servo's linear band in velocity, ``2 F / kv``, the next
     step is clamped at the other limit, and so on: the torque flips between its limits every step. The band holds
     the jump while ``kv <= 2 I / dt``."""
-    factor = damping_cap_factor(model, kd, cap)
-    kd[:] = capped_damping(model, kd, cap)
+    new = capped_damping(model, kd, cap)
+    capped = new < kd
+    factor = np.ones(len(kd))
+    factor[capped] = new[capped] / kd[capped]
     model.actuator_biasprm[:, 2] *= np.repeat(factor, 3)
-    return factor
+    kd[:] = new
 
 
 def capped_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
-    """``[15]`` the gains ``kd`` as :func:`cap_servo_damping` leaves them (a new array; ``model`` untouched)."""
+    """``[15]`` the gains ``kd``, each at most ``cap * 2 I / dt`` (``I``: the smallest of the joint's diagonal
+    inertias ``dof_M0``, armature included; ``dt``: ``model.opt.timestep``); ``cap`` 0: unchanged. A new array;
+    ``model`` is not touched."""
     kd = np.array(kd, dtype=float)
-    capped = damping_cap_factor(model, kd, cap) < 1.0
-    kd[capped] = _damping_limit(model, len(kd), cap)[capped]
-    return kd
-
-
-def _damping_limit(model, n: int, cap: float) -> np.ndarray:
-    """``[n]`` ``cap * 2 I / dt`` of the first ``n`` ball joints (the smallest diagonal inertia of each)."""
-    return cap * 2.0 * model.dof_M0[6:6 + 3 * n].reshape(n, 3).min(axis=1) / float(model.opt.timestep)
-
-
-def damping_cap_factor(model, kd: np.ndarray, cap: float) -> np.ndarray:
-    """``[15]`` the factors :func:`cap_servo_damping` would apply to the gains ``kd`` in ``model`` (1: not capped;
-    all 1 when ``cap`` is 0)."""
-    factor = np.ones(len(kd))
     if cap <= 0:
-        return factor
-    lim = _damping_limit(model, len(kd), cap)
-    big = np.asarray(kd) > lim
-    factor[big] = lim[big] / np.asarray(kd)[big]
-    return factor
+        return kd
+    n = len(kd)
+    lim = cap * 2.0 * model.dof_M0[6:6 + 3 * n].reshape(n, 3).min(axis=1) / float(model.opt.timestep)
+    return np.minimum(kd, lim)
 
 
 def _phase(w) -> tuple[int, int]:

@@ -103,6 +103,8 @@ class StreamEnv(_Core):
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
                  kv_cap: float = 0.0):
+        if not (np.isfinite(kv_cap) and kv_cap >= 0):
+            raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
         super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
                          random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol)
         self.residual_force = bool(residual_force)
@@ -114,8 +116,6 @@ class StreamEnv(_Core):
             self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
         from physaug.physics.correct.mpc import cap_servo_damping
 
-        if not (np.isfinite(kv_cap) and kv_cap >= 0):
-            raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
         self.kv_cap = float(kv_cap)
         self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
         cap_servo_damping(self.sim.mjmodel, self.kd, self.kv_cap)
