@@ -583,7 +583,9 @@ def test_pruned_tracking_counts_its_steps_and_is_deterministic():
     # 8 samples for step 0, 4 for steps 1-2, 2 for step 3; 8 substeps (240 / 30) each
     assert a.track.physics_steps == (8 + 4 * 2 + 2) * 8 * a.track.info["replannings"]
     plain = correct_motion(m, config=dataclasses.replace(FAST, prune_steps=()), seed=3)  # unpruned
-    assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
+    assert plain.track.physics_steps == 8 * 4 * 8 * plain.track.info["replannings"]
+    # (the two may track alike: pruning only skips samples that rank low early, and the winner can survive every
+    # replanning, as with the eleventh session's reference)
 
 
 @pytest.mark.parametrize("bad", [{"prune_steps": (0,)}, {"prune_steps": (4,)}, {"prune_steps": (3, 2)},
@@ -744,6 +746,49 @@ def test_swing_clearance_lifts_a_dipping_foot_smoothly():
     assert np.abs(np.diff(out, 2)).max() <= 0.2 * np.abs(np.diff(spike, 2)).max()
     # nothing to clear: unchanged
     np.testing.assert_array_equal(MP.swing_clearance(dz + 0.01, np.full((T, 2), 0.02), 30.0), dz + 0.01)
+
+
+@pytest.mark.parametrize("clip", ["hdm05/HDM_bd_kickLFront1Reps_002_120.amc", "cmu/11_01-kick.amc",
+                                  "cmu/07_05-walk.amc"])
+def test_contact_reference_feet_turn_no_faster_than_the_sources(clip, sample_dir):
+    """Oracle: the source-feet reference of the same clip (each foot turned by the source's own foot joint).
+    From one 30 Hz frame to the next, the contact reference's feet may turn faster than the source's only
+    where they are flattened onto the floor or lifted off it, by at most 40 degrees. Before the eleventh
+    session's fix the largest excess was 95, 150 and 53 degrees (a toe pointing steeply down, whose heading
+    swings, in HDM_bd_..._002 and the walk; a toe turned past 90 degrees from the pelvis's heading in 11_01)."""
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.humanoid.mjcf import BODY_NAMES
+    from physaug import rotations as R
+
+    m = load_motion(sample_dir / clip)
+    hum = build_humanoid(m.skeleton)
+    rt = Retargeter(hum, m.skeleton)
+    feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
+
+    def turns(feet_mode):
+        _, xq = hum.fk(rt.to_reference(m, fps=30.0, feet=feet_mode).qpos)
+        return np.degrees(R.angle_between(xq[1:, feet], xq[:-1, feet]))
+
+    excess = turns("contact") - turns("source")
+    assert excess.max() < 40.0, (clip, excess.max(), np.unravel_index(excess.argmax(), excess.shape))
+
+
+def test_lateral_axes_never_flip_between_frames():
+    """Closed-form case: a level axis turning smoothly through 360 degrees, given with a random sign each frame,
+    comes back with one sign throughout (consecutive frames at most the true turn apart); with no trust it is
+    the pelvis's axis, with full trust the level axis itself, up to its sign."""
+    from physaug.humanoid.mapping import _lateral_axes
+
+    T = 400
+    ang = np.linspace(0.0, 2 * np.pi, T)
+    true = np.stack([np.cos(ang), np.zeros(T), np.sin(ang)], axis=-1)
+    sign = np.where(np.random.default_rng(0).random(T) < 0.5, -1.0, 1.0)[:, None]
+    body = np.tile([1.0, 0.0, 0.0], (T, 1))
+    out = _lateral_axes(true * sign, body, np.ones(T))
+    step = np.sum(out[1:] * out[:-1], axis=-1)
+    assert step.min() > np.cos(2 * np.pi / (T - 1)) - 1e-9
+    np.testing.assert_allclose(np.abs(np.sum(out * true, axis=-1)), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(_lateral_axes(true * sign, body, np.zeros(T)), body)
 
 
 @pytest.mark.parametrize("which", ["kick", "walk"])

@@ -80,6 +80,9 @@ END_KEYPOINTS = ("head_top",)
 # extra keypoints used in the fit of each body (besides the distal one)
 _FIT_EXTRA = {"pelvis": ("hip_l", "hip_r"), "chest": ("shoulder_l", "shoulder_r")}
 _FRAME_WEIGHT = 0.05
+#: horizontal lengths of the unit ankle -> toe vector between which a reference foot's heading passes from the
+#: pelvis's (below) to the source toe's own (above): ``to_reference(feet="contact")``
+H_TRUST = (0.3, 0.7)
 
 
 def detect_convention(skeleton: Skeleton) -> Convention:
@@ -102,6 +105,25 @@ def skeleton_keypoints(skeleton: Skeleton) -> dict[str, np.ndarray]:
     c = detect_convention(skeleton)
     p = rest_positions(skeleton)
     return {k: p[skeleton.index(v)].copy() for k, v in c.keypoints.items()}
+
+
+def _lateral_axes(level: np.ndarray, body: np.ndarray, trust: np.ndarray) -> np.ndarray:
+    """``[T, 3]`` a swing foot's lateral (hinge) axis, before it is made perpendicular to the sole: the blend
+    ``trust * level + (1 - trust) * body`` of the foot's own level axis ``level [T, 3]`` (known up to its
+    sign) and the pelvis's ``body [T, 3]``. Each frame takes the sign of ``level`` nearer the previous frame's
+    axis (the first frame's: nearer ``body``), so the axis never flips between frames. Choosing the sign
+    nearer the pelvis's axis instead flipped the foot by up to 172 degrees in a frame where the toe turned
+    past 90 degrees from the pelvis's heading (a foot swinging back with its toe down and behind:
+    CMU 11_01's right foot). (Also tried, eleventh session: the sign that turns the foot's upper side towards
+    the shin, and the sign nearer the sum of the previous axis and the pelvis's; each flipped more feet in the
+    kicks and cartwheels, `benchmarks/reference_foot_turn.py`.)"""
+    lt = np.empty_like(level)
+    prev = body[0]
+    for t in range(len(level)):
+        lv = level[t] if float(np.dot(level[t], prev)) >= 0.0 else -level[t]
+        lt[t] = trust[t] * lv + (1.0 - trust[t]) * body[t]
+        prev = lt[t]
+    return lt
 
 
 def _kabsch(v: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -343,10 +365,28 @@ class Retargeter:
         # per side: the humanoid's rest ankle -> toe vector and the source's, per frame
         toe_vec = {s: (hum[f"toe_{s}"] - hum[f"ankle_{s}"],
                        pos[:, self.kp_index[f"toe_{s}"]] - pos[:, self.kp_index[f"ankle_{s}"]]) for s in "lr"}
+        # how far each foot's heading can be read off its source toe: the smoothstep weight ``trust`` of the
+        # horizontal length h of the unit ankle -> toe vector (1 above H_TRUST[1], 0 below H_TRUST[0]). Where the
+        # toe points steeply up or down, the pelvis's heading (turned as the rest foot is) stands in for it.
+        # Below h ~0.3 the toe's heading swings by 100+ degrees a frame when the toe moves by a few centimetres
+        # (a kick's chamber, a walk's toe-off), and the foot turned with it (docs/correct.md, eleventh session)
+        trust, pelvis_dir = [], []
+        for k, s in enumerate("lr"):
+            v, u = toe_vec[s]
+            h = np.linalg.norm(u * [1, 0, 1], axis=-1) / np.maximum(np.linalg.norm(u, axis=-1), 1e-9)
+            a = np.clip((h - H_TRUST[0]) / (H_TRUST[1] - H_TRUST[0]), 0.0, 1.0)
+            trust.append(a * a * (3.0 - 2.0 * a))
+            d = R.apply(G[:, 0], np.broadcast_to(v * [1, 0, 1], (T, 3))) * [1, 0, 1]  # the rest toe, pelvis-turned
+            pelvis_dir.append(d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
         for k, s in enumerate("lr"):
             v, u = toe_vec[s]
             vh, uh = v * [1, 0, 1], u * [1, 0, 1]
-            psi = np.arctan2(uh[:, 0], uh[:, 2]) - np.arctan2(vh[0], vh[2])
+            # the heading angle passes from the pelvis's to the toe's (the shorter way round), so a toe whose
+            # heading is read reliably (trust 1) sets it alone, whichever way the pelvis faces (a cartwheel's)
+            p_toe = np.arctan2(uh[:, 0], uh[:, 2])
+            p_pel = np.arctan2(pelvis_dir[k][:, 0], pelvis_dir[k][:, 2])
+            dpsi = np.mod(p_toe - p_pel + np.pi, 2 * np.pi) - np.pi
+            psi = p_pel + trust[k] * dpsi - np.arctan2(vh[0], vh[2])
             yawq[:, k] = R.from_axis_angle(np.broadcast_to(up, (T, 3)), psi)
             ev = np.arcsin(np.clip(v[1] / np.linalg.norm(v), -1, 1))
             eu = np.arcsin(np.clip(u[:, 1] / np.maximum(np.linalg.norm(u, axis=-1), 1e-9), -1, 1))
@@ -378,12 +418,10 @@ class Retargeter:
             h = np.linalg.norm(level, axis=-1, keepdims=True)
             level = level / np.maximum(h, 1e-9)
             rest_axis = hips if np.dot(hips, lat[k]) > 0 else -hips  # the pelvis's left-right axis, as lat[k] at rest
-            body = R.apply(G[:, 0], np.broadcast_to(rest_axis, (T, 3))) * [1, 0, 1]
-            body /= np.maximum(np.linalg.norm(body, axis=-1, keepdims=True), 1e-9)  # ... level, in this frame
-            level = np.where(np.sum(level * body, -1, keepdims=True) < 0, -level, level)  # no heading flip
-            a = np.clip((h - 0.1) / 0.2, 0.0, 1.0)
-            a = a * a * (3.0 - 2.0 * a)  # smoothstep: the foot's own level axis above h = 0.3, the pelvis's below 0.1
-            lt = a * level + (1.0 - a) * body
+            # ... in this frame; not made level: a cartwheel's pelvis turns its left-right axis upright
+            body = R.apply(G[:, 0], np.broadcast_to(rest_axis, (T, 3)))
+            # the foot's own level axis above h = H_TRUST[1], the pelvis's below H_TRUST[0]
+            lt = _lateral_axes(level, body, trust[k])
             l = lt - np.sum(lt * f, axis=-1, keepdims=True) * f
             n = np.linalg.norm(l, axis=-1, keepdims=True)
             l = l / np.maximum(n, 1e-9)
