@@ -276,6 +276,51 @@ def test_ema_weights_are_sampled_and_resumed(sample_clips, tmp_path):
         _cfg(ema_decay=1.0).validate()
 
 
+@pytest.mark.parametrize("conditioning", ["concat", "projection"])
+def test_spectral_norm_makes_each_weight_1_lipschitz(conditioning):
+    """Oracle: the largest singular value (torch.linalg.matrix_norm, ord 2) of every weight the discriminators
+    use. After a few training-mode forward passes (one power iteration each) each Linear and LSTM weight has
+    spectral norm 1 (the projection embedding, which starts at zero, is left out); without the option they
+    keep their initial norms."""
+    from physaug.augment.cvae.model import Discriminators, spectral_normed
+
+    torch.manual_seed(0)
+    d = Discriminators(7, 3, hidden=16, conditioning=conditioning, spectral_norm=True)
+    plain = Discriminators(7, 3, hidden=16, conditioning=conditioning)
+    names = spectral_normed(d)
+    n_linear = sum(isinstance(m, torch.nn.Linear) and not n.endswith("embed") for n, m in d.named_modules())
+    assert len(names) == n_linear + 2 and not any("embed" in n for n in names)
+    x, c = torch.randn(4, 9, 7), torch.eye(3)[[0, 1, 2, 0]]
+    for _ in range(30):
+        d.seq(x, c), d.frame(x, c)
+
+    def weight(mod, name):
+        m, _, w = name.rpartition(".")
+        return getattr(dict(mod.named_modules())[m], w)
+
+    for n in names:
+        assert abs(float(torch.linalg.matrix_norm(weight(d, n).detach(), 2)) - 1.0) < 1e-3, n
+    assert max(abs(float(torch.linalg.matrix_norm(weight(plain, n).detach(), 2)) - 1.0) for n in names) > 0.1
+
+
+def test_spectral_norm_training_resumes_bit_for_bit(sample_clips, tmp_path):
+    """A killed and resumed run with spectrally normalised discriminators (their power-iteration vectors are in
+    the checkpoint) ends with the same weights as an uninterrupted one, and differs from a run without."""
+    from physaug.augment.cvae.train import train
+
+    classes = ["kickLFront1Reps"]
+    cfg = _cfg(epochs=2, discriminators=True, spectral_norm=True)
+    train(sample_clips, classes, cfg, tmp_path / "full", progress=False)
+    train(sample_clips, classes, cfg, tmp_path / "k", progress=False, stop_after_epochs=1)
+    train(sample_clips, classes, cfg, tmp_path / "k", progress=False)
+    train(sample_clips, classes, _cfg(epochs=2, discriminators=True), tmp_path / "plain", progress=False)
+    a, b, p = (torch.load(tmp_path / n / "model.pt", weights_only=False) for n in ("full", "k", "plain"))
+    assert all(torch.equal(a["cvae"][k], b["cvae"][k]) for k in a["cvae"])
+    assert all(torch.equal(a["disc"][k], b["disc"][k]) for k in a["disc"])
+    assert any("_u" in k for k in a["disc"])
+    assert any(not torch.equal(a["cvae"][k], p["cvae"][k]) for k in a["cvae"])
+
+
 def test_ablation_without_discriminators(sample_clips, tmp_path):
     from physaug.augment.cvae.train import train
 

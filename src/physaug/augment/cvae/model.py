@@ -177,10 +177,40 @@ class CVAE(nn.Module):
 
 class Discriminators(nn.Module):
     def __init__(self, n_features: int, n_classes: int, hidden: int = 256, conditional: bool = True,
-                 conditioning: str = "concat"):
+                 conditioning: str = "concat", spectral_norm: bool = False):
         super().__init__()
         self.seq = SequenceDiscriminator(n_features, n_classes, hidden, conditional, conditioning)
         self.frame = FrameDiscriminator(n_features, n_classes, hidden, conditional, conditioning)
+        if spectral_norm:
+            apply_spectral_norm(self)
+
+
+def spectral_normed(disc: nn.Module) -> list[str]:
+    """Names (``module.weight``) of the weights of ``disc`` that :func:`apply_spectral_norm` normalises."""
+    out = []
+    for name, mod in disc.named_modules():
+        if name.endswith("embed"):
+            continue
+        if isinstance(mod, nn.Linear):
+            out.append(f"{name}.weight")
+        elif isinstance(mod, nn.LSTM):
+            out += [f"{name}.{w}" for w in ("weight_ih_l0", "weight_hh_l0")]
+    return out
+
+
+def apply_spectral_norm(disc: nn.Module) -> nn.Module:
+    """Spectral normalisation (Miyato et al. 2018) of every weight matrix of the discriminators ``disc``: each
+    Linear layer's weight and each LSTM's input and recurrent weights are divided by their largest singular value
+    (one power iteration per training forward pass), so that every layer is 1-Lipschitz. The projection
+    embedding ``W`` of ``discriminator_conditioning = "projection"`` is left as it is: it starts at zero, whose
+    spectral norm is 0. In place; returns ``disc``."""
+    from torch.nn.utils.parametrizations import spectral_norm
+
+    mods = dict(disc.named_modules())
+    for full in spectral_normed(disc):
+        mod_name, _, w = full.rpartition(".")
+        spectral_norm(mods[mod_name], name=w)
+    return disc
 
 
 # ---------------------------------------------------------------------------

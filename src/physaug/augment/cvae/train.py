@@ -77,6 +77,8 @@ class CVAEConfig:
     #: decay of an exponential moving average of the encoder/decoder weights, updated after every
     #: step; model.pt then holds the average (0: none, the last weights)
     ema_decay: float = 0.0
+    #: spectral normalisation of the discriminators' weight matrices (Miyato et al. 2018; off in every preset)
+    spectral_norm: bool = False
     # bookkeeping
     seed: int = 0
     threads: int = 2
@@ -228,7 +230,7 @@ def build(cfg: CVAEConfig, n_features: int, n_classes: int):
     torch.manual_seed(cfg.seed)
     cvae = CVAE(n_features, n_classes, cfg.latent, cfg.hidden, cfg.layers)
     disc = (Discriminators(n_features, n_classes, cfg.hidden, cfg.conditional_discriminators,
-                           cfg.discriminator_conditioning) if cfg.discriminators else None)
+                           cfg.discriminator_conditioning, cfg.spectral_norm) if cfg.discriminators else None)
     opt_g = torch.optim.Adam(cvae.parameters(), lr=cfg.lr, betas=tuple(cfg.betas))
     opt_d = torch.optim.Adam(disc.parameters(), lr=cfg.lr_discriminator, betas=tuple(cfg.betas)) if disc else None
     return cvae, disc, opt_g, opt_d
@@ -323,7 +325,7 @@ def train_step(cvae, disc, opt_g, opt_d, x, y, cfg: CVAEConfig, gen) -> dict[str
 
 _DISCRIMINATOR_ONLY = ("lr_discriminator", "w_adv_seq", "w_adv_frame", "adv_form", "conditional_discriminators",
                        "adv_start_epoch", "adv_fakes", "discriminator_conditioning", "r1_gamma",
-                       "mismatch_weight")
+                       "mismatch_weight", "spectral_norm")
 
 
 def _comparable(cfg: dict[str, Any]) -> dict[str, Any]:
