@@ -183,6 +183,7 @@ def test_presets_load():
     assert (paper.w_recon, paper.w_prior, paper.w_adv_seq, paper.w_adv_frame) == (1.0, 1.0, 1.0, 1.0)
     fast = load_config("fast")
     assert (fast.latent, fast.hidden) == (128, 256)
+    assert fast.spectral_norm and not paper.spectral_norm  # spectrally normalised D: the fast preset only
     with pytest.raises(ValidationError):
         load_config("nonexistent")
     with pytest.raises(ValidationError):
