@@ -77,7 +77,7 @@ class CVAEConfig:
     #: decay of an exponential moving average of the encoder/decoder weights, updated after every
     #: step; model.pt then holds the average (0: none, the last weights)
     ema_decay: float = 0.0
-    #: spectral normalisation of the discriminators' weight matrices (Miyato et al. 2018; off in every preset)
+    #: spectral normalisation of the discriminators' weight matrices (Miyato et al. 2018; on in the fast preset)
     spectral_norm: bool = False
     # bookkeeping
     seed: int = 0
