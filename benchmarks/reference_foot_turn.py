@@ -34,9 +34,10 @@ EXCESS_DEG = 30.0
 
 def foot_turns(xquat: np.ndarray, foot_ids) -> np.ndarray:
     """``[T-1, 2]`` angle (deg) between each foot's world orientation in consecutive frames."""
+    from physaug import rotations as R
+
     q = xquat[:, foot_ids]
-    d = np.abs(np.sum(q[1:] * q[:-1], axis=-1)) / (np.linalg.norm(q[1:], axis=-1) * np.linalg.norm(q[:-1], axis=-1))
-    return np.degrees(2.0 * np.arccos(np.clip(d, 0.0, 1.0)))
+    return np.degrees(R.angle_between(q[1:], q[:-1]))
 
 
 def main(argv=None) -> int:
@@ -50,9 +51,10 @@ def main(argv=None) -> int:
     from physaug.humanoid.mapping import BODY_NAMES
     from physaug.humanoid.mjcf import JOINT_BODIES
     from physaug.kinematics.fk import resample
+    from physaug.physics.rewards import split_state
 
     feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
-    ankles = [3 + 3 * JOINT_BODIES.index(b) for b in ("l_foot", "r_foot")]  # qvel columns after the root's 6
+    ankles = [1 + JOINT_BODIES.index(b) for b in ("l_foot", "r_foot")]  # split_state's rows: root, then joints
     all_sets = bench.sets(False, None)
     for name in args.sets:
         clips = all_sets[name][:args.clips]
@@ -65,7 +67,8 @@ def main(argv=None) -> int:
             turn.append(foot_turns(ref.xquat, feet))
             turn_s.append(foot_turns(src.xquat, feet))
             for r, acc in ((ref, w2), (src, w2_s)):
-                acc.append(np.concatenate([np.sum(r.qvel[:, 3 + a:6 + a] ** 2, axis=-1) for a in ankles]))
+                w = split_state(r.qpos, r.qvel)[1][:, ankles]  # [T, 2, 3] the ankles' angular velocities
+                acc.append(np.sum(w ** 2, axis=-1).T.ravel())
         t, ts = np.concatenate(turn), np.concatenate(turn_s)
         ex = t - ts
         print(f"{name}_clips: {len(clips)}")

@@ -370,21 +370,19 @@ class Retargeter:
         # toe points steeply up or down, the pelvis's heading (turned as the rest foot is) stands in for it.
         # Below h ~0.3 the toe's heading swings by 100+ degrees a frame when the toe moves by a few centimetres
         # (a kick's chamber, a walk's toe-off), and the foot turned with it (docs/correct.md, eleventh session)
-        trust, pelvis_dir = [], []
-        for k, s in enumerate("lr"):
-            v, u = toe_vec[s]
-            h = np.linalg.norm(u * [1, 0, 1], axis=-1) / np.maximum(np.linalg.norm(u, axis=-1), 1e-9)
-            a = np.clip((h - H_TRUST[0]) / (H_TRUST[1] - H_TRUST[0]), 0.0, 1.0)
-            trust.append(a * a * (3.0 - 2.0 * a))
-            d = R.apply(G[:, 0], np.broadcast_to(v * [1, 0, 1], (T, 3))) * [1, 0, 1]  # the rest toe, pelvis-turned
-            pelvis_dir.append(d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9))
+        trust = []
         for k, s in enumerate("lr"):
             v, u = toe_vec[s]
             vh, uh = v * [1, 0, 1], u * [1, 0, 1]
+            h = np.linalg.norm(uh, axis=-1) / np.maximum(np.linalg.norm(u, axis=-1), 1e-9)
+            a = np.clip((h - H_TRUST[0]) / (H_TRUST[1] - H_TRUST[0]), 0.0, 1.0)
+            trust.append(a * a * (3.0 - 2.0 * a))
+            d = R.apply(G[:, 0], np.broadcast_to(vh, (T, 3))) * [1, 0, 1]  # the rest toe, pelvis-turned
+            pelvis_dir = d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
             # the heading angle passes from the pelvis's to the toe's (the shorter way round), so a toe whose
             # heading is read reliably (trust 1) sets it alone, whichever way the pelvis faces (a cartwheel's)
             p_toe = np.arctan2(uh[:, 0], uh[:, 2])
-            p_pel = np.arctan2(pelvis_dir[k][:, 0], pelvis_dir[k][:, 2])
+            p_pel = np.arctan2(pelvis_dir[:, 0], pelvis_dir[:, 2])
             dpsi = np.mod(p_toe - p_pel + np.pi, 2 * np.pi) - np.pi
             psi = p_pel + trust[k] * dpsi - np.arctan2(vh[0], vh[2])
             yawq[:, k] = R.from_axis_angle(np.broadcast_to(up, (T, 3)), psi)
