@@ -107,11 +107,13 @@ def main(argv=None) -> int:
                       "stance_leg": [j for j, n in enumerate(act) if n.startswith(st + "_") and "arm" not in n
                                      and "hand" not in n],
                       "torso": [j for j, n in enumerate(act) if n.startswith(("abdomen", "chest"))]}
-            d.ctrl[:] = tr.ctrl[t]
+            goal = tr.ctrl[t]
+            start = tr.ctrl[t - 1] if cfg.ctrl_ramp and t > 0 else goal  # the tracker's hold of the servo goals
             e.qpos[:], e.qvel[:] = d.qpos, d.qvel
             mujoco.mj_kinematics(mm, e)
             p0 = e.xpos[body[st]][:2].copy()
-            for _ in range(tk.nsub):
+            for s in range(tk.nsub):
+                d.ctrl[:] = start + (s + 1) / tk.nsub * (goal - start)
                 mujoco.mj_step(mm, d)
                 at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
                 flip = at & prev[0] & (np.sign(d.actuator_force) == -np.sign(prev[1]))

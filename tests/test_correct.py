@@ -1048,3 +1048,49 @@ def test_a_capped_servo_does_not_chatter_at_its_torque_limit():
     assert flips[0.0] >= 8, flips
     assert flips[1.0] <= 2, flips
     assert err[1.0] < 1e-3, err
+
+
+def _replay(tk, tr, ramp: bool) -> np.ndarray:
+    """The tracker's executed servo goals ``tr.ctrl`` simulated again with ``mj_step``, one substep at a time:
+    held over each control step, or (``ramp``) moved linearly from the previous step's goal. States ``[T, 67]``."""
+    import mujoco
+
+    d = mujoco.MjData(tk.m)
+    d.qpos[:], d.qvel[:] = tr.qpos[0], tr.qvel[0]
+    out = [d.qpos.copy()]
+    for t, goal in enumerate(tr.ctrl):
+        start = tr.ctrl[t - 1] if ramp and t > 0 else goal
+        for s in range(tk.nsub):
+            d.ctrl[:] = start + (s + 1) / tk.nsub * (goal - start)
+            mujoco.mj_step(tk.m, d)
+        out.append(d.qpos.copy())
+    return np.asarray(out)
+
+
+def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
+    """Oracle: MuJoCo stepped by hand with the servo goal moved linearly over the substeps from the previous control
+    step's goal (the first step held) gives the tracker's states, through a retry that backs up (the ramp starts
+    from the goal executed before the back-up point); the hold does not give them."""
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.kinematics.fk import resample
+    from physaug.physics.correct.mpc import MPCTracker
+
+    m = load_motion(SAMPLE)
+    hum = build_humanoid(m.skeleton)
+    base = dict(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0, retries=1, retry_samples=4,
+                backtrack_s=0.5, fallback=None)
+    cfg = MPCConfig(**base, ctrl_ramp=True)
+    ref = Retargeter(hum, m.skeleton).to_reference(resample(m, cfg.control_hz), feet=cfg.reference_feet)
+    tk = MPCTracker(hum, cfg)
+    hold = MPCTracker(hum, MPCConfig(**base, ctrl_ramp=False))
+    try:
+        tr = tk.track(ref, seed=0)
+        assert tr.info["retries"] == 1 and len(tr.ctrl) > 20
+        assert np.abs(_replay(tk, tr, ramp=True) - tr.qpos).max() < 1e-6
+        assert np.abs(_replay(tk, tr, ramp=False) - tr.qpos).max() > 1e-3
+        th = hold.track(ref, seed=0)  # the hold's own states are its replay's, and not the ramp's
+        assert np.abs(_replay(hold, th, ramp=False) - th.qpos).max() < 1e-6
+        assert not np.allclose(th.qpos[2:], tr.qpos[2:len(th.qpos)])
+    finally:
+        tk.close()
+        hold.close()

@@ -69,6 +69,10 @@ def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, 
         err.append(np.abs(env.sim.qpos[0] - tr.qpos[t + 1]).max())
     env.close()
     assert max(err) < 1e-6
+    # the environment holds its servo goals, so the expert's are held too, and a ramp is refused
+    assert tk.cfg.ctrl_ramp is False
+    with pytest.raises(ValidationError, match="ctrl_ramp"):
+        mpc_config_for(env_cfg, ctrl_ramp=True)
     # and a wrong convention (the goals taken as actions) does not
     assert np.abs(pd_targets(ref.qpos[1:n + 1], tr.ctrl) - tr.ctrl).max() > 1e-3
 

@@ -112,6 +112,11 @@ class MPCConfig:
     #: default since 2026-12-17, tenth session) caps the feet, forearms, upper arms and shins
     #: (docs/correct.md "Servos that chattered at their torque limit")
     kv_cap: float = 1.0
+    #: first-order hold of the servo goals: over each control step's substeps the goal moves linearly from the
+    #: previous step's goal to this step's (the first step holds its goal). False: each goal is held over its whole
+    #: step, so the servos' goals jump every 1/30 s. True (the default since 2026-12-18, twelfth session) lowered
+    #: MPJPE, skating and the stance foot's hops on every seed (docs/correct.md "Servo goals that ramp")
+    ctrl_ramp: bool = True
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
@@ -280,7 +285,9 @@ class TrackResult:
     physics_steps: int
     wall_s: float
     info: dict = field(default_factory=dict)
-    #: [T-1, 45] the servo goals executed on each transition t -> t+1 (feed-forward and feedback included)
+    #: [T-1, 45] the servo goals executed on each transition t -> t+1 (feed-forward and feedback included): the
+    #: goal reached at the transition's end; with ``ctrl_ramp`` the servos move to it from ``ctrl[t-1]`` over the
+    #: substeps (``ctrl[0]`` held)
     ctrl: np.ndarray | None = None
 
 
@@ -496,7 +503,7 @@ class MPCTracker(RolloutPoolOwner):
         hip, knee = self._hips[k], self._knees[k]
         return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
 
-    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None):
+    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None, prev_ctrl=None):
         """Roll ``K`` plans out for ``H`` control steps into ``S_buf [K, H, nstate]`` (states at control steps).
 
         ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
@@ -508,20 +515,32 @@ class MPCTracker(RolloutPoolOwner):
         nsub = self.nsub
         st = np.ascontiguousarray(np.broadcast_to(state, (K, self.nstate)))
         alive = np.arange(K)
-        ctrl = np.empty((K, 1, NU))
+        ramp = self.cfg.ctrl_ramp and prev_ctrl is not None
+        ctrl = np.empty((K, nsub if ramp else 1, NU))
+        if ramp:
+            w_sub = (np.arange(1, nsub + 1) / nsub)[None, :, None]
+            prev = np.array(np.broadcast_to(prev_ctrl, (K, NU)))
         out = np.empty((K, nsub, self.nstate))
         cuts = set(self._prune_plan) if prune is not None else set()
         steps = 0
         for h in range(H):
             if h in cuts:
                 keep = prune(alive, h)
-                st = st[np.searchsorted(alive, keep)]
+                sel = np.searchsorted(alive, keep)
+                st = st[sel]
+                if ramp:
+                    prev = prev[sel]
                 alive = keep
             k = len(alive)
             q = self._feedback(st, base_q[alive, h], fb, h)
-            ctrl[:k, 0] = R.to_rotvec(q).reshape(k, NU) + ff[h]
+            goal = R.to_rotvec(q).reshape(k, NU) + ff[h]
+            if ramp:
+                ctrl[:k] = prev[:, None] + w_sub * (goal - prev)[:, None]
+                prev = goal
+            else:
+                ctrl[:k, 0] = goal
             if C_buf is not None:
-                C_buf[alive, h] = ctrl[:k, 0]
+                C_buf[alive, h] = goal
             mk = self._phase_models[_phase(fb["contact"][h])][0]
             self._pool.rollout([mk] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
             st = out[:k, -1].copy()
@@ -624,6 +643,7 @@ class MPCTracker(RolloutPoolOwner):
         qpos_out[0] = q0
         state = self._state(q0, ref.qvel[0])
         plan = np.zeros((H, NU))
+        last_ctrl = None  # the servo goal of the last executed control step (the ramp's start; ctrl_ramp)
         steps = 0
         t = 0
         bufs: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # per sample count: rollout states, executed controls
@@ -639,7 +659,7 @@ class MPCTracker(RolloutPoolOwner):
         n_best = n_mean = n_plans = 0  # replannings won by the nominal plan, executed as the MPPI mean, in all
         t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
         while t < t_stop:
-            saved[t] = (state.copy(), plan.copy())
+            saved[t] = (state.copy(), plan.copy(), None if last_ctrl is None else last_ctrl.copy())
             n_plans += 1
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
             if K not in bufs:
@@ -656,7 +676,7 @@ class MPCTracker(RolloutPoolOwner):
             if self._prune_plan:
                 def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
                     return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs, feet0))
-            alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune)
+            alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune, last_ctrl)
             steps += n_steps
             S = S_buf
             rows = alive if len(alive) < K else slice(None)  # no copy of the states when nothing was pruned
@@ -671,7 +691,7 @@ class MPCTracker(RolloutPoolOwner):
                 Um = self._mppi_mean(cost, U)
                 if Um is not None:
                     bq = R.mul(ref_jq[tf][None], R.from_rotvec(Um.reshape(1, H, 15, 3)))
-                    self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1])
+                    self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1], prev_ctrl=last_ctrl)
                     Sm = mbuf[0]
                     steps += H * nsub
                     cm = float(self._plan_cost(Sm, Um[None], tf, refs, feet0)[0])
@@ -683,6 +703,7 @@ class MPCTracker(RolloutPoolOwner):
             qpos_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1:1 + NQ]
             qvel_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1 + NQ:1 + NQ + NV]
             ctrl_out[t:t + n_exec] = C_sel[:n_exec]
+            last_ctrl = C_sel[n_exec - 1].copy()
             state = S_sel[n_exec - 1].copy()
             state[0] = 0.0
             # warm start: shift the executed plan
@@ -703,7 +724,7 @@ class MPCTracker(RolloutPoolOwner):
                 # back up: the latest replanning at least `back` frames before the failure, fresh noise
                 retries += 1
                 tb = max(k for k in saved if k <= max(0, failed - back))
-                state, plan = (a.copy() for a in saved[tb])
+                state, plan, last_ctrl = (None if a is None else a.copy() for a in saved[tb])
                 saved = {k: v for k, v in saved.items() if k <= tb}
                 if progress is not None:
                     progress(tb - t)

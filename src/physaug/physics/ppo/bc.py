@@ -67,7 +67,8 @@ def expert_actions(ref_qpos: np.ndarray, ctrl: np.ndarray, ff: np.ndarray | None
 def mpc_config_for(env_cfg: dict, **overrides):
     """The sampling corrector's config on the environment's physics (control and simulation rates,
     feed-forward on or off and its clip, the start state exactly the reference's, as an episode starts; the
-    servos as the environment has them: its ``kv_cap``, none by default).
+    servos as the environment has them: its ``kv_cap``, none by default; its servo goals held over each control
+    step, so no ``ctrl_ramp``).
 
     The feed-forward follows the environment's: a servo goal is a rotation vector, and
     ``log(q^ exp(a))`` cannot express a goal beyond pi that a feed-forward term added outside it can."""
@@ -76,8 +77,12 @@ def mpc_config_for(env_cfg: dict, **overrides):
     kw = {"control_hz": float(env_cfg["control_hz"]), "sim_hz": float(env_cfg["sim_hz"]),
           "feedforward": bool(env_cfg.get("feedforward", False)), "ff_clip": float(env_cfg.get("ff_clip", 0.5)),
           "reference_feet": env_cfg.get("reference_feet", "source"),
-          "start_on_floor": False, "stop_on_failure": True, "kv_cap": float(env_cfg.get("kv_cap", 0.0))}
+          "start_on_floor": False, "stop_on_failure": True, "kv_cap": float(env_cfg.get("kv_cap", 0.0)),
+          "ctrl_ramp": False}
     kw.update(overrides)
+    if kw["ctrl_ramp"]:
+        raise ValidationError("mpc_config_for: ctrl_ramp is not allowed: the environment holds each servo goal over "
+                              "its control step, so its actions could not retrace a ramped corrector's")
     return MPCConfig.from_dict(kw)
 
 
