@@ -12,6 +12,12 @@ substep, and over the control frames where the reference stands on one foot (its
   stance_ankle_speed_mps_mean   horizontal speed of the stance foot body's origin (the ankle) over the control
                                 step, in the frames where the foot touches the floor at the frame's end: it
                                 moves when the foot rolls about a contact, too
+  stance_phases, stance_ankle_path_mm_per_phase_mean, stance_ankle_net_mm_per_phase_mean,
+  stance_ankle_path_over_net    over each run of single-stance frames on one foot: the horizontal path of the
+                                stance foot body's origin (the sum of its per-frame displacements, frames with
+                                the foot off the floor left out) against its net displacement from the phase's
+                                first frame to its last: a foot that rocks or shuffles to and fro has a path far
+                                longer than its net displacement
   stance_foot_slip_mps_mean / _p90   horizontal speed of the foot box at its contact points (the slip), at the
                                 frame's end, averaged over the contacts
   stance_foot_light_frac        of those frames, the fraction where the floor carries less than half the body's
@@ -71,6 +77,7 @@ def main(argv=None) -> int:
     terms = {"pose": [], "vel": [], "com": []}
     feet_share = []
     fails = []
+    phases = []  # per single-stance phase: the stance ankle's horizontal path and its net displacement (m)
     for i, m in enumerate(kicks):
         hum = build_humanoid(m.skeleton)
         ref = Retargeter(hum, m.skeleton).to_reference(resample(m, cfg.control_hz), feet=cfg.reference_feet)
@@ -97,6 +104,7 @@ def main(argv=None) -> int:
         body = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_foot") for s in "lr"}
         contact = np.asarray(ref.meta["contact"], dtype=float)
         prev = np.zeros(mm.nu, dtype=bool), np.zeros(mm.nu)  # the previous substep: at a limit, force
+        phase = None  # the current single-stance phase: (foot, start xy, path so far, last frame, last xy)
         for t in range(len(tr.ctrl)):
             c = contact[t + 1] > 0.5
             single = c[0] != c[1]
@@ -130,6 +138,13 @@ def main(argv=None) -> int:
                 # MjData holds those of the step's start)
                 e.qpos[:], e.qvel[:], e.ctrl[:], e.qacc_warmstart[:] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
                 mujoco.mj_forward(mm, e)
+                p1 = e.xpos[body[st]][:2].copy()
+                if phase is not None and phase[0] == st and phase[3] == t - 1:  # the same stance phase goes on
+                    phase = (st, phase[1], phase[2] + np.linalg.norm(p1 - p0), t, p1)
+                else:
+                    if phase is not None:
+                        phases.append((phase[2], np.linalg.norm(phase[4] - phase[1])))
+                    phase = (st, p0, np.linalg.norm(p1 - p0), t, p1)
                 ks = [k for k in range(e.ncon) if geom[st] in (e.contact[k].geom1, e.contact[k].geom2)]
                 if ks:  # the foot's speed over the control step, its slip at the contacts, the floor's normal force
                     f6, v6 = np.zeros(6), np.zeros(6)
@@ -152,6 +167,8 @@ def main(argv=None) -> int:
                 edge += 1 <= n <= 2
                 up = d.xmat[body[st]].reshape(3, 3)[:, 2]
                 tilt.append(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
+        if phase is not None:
+            phases.append((phase[2], np.linalg.norm(phase[4] - phase[1])))
         tk.close()
     print(f"clips: {len(kicks)}")
     print(f"single_stance_frames: {frames}")
@@ -161,6 +178,11 @@ def main(argv=None) -> int:
     speed, slip, load = np.asarray(speed), np.asarray(slip), np.asarray(load)
     light = load < 0.5
     print(f"stance_ankle_speed_mps_mean: {speed.mean():.3f}")
+    ph = np.asarray(phases)
+    print(f"stance_phases: {len(ph)}")
+    print(f"stance_ankle_path_mm_per_phase_mean: {1000 * ph[:, 0].mean():.1f}")
+    print(f"stance_ankle_net_mm_per_phase_mean: {1000 * ph[:, 1].mean():.1f}")
+    print(f"stance_ankle_path_over_net: {ph[:, 0].sum() / max(ph[:, 1].sum(), 1e-12):.2f}")
     print(f"stance_foot_slip_mps_mean: {slip.mean():.3f}")
     print(f"stance_foot_slip_mps_p90: {np.percentile(slip, 90):.3f}")
     print(f"stance_foot_light_frac: {light.mean():.3f}")
