@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -284,6 +285,20 @@ def test_folder_without_manifest_labels_from_class_folder(tmp_path):
     assert [(i.path.name, i.label) for i in items] == [("x.npz", "kick")]
     with pytest.raises(ValidationError, match="none of its"):
         read_augmented(tmp_path, ("squat",))
+
+
+def test_folder_without_manifest_given_as_a_relative_path(tmp_path, monkeypatch):
+    """A folder named relative to the working directory: each file's path is the file itself (it was joined to
+    the folder twice, 'gen/gen/kick/x.npz', and could not be loaded), and the clip loads."""
+    from physaug.io import save_motion
+
+    save_motion(_motion(label="kick", actor="bd"), tmp_path / "gen" / "kick" / "x.npz")
+    monkeypatch.chdir(tmp_path)
+    items = read_augmented("gen", CLASSES)
+    assert [str(i.path) for i in items] == [os.path.join("gen", "kick", "x.npz")]
+    assert items[0].path.is_file()
+    clips, _ = load_augmented("gen", select_joints(_skeleton()), CLASSES, "tr")
+    assert len(clips) == 1
 
 
 def test_parse_sets():

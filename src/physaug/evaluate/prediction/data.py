@@ -363,7 +363,7 @@ def read_augmented(folder: str | Path, classes: Sequence[str]) -> list[AugItem]:
         if rows and not any(k in rows[0] for k in ("path", "output", "file")):
             raise ValidationError(f"{jsonl}: rows need an 'output' or 'path' field, have {sorted(rows[0])}")
     else:
-        rows = [{"path": str(p)} for p in sorted(folder.rglob("*"))
+        rows = [{"path": str(p.relative_to(folder))} for p in sorted(folder.rglob("*"))
                 if p.suffix.lower() in MOTION_SUFFIXES and p.is_file()]
     seen = set()
     for r in rows:
