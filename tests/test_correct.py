@@ -189,6 +189,17 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     assert r2["skipped"] == 3 and r2["written"] == 1
     assert (out / "clip0.npz").read_bytes() == before
     assert len(read_manifest(out / "manifest.jsonl")) == 4
+    # a rerun with other physics is refused, naming the knob, and nothing written is touched; the thread count
+    # (which does not change a clip) may differ
+    info = (out / "run.json").read_text()
+    with pytest.raises(ValidationError, match=r"ctrl_ramp: True -> False"):
+        correct_files(files, out, config=dataclasses.replace(FAST, ctrl_ramp=False), progress=False)
+    with pytest.raises(ValidationError, match=r"seed: 0 -> 1"):
+        correct_files(files, out, config=FAST, seed=1, progress=False)
+    assert (out / "run.json").read_text() == info and (out / "clip0.npz").read_bytes() == before
+    assert len(read_manifest(out / "manifest.jsonl")) == 4
+    r3 = correct_files(files, out, config=dataclasses.replace(FAST, nthread=1), progress=False)
+    assert r3["skipped"] == 3 and r3["written"] == 0
 
 
 def test_worker_processes_match_one_process(tmp_path, clips):

@@ -288,6 +288,35 @@ def _write(out: Path, name: str, res: dict, man) -> dict:
     return row
 
 
+#: the settings that decide a corrected clip: a folder's clips are only resumed with the same ones (the thread and
+#: worker counts, the file list and the cluster address do not change a clip)
+_RESUME_KEYS = ("method", "config", "seed", "format", "skeleton", "drop_first", "policy")
+
+
+def _check_resume_settings(out: Path, info: dict) -> None:
+    """Refuse to add clips to ``out`` when its ``run.json`` records other settings than ``info``'s: its clips would
+    mix two configs, and run.json would describe only the later one."""
+    import json
+
+    path = out / "run.json"
+    try:
+        old = json.loads(path.read_text())["config"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return  # no readable record of the earlier run (a folder made by hand): nothing to compare
+    new = json.loads(json.dumps({k: info.get(k) for k in _RESUME_KEYS}, default=str))
+    diff = []
+    for k in _RESUME_KEYS:
+        a, b = old.get(k), new.get(k)
+        if k == "config" and isinstance(a, dict) and isinstance(b, dict):
+            diff += [f"{n}: {a.get(n, '(unset)')!r} -> {b.get(n, '(unset)')!r}" for n in sorted(set(a) | set(b))
+                     if n != "nthread" and a.get(n, "(unset)") != b.get(n, "(unset)")]
+        elif a != b:
+            diff.append(f"{k}: {a!r} -> {b!r}")
+    if diff:
+        raise ValidationError(f"correct: {out} holds clips corrected with other settings ({'; '.join(diff)}); "
+                              "rerun with the settings in its run.json to resume it, or write to a new --out")
+
+
 def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, seed: int = 0, method: str = "mpc",
                   fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
                   drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None) -> dict:
@@ -305,12 +334,15 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
         raise ValidationError(f"correct: --workers must be >= 1, got {workers}")
     if workers > 1 and ray_address is None:
         cfg = dataclasses.replace(cfg, nthread=max(1, cfg.nthread // workers))
-    write_run_info(out, {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
-                         "files": [str(f) for f in files], "format": fmt, "workers": workers,
-                         "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
-                         "drop_first": drop_first, "policy": str(policy) if policy else None,
-                         "residual_forces": _policy_residual(policy) if method == "ppo" else False})
+    info = {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
+            "files": [str(f) for f in files], "format": fmt, "workers": workers,
+            "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
+            "drop_first": drop_first, "policy": str(policy) if policy else None,
+            "residual_forces": _policy_residual(policy) if method == "ppo" else False}
     man = Manifest(out / "manifest.jsonl", key="source")
+    if man.rows:
+        _check_resume_settings(out, info)
+    write_run_info(out, info)
     by_source = {r["source"]: r for r in man.rows}
     tasks, skipped = [], 0
     for f in files:
