@@ -14,8 +14,8 @@ substep, and over the control frames where the reference stands on one foot (its
                                 moves when the foot rolls about a contact, too
   stance_phases, stance_ankle_path_mm_per_phase_mean, stance_ankle_net_mm_per_phase_mean,
   stance_ankle_path_over_net    over each run of single-stance frames on one foot: the horizontal path of the
-                                stance foot body's origin (the sum of its per-frame displacements, frames with
-                                the foot off the floor left out) against its net displacement from the phase's
+                                stance foot body's origin (the sum of its per-frame displacements, the frames
+                                with the foot off the floor included) against its net displacement from the phase's
                                 first frame to its last: a foot that rocks or shuffles to and fro has a path far
                                 longer than its net displacement
   stance_foot_slip_mps_mean / _p90   horizontal speed of the foot box at its contact points (the slip), at the
@@ -49,6 +49,20 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+def _phases(stance_xy) -> list[tuple[float, float]]:
+    """Per run of consecutive single-stance frames on one foot (``stance_xy``: (foot, frame, xy at the frame's
+    start, xy at its end) per frame): the path (sum of the per-frame displacements) and the net displacement."""
+    out, run = [], []
+    for rec in stance_xy + [None]:
+        if run and (rec is None or rec[0] != run[-1][0] or rec[1] != run[-1][1] + 1):
+            out.append((sum(float(np.linalg.norm(b - a)) for _, _, a, b in run),
+                        float(np.linalg.norm(run[-1][3] - run[0][2]))))
+            run = []
+        if rec is not None:
+            run.append(rec)
+    return out
 
 
 def main(argv=None) -> int:
@@ -104,7 +118,8 @@ def main(argv=None) -> int:
         body = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_foot") for s in "lr"}
         contact = np.asarray(ref.meta["contact"], dtype=float)
         prev = np.zeros(mm.nu, dtype=bool), np.zeros(mm.nu)  # the previous substep: at a limit, force
-        phase = None  # the current single-stance phase: (foot, start xy, path so far, last frame, last xy)
+        stance_xy = []  # per single-stance frame: (stance foot, frame, foot body xy at its start, at its end)
+        goals = tk.substep_goals(tr.ctrl)  # the servo goal of each substep, as the tracker simulated them
         for t in range(len(tr.ctrl)):
             c = contact[t + 1] > 0.5
             single = c[0] != c[1]
@@ -115,13 +130,11 @@ def main(argv=None) -> int:
                       "stance_leg": [j for j, n in enumerate(act) if n.startswith(st + "_") and "arm" not in n
                                      and "hand" not in n],
                       "torso": [j for j, n in enumerate(act) if n.startswith(("abdomen", "chest"))]}
-            goal = tr.ctrl[t]
-            start = tr.ctrl[t - 1] if cfg.ctrl_ramp and t > 0 else goal  # the tracker's hold of the servo goals
             e.qpos[:], e.qvel[:] = d.qpos, d.qvel
             mujoco.mj_kinematics(mm, e)
             p0 = e.xpos[body[st]][:2].copy()
             for s in range(tk.nsub):
-                d.ctrl[:] = start + (s + 1) / tk.nsub * (goal - start)
+                d.ctrl[:] = goals[t, s]
                 mujoco.mj_step(mm, d)
                 at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
                 flip = at & prev[0] & (np.sign(d.actuator_force) == -np.sign(prev[1]))
@@ -138,13 +151,7 @@ def main(argv=None) -> int:
                 # MjData holds those of the step's start)
                 e.qpos[:], e.qvel[:], e.ctrl[:], e.qacc_warmstart[:] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
                 mujoco.mj_forward(mm, e)
-                p1 = e.xpos[body[st]][:2].copy()
-                if phase is not None and phase[0] == st and phase[3] == t - 1:  # the same stance phase goes on
-                    phase = (st, phase[1], phase[2] + np.linalg.norm(p1 - p0), t, p1)
-                else:
-                    if phase is not None:
-                        phases.append((phase[2], np.linalg.norm(phase[4] - phase[1])))
-                    phase = (st, p0, np.linalg.norm(p1 - p0), t, p1)
+                stance_xy.append((st, t, p0, e.xpos[body[st]][:2].copy()))
                 ks = [k for k in range(e.ncon) if geom[st] in (e.contact[k].geom1, e.contact[k].geom2)]
                 if ks:  # the foot's speed over the control step, its slip at the contacts, the floor's normal force
                     f6, v6 = np.zeros(6), np.zeros(6)
@@ -167,8 +174,7 @@ def main(argv=None) -> int:
                 edge += 1 <= n <= 2
                 up = d.xmat[body[st]].reshape(3, 3)[:, 2]
                 tilt.append(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
-        if phase is not None:
-            phases.append((phase[2], np.linalg.norm(phase[4] - phase[1])))
+        phases += _phases(stance_xy)
         tk.close()
     print(f"clips: {len(kicks)}")
     print(f"single_stance_frames: {frames}")

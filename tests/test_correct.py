@@ -1099,6 +1099,11 @@ def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
         assert tr.info["retries"] == 1 and len(tr.ctrl) > 20
         assert np.abs(_replay(tk, tr, ramp=True) - tr.qpos).max() < 1e-6
         assert np.abs(_replay(tk, tr, ramp=False) - tr.qpos).max() > 1e-3
+        # substep_goals (what benchmarks replay) gives the same goals as the hand-made ramp and hold
+        g, n = tk.substep_goals(tr.ctrl), tk.nsub
+        np.testing.assert_allclose(g[0], np.tile(tr.ctrl[0], (n, 1)))
+        np.testing.assert_allclose(g[5, 3], tr.ctrl[4] + 4 / n * (tr.ctrl[5] - tr.ctrl[4]))
+        np.testing.assert_array_equal(hold.substep_goals(tr.ctrl)[5], np.tile(tr.ctrl[5], (n, 1)))
         th = hold.track(ref, seed=0)  # the hold's own states are its replay's, and not the ramp's
         assert np.abs(_replay(hold, th, ramp=False) - th.qpos).max() < 1e-6
         assert not np.allclose(th.qpos[2:], tr.qpos[2:len(th.qpos)])

@@ -503,6 +503,17 @@ class MPCTracker(RolloutPoolOwner):
         hip, knee = self._hips[k], self._knees[k]
         return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
 
+    def substep_goals(self, ctrl: np.ndarray) -> np.ndarray:
+        """``[T-1, nsub, 45]`` the servo goal of every physics substep of an executed trajectory whose per-step
+        goals are ``ctrl [T-1, 45]`` (``TrackResult.ctrl``): each step's goal held, or with ``ctrl_ramp`` moved
+        linearly from the previous step's goal (the first step's held), as the tracker simulated them."""
+        ctrl = np.asarray(ctrl, dtype=float)
+        if not self.cfg.ctrl_ramp:
+            return np.repeat(ctrl[:, None], self.nsub, axis=1)
+        start = np.concatenate([ctrl[:1], ctrl[:-1]])
+        w = (np.arange(1, self.nsub + 1) / self.nsub)[None, :, None]
+        return start[:, None] + w * (ctrl - start)[:, None]
+
     def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None, prev_ctrl=None):
         """Roll ``K`` plans out for ``H`` control steps into ``S_buf [K, H, nstate]`` (states at control steps).
 
