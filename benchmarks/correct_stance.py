@@ -22,11 +22,21 @@ substep, and over the control frames where the reference stands on one foot (its
                                 frame's end, averaged over the contacts
   stance_foot_light_frac        of those frames, the fraction where the floor carries less than half the body's
                                 weight on the stance foot (normal contact force at the frame's end)
+  stance_foot_light_frac_reference   the same for the load the reference implies, ``m (g + a_z)`` from its centre
+                                of mass's vertical acceleration (central differences at the control rate): what
+                                a humanoid that followed it exactly would put on its stance foot
+  stance_foot_load_std_over_weight   the standard deviation of the stance foot's normal force over the substeps of
+                                each single-stance phase, over the body's weight (mean over phases): how much the
+                                load bounces within a phase
   stance_foot_slip_mps_mean_light / _loaded   the mean slip in light and in loaded frames
   stance_foot_friction_use_mean  over the stance foot's contacts in those frames: tangential / (mu x normal) force
                                 (tangential: |f1| + |f2| for MuJoCo's pyramidal cone, whose limit that is; the norm
                                 for an elliptic cone)
   stance_foot_friction_at_limit_frac   the fraction of those contacts above 0.95 of their friction cone
+  stance_ankle_beyond_support_frac   fraction of the single-stance substeps whose stance ankle torque (roll or
+                                pitch) lies outside what the foot can hold against the floor with the body's whole
+                                weight on it (``mpc.ankle_support_limits`` at 1): torque that tips the foot onto an edge
+  stance_ankle_roll_nm_p90 / _pitch_nm_p90   90th percentile of the stance ankle's |roll| and |pitch| torque
   saturated_servo_frac_swing_leg   fraction of (substep, servo) pairs of the swing leg at their torque limit
   saturated_servo_frac_stance_leg  ... of the stance leg
   saturated_servo_frac_torso       ... of abdomen and chest
@@ -76,7 +86,7 @@ def main(argv=None) -> int:
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.kinematics.fk import resample
     from physaug.humanoid.mjcf import JOINT_BODIES
-    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+    from physaug.physics.correct.mpc import MPCConfig, MPCTracker, ankle_support_limits
     from physaug.physics.rewards import humanoid_reward, split_state
 
     cfg = MPCConfig.from_dict({"retries": 0, "fallback": None, **json.loads(args.config)})
@@ -91,6 +101,9 @@ def main(argv=None) -> int:
     terms = {"pose": [], "vel": [], "com": []}
     feet_share = []
     fails = []
+    beyond, roll, pitch = [], [], []  # per single-stance substep: the stance ankle's torque against the support
+    ref_light = []  # per single-stance frame: the reference's implied load below half the weight
+    load_std = []  # per single-stance phase: std of the substeps' normal force on the stance foot / weight
     phases = []  # per single-stance phase: the stance ankle's horizontal path and its net displacement (m)
     for i, m in enumerate(kicks):
         hum = build_humanoid(m.skeleton)
@@ -114,10 +127,15 @@ def main(argv=None) -> int:
         d.qpos[:], d.qvel[:] = tr.qpos[0], tr.qvel[0]
         act = [mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_ACTUATOR, a) for a in range(mm.nu)]
         lim = mm.actuator_forcerange[:, 1]
+        support = ankle_support_limits(mm, 1.0)
+        ankle = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{s}_foot_x") for s in "lr"}
         geom = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_foot") for s in "lr"}
         body = {s: mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, f"{s}_foot") for s in "lr"}
         contact = np.asarray(ref.meta["contact"], dtype=float)
         prev = np.zeros(mm.nu, dtype=bool), np.zeros(mm.nu)  # the previous substep: at a limit, force
+        az = np.gradient(np.gradient(ref.com[:, 2], 1.0 / cfg.control_hz), 1.0 / cfg.control_hz)
+        gz = float(np.linalg.norm(mm.opt.gravity))
+        sub_load, last = [], None  # the current phase's substep loads; the previous single-stance frame
         stance_xy = []  # per single-stance frame: (stance foot, frame, foot body xy at its start, at its end)
         goals = tk.substep_goals(tr.ctrl)  # the servo goal of each substep, as the tracker simulated them
         for t in range(len(tr.ctrl)):
@@ -133,13 +151,32 @@ def main(argv=None) -> int:
             e.qpos[:], e.qvel[:] = d.qpos, d.qvel
             mujoco.mj_kinematics(mm, e)
             p0 = e.xpos[body[st]][:2].copy()
+            if sub_load and not (single and last is not None and last == (st, t - 1)):
+                load_std.append(np.std(sub_load) / weight)
+                sub_load = []
+            if single:
+                ref_light.append((gz + az[t + 1]) / gz < 0.5)
+                last = (st, t)
             for s in range(tk.nsub):
                 d.ctrl[:] = goals[t, s]
                 mujoco.mj_step(mm, d)
+                if single:  # the normal force on the stance foot after this substep
+                    e.qpos[:], e.qvel[:], e.ctrl[:], e.qacc_warmstart[:] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
+                    mujoco.mj_forward(mm, e)
+                    f6, fz = np.zeros(6), 0.0
+                    for k in range(e.ncon):
+                        if geom[st] in (e.contact[k].geom1, e.contact[k].geom2):
+                            mujoco.mj_contactForce(mm, e, k, f6)
+                            fz += f6[0]
+                    sub_load.append(fz)
                 at = np.abs(d.actuator_force) >= lim * (1 - 1e-6)
                 flip = at & prev[0] & (np.sign(d.actuator_force) == -np.sign(prev[1]))
                 prev = at, d.actuator_force.copy()
                 if single:
+                    tau, sl = d.actuator_force[ankle[st]:ankle[st] + 2], support[f"{st}_foot"][:2]
+                    beyond.append(bool(np.any((tau < sl[:, 0]) | (tau > sl[:, 1]))))
+                    roll.append(abs(tau[0]))
+                    pitch.append(abs(tau[1]))
                     for g, js in groups.items():
                         sat[g].append(at[js].mean())
                         chat[g].append(flip[js].mean())
@@ -174,6 +211,8 @@ def main(argv=None) -> int:
                 edge += 1 <= n <= 2
                 up = d.xmat[body[st]].reshape(3, 3)[:, 2]
                 tilt.append(np.degrees(np.arccos(np.clip(up[2], -1.0, 1.0))))
+        if sub_load:
+            load_std.append(np.std(sub_load) / weight)
         phases += _phases(stance_xy)
         tk.close()
     print(f"clips: {len(kicks)}")
@@ -192,11 +231,16 @@ def main(argv=None) -> int:
     print(f"stance_foot_slip_mps_mean: {slip.mean():.3f}")
     print(f"stance_foot_slip_mps_p90: {np.percentile(slip, 90):.3f}")
     print(f"stance_foot_light_frac: {light.mean():.3f}")
+    print(f"stance_foot_light_frac_reference: {np.mean(ref_light):.3f}")
+    print(f"stance_foot_load_std_over_weight: {np.mean(load_std):.3f}")
     use = np.asarray(use)
     print(f"stance_foot_friction_use_mean: {use.mean():.3f}")
     print(f"stance_foot_friction_at_limit_frac: {np.mean(use > 0.95):.3f}")
     for name, sel in (("light", light), ("loaded", ~light)):
         print(f"stance_foot_slip_mps_mean_{name}: {slip[sel].mean() if sel.any() else float('nan'):.3f}")
+    print(f"stance_ankle_beyond_support_frac: {np.mean(beyond):.3f}")
+    print(f"stance_ankle_roll_nm_p90: {np.percentile(roll, 90):.1f}")
+    print(f"stance_ankle_pitch_nm_p90: {np.percentile(pitch, 90):.1f}")
     for g, v in sat.items():
         print(f"saturated_servo_frac_{g}: {np.mean(v):.3f}")
     for g, v in chat.items():

@@ -200,6 +200,19 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     assert len(read_manifest(out / "manifest.jsonl")) == 4
     r3 = correct_files(files, out, config=dataclasses.replace(FAST, nthread=1), progress=False)
     assert r3["skipped"] == 3 and r3["written"] == 0
+    # a run.json from before a knob existed: a knob whose default does what the older version did (ankle_support)
+    # resumes, one whose default changed what a run does (ctrl_ramp: older versions held their goals) is refused
+    rec = json.loads(info)
+    for knob, resumes in (("ankle_support", True), ("ctrl_ramp", False)):
+        old = json.loads(info)
+        del old["config"]["config"][knob]
+        (out / "run.json").write_text(json.dumps(old))
+        if resumes:
+            assert correct_files(files, out, config=FAST, progress=False, report=False)["skipped"] == 3
+        else:
+            with pytest.raises(ValidationError, match=r"ctrl_ramp: False -> True"):
+                correct_files(files, out, config=FAST, progress=False, report=False)
+    assert rec["config"]["config"]["ankle_support"] is None
 
 
 def test_worker_processes_match_one_process(tmp_path, clips):
@@ -1110,3 +1123,70 @@ def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
     finally:
         tk.close()
         hold.close()
+
+
+def test_ankle_support_limits_are_the_torques_that_tip_the_foot():
+    """Oracle: MuJoCo's contact physics. A foot box alone on the floor (the humanoid's size, set off sideways so
+    that its two edges are far apart from the ankle, and turned a little), the body's whole mass at the foot body's
+    origin (the ankle), is pushed with an applied torque about the foot frame's roll or pitch axis, each way: the
+    torque at which it tips onto that edge (bisection) is the limit ``ankle_support_limits`` gives, or a little
+    under it (soft contacts). Then the tracker's ankle servos are clamped at the humanoid's limits (MuJoCo's
+    actuator forces), the yaw servo and the rest not."""
+    import mujoco
+
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.correct.mpc import MPCTracker, ankle_support_limits
+
+    hum = build_humanoid(None)
+    m = hum.compile()
+    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "l_foot")
+    size, mass = m.geom_size[g], float(m.body_subtreemass[0])
+    for name, dy in (("l_foot", 0.02), ("r_foot", -0.02)):
+        pos = np.array([0.08, dy, -0.04])
+        quat = np.array([np.cos(0.05), 0.0, 0.0, np.sin(0.05)])  # 5.7 deg of yaw
+        xml = f"""<mujoco><option timestep="0.001"/><worldbody>
+          <geom type="plane" size="2 2 0.1" friction="1 0.005 0.0001"/>
+          <body name="foot" pos="0 0 {-pos[2] + size[2] + 1e-4}"><freejoint/>
+            <inertial pos="0 0 0" mass="{mass}" diaginertia="0.1 0.1 0.1"/>
+            <geom name="{name}" type="box" pos="{pos[0]} {pos[1]} {pos[2]}" size="{size[0]} {size[1]} {size[2]}"
+                  quat="{quat[0]} {quat[1]} {quat[2]} {quat[3]}" friction="1 0.005 0.0001"/></body>
+        </worldbody></mujoco>"""
+        fm = mujoco.MjModel.from_xml_string(xml)
+        lim = ankle_support_limits(fm, 1.0, feet=(name,))[name]
+        assert max(-lim[0, 0], lim[0, 1]) > 1.5 * min(-lim[0, 0], lim[0, 1])  # the two roll edges differ
+
+        def tips(tau) -> bool:
+            d = mujoco.MjData(fm)
+            for _ in range(500):  # the torque in the foot frame, turned to the world as the foot turns
+                d.xfrc_applied[1, 3:] = d.xmat[1].reshape(3, 3) @ tau
+                mujoco.mj_step(fm, d)
+            return np.degrees(np.arccos(np.clip(d.xmat[1, 8], -1.0, 1.0))) > 5.0
+
+        for axis in (0, 1):
+            for side in (0, 1):
+                lo, hi = 0.5, 1.5  # the tipping torque by bisection, as a fraction of the limit
+                assert not tips(np.eye(3)[axis] * lo * lim[axis, side]) and tips(np.eye(3)[axis] * hi * lim[axis, side])
+                for _ in range(8):
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = (lo, mid) if tips(np.eye(3)[axis] * mid * lim[axis, side]) else (mid, hi)
+                # soft contacts let the loaded edge sink a little, so the foot tips a little before the rigid limit
+                assert 0.8 <= lo <= 1.02, (name, axis, side, lo)
+    lims = ankle_support_limits(m, 1.0)
+    assert set(lims) == {"l_foot", "r_foot"}
+    # the tracker's ankle servos saturate at those limits (MuJoCo's own clamp); yaw and every other servo keep theirs
+    tk = MPCTracker(hum, MPCConfig(samples=2, ankle_support=0.5))
+    try:
+        d = mujoco.MjData(tk.m)
+        d.qpos[:] = hum.rest_qpos()
+        for sign in (1.0, -1.0):
+            d.ctrl[:] = sign * 2.0  # far goals: every servo at a limit
+            mujoco.mj_forward(tk.m, d)
+            for name, lim in lims.items():
+                a = mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{name}_x")
+                np.testing.assert_allclose(d.actuator_force[a:a + 2], 0.5 * lim[:, 0 if sign < 0 else 1], rtol=1e-9)
+                assert abs(d.actuator_force[a + 2]) == pytest.approx(m.actuator_forcerange[a + 2, 1])
+            others = [i for i in range(tk.m.nu) if "foot" not in mujoco.mj_id2name(tk.m, mujoco.mjtObj.mjOBJ_ACTUATOR, i)]
+            np.testing.assert_allclose(np.abs(d.actuator_force[others]), m.actuator_forcerange[others, 1])
+    finally:
+        tk.close()
+

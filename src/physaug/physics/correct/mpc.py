@@ -112,6 +112,11 @@ class MPCConfig:
     #: default since 2026-12-17, tenth session) caps the feet, forearms, upper arms and shins
     #: (docs/correct.md "Servos that chattered at their torque limit")
     kv_cap: float = 1.0
+    #: limit each ankle servo's roll and pitch torque to what the foot can hold against the floor: ``ankle_support``
+    #: x the body's weight x the foot box's extent from the ankle in that direction (the quasi-static tipping torque:
+    #: beyond it the foot rolls onto an edge). None: the joint class's limit (about 300 Nm on every axis, while a
+    #: 70-kg body tips its foot sideways at 30-40 Nm). docs/correct.md "Ankle torque within the foot's support"
+    ankle_support: float | None = None
     #: first-order hold of the servo goals: over each control step's substeps the goal moves linearly from the
     #: previous step's goal to this step's (the first step holds its goal). False: each goal is held over its whole
     #: step, so the servos' goals jump every 1/30 s. True (the default since 2026-12-18, twelfth session) lowered
@@ -222,6 +227,8 @@ class MPCConfig:
         if not all(np.isfinite(g) and g > 0 for g in (self.gain_scale, self.foot_gain, self.foot_gain_swing)):
             raise ValidationError(f"MPCConfig: gain_scale, foot_gain and foot_gain_swing must be > 0, got "
                                   f"{self.gain_scale}, {self.foot_gain}, {self.foot_gain_swing}")
+        if self.ankle_support is not None and not (np.isfinite(self.ankle_support) and self.ankle_support > 0):
+            raise ValidationError(f"MPCConfig: ankle_support must be > 0 or null, got {self.ankle_support}")
         if not (np.isfinite(self.kv_cap) and self.kv_cap >= 0):
             raise ValidationError(f"MPCConfig: kv_cap must be >= 0, got {self.kv_cap}")
         if self.mppi_temperature < 0:
@@ -361,6 +368,47 @@ def capped_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
     return np.minimum(kd, lim)
 
 
+def _chord(poly: np.ndarray, axis: int) -> tuple[float, float]:
+    """The extent along the other axis of the convex polygon ``poly [n, 2]`` (vertices in order) on its line
+    through the origin where coordinate ``axis`` is 0 (None, None where the line misses it)."""
+    other, hits = 1 - axis, []
+    for p, q in zip(poly, np.roll(poly, -1, axis=0)):
+        if (p[axis] <= 0.0 <= q[axis] or q[axis] <= 0.0 <= p[axis]) and p[axis] != q[axis]:
+            hits.append(p[other] + (0.0 - p[axis]) * (q[other] - p[other]) / (q[axis] - p[axis]))
+    return (min(hits), max(hits)) if hits else (None, None)
+
+
+def ankle_support_limits(model, scale: float, feet=("l_foot", "r_foot")) -> dict[str, np.ndarray]:
+    """Per foot box geom of ``feet``: ``[2, 2]`` (low, high) limits of the roll and pitch torque (axes x and y of
+    the foot body's frame, the ankle ball joint's) that keep the floor's centre of pressure inside the foot.
+
+    A torque ``tau`` on the foot, held by a floor pushing up with the body's weight ``W`` (``model``'s total mass)
+    at a centre of pressure ``r`` (foot frame, sole flat), balances when ``r x (0, 0, W) = -tau``:
+    ``r_y = -tau_x / W``, ``r_x = tau_y / W``. A pure roll torque needs ``r`` on the sole's chord through the
+    ankle along y, a pure pitch torque on its chord along x (the sole: the box's outline seen from above, in the
+    foot frame); the limits are those chords' ends times ``W`` and ``scale``. The two are applied as independent
+    servo limits, so a torque with both parts may reach past a corner of the sole."""
+    import mujoco
+    from scipy.spatial import ConvexHull
+
+    weight = float(model.body_subtreemass[0] * np.linalg.norm(model.opt.gravity))
+    out = {}
+    for name in feet:
+        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if g < 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+            raise ValidationError(f"ankle_support: the model has no foot box {name!r}")
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+        signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
+        xy = (model.geom_pos[g] + (signs * model.geom_size[g]) @ rot.reshape(3, 3).T)[:, :2]  # foot frame
+        sole = xy[ConvexHull(xy).vertices]
+        (y0, y1), (x0, x1) = _chord(sole, 0), _chord(sole, 1)
+        if None in (y0, x0) or not (y0 < 0 < y1 and x0 < 0 < x1):
+            raise ValidationError(f"ankle_support: the ankle of {name!r} is not above its foot box")
+        out[name] = scale * weight * np.array([[-y1, -y0], [x0, x1]])
+    return out
+
+
 def _phase(w) -> tuple[int, int]:
     """(left, right) stance flags of contact weights ``w [2]`` (1: weight >= 0.5)."""
     return int(w[0] >= 0.5), int(w[1] >= 0.5)
@@ -396,6 +444,11 @@ class MPCTracker(RolloutPoolOwner):
             _scale_servos(self.m, self.kp, self.kd, ankles, float(self.cfg.foot_gain))
         if self.cfg.contact_timeconst is not None:
             self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
+        if self.cfg.ankle_support is not None:
+            for name, lim in ankle_support_limits(self.m, float(self.cfg.ankle_support)).items():
+                a = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{name}_x")  # then _y, _z (yaw kept)
+                self.m.actuator_forcerange[a:a + 2] = lim
+                self.m.actuator_forcelimited[a:a + 2] = 1
         feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
         self.m.geom_condim[feet] = int(self.cfg.foot_condim)
         if self.cfg.foot_torsion is not None:

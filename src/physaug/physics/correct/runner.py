@@ -291,6 +291,10 @@ def _write(out: Path, name: str, res: dict, man) -> dict:
 #: the settings that decide a corrected clip: a folder's clips are only resumed with the same ones (the thread and
 #: worker counts, the file list and the cluster address do not change a clip)
 _RESUME_KEYS = ("method", "config", "seed", "format", "skeleton", "drop_first", "policy")
+#: MPCConfig knobs added after run.json was first written, with the value a run made before them had in effect; a
+#: knob missing from an older run.json takes it (any other missing knob counts as a difference): a folder made
+#: before ``ankle_support`` existed resumes under the default, one made before the goals ramped does not
+_LEGACY_KNOBS = {"ctrl_ramp": False, "ankle_support": None}
 
 
 def _check_resume_settings(out: Path, info: dict) -> None:
@@ -308,6 +312,7 @@ def _check_resume_settings(out: Path, info: dict) -> None:
     for k in _RESUME_KEYS:
         a, b = old.get(k), new.get(k)
         if k == "config" and isinstance(a, dict) and isinstance(b, dict):
+            a = {**{n: v for n, v in _LEGACY_KNOBS.items() if n in b}, **a}
             diff += [f"{n}: {a.get(n, '(unset)')!r} -> {b.get(n, '(unset)')!r}" for n in sorted(set(a) | set(b))
                      if n != "nthread" and a.get(n, "(unset)") != b.get(n, "(unset)")]
         elif a != b:
