@@ -8,7 +8,8 @@ prints ``name: value`` lines: the mean per-step reward (eqs. 14-17, steps after 
 mean frame of the fall. Nothing is trained. Usage: python benchmarks/ppo_sim_rate.py [--rates 120 240 480]
 [--ff-clips 0.5 1.0] (the feed-forward clamp, rad; names get an ``_ff<clip>`` suffix when more than one is given)
 [--kv-caps 0 1] (the environment's servo damping cap, ``kv_cap``; names get a ``_kvcap<c>`` suffix when more than
-one is given)
+one is given) [--ff-support off feasible] (the feed-forward carrying the body on the stance feet, contact
+references only; ``_ffsup<mode>`` suffix)
 """
 from __future__ import annotations
 
@@ -29,6 +30,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ff-clips", type=float, nargs="+", help="feed-forward clamps to compare (default: the config's)")
     ap.add_argument("--kv-caps", type=float, nargs="+", help="servo damping caps to compare (default: the config's)")
     ap.add_argument("--feet", nargs="+", default=["source", "contact"], choices=["source", "contact"])
+    ap.add_argument("--ff-support", nargs="+", default=None, choices=["off", "full", "feasible"],
+                    help="the feed-forward's support modes to compare (contact references only; default: the "
+                         "config's; names get an _ffsup<mode> suffix when more than one is given)")
     args = ap.parse_args(argv)
 
     import ppo as B
@@ -48,12 +52,16 @@ def main(argv=None) -> int:
     probe = StreamEnv(hum, next(iter(sources.values()))[0], 1, residual_force=cfg.residual_force)  # sizes
     ac = B.zero_action(ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden))
     probe.close()
+    sups = args.ff_support or [cfg.ff_support]
     for feet, held in sources.items():
-        for hz, clip, cap in [(hz, clip, cap) for hz in args.rates for clip in clips for cap in caps]:
-            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip), kv_cap=float(cap))
+        for hz, clip, cap, sup in [(hz, clip, cap, sup) for hz in args.rates for clip in clips for cap in caps
+                                   for sup in sups]:
+            if sup != "off" and feet != "contact":
+                continue  # the support needs the contact reference's labels
+            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip), kv_cap=float(cap), ff_support=sup)
             res = track(ac, hum, held, env)
             name = (f"zero_action_{feet}_{int(hz)}hz" + (f"_ff{clip:g}" if len(clips) > 1 else "")
-                    + (f"_kvcap{cap:g}" if len(caps) > 1 else ""))
+                    + (f"_kvcap{cap:g}" if len(caps) > 1 else "") + (f"_ffsup{sup}" if len(sups) > 1 else ""))
             print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
             fell = [r.fell_at if r.fell_at is not None else r.qpos.shape[0] for r in res]
             print(f"{name}_mean_fall_frame: {np.mean(fell):.1f}")

@@ -1190,3 +1190,146 @@ def test_ankle_support_limits_are_the_torques_that_tip_the_foot():
     finally:
         tk.close()
 
+
+
+def _kick_reference(frames: int = 40):
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.kinematics.fk import resample
+
+    m = load_motion(SAMPLE)
+    hum = build_humanoid(m.skeleton)
+    ref = Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="contact")
+    return hum, ref
+
+
+def test_support_wrenches_carry_the_body_as_statics_and_forward_dynamics_say():
+    """Oracles: (1) statics in closed form: a body at rest on one foot is held by a force equal to its weight and a
+    moment equal to its weight's moment about the foot; (2) MuJoCo's forward dynamics: the reference's frames
+    (lifted 2 cm off the floor, so no contact acts), with the feet's support wrenches as applied forces and the
+    feed-forward's joint torques as applied joint forces, reproduce the reference's accelerations, root included,
+    with one foot or two in contact; the plain feed-forward's torques leave the body falling."""
+    import mujoco
+
+    from physaug.physics.correct.mpc import NV, feedforward_targets, support_wrenches
+
+    hum, ref = _kick_reference()
+    m = hum.compile()
+    weight = float(m.body_subtreemass[0] * np.linalg.norm(m.opt.gravity))
+    feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f) for f in ("l_foot", "r_foot")]
+    d = mujoco.MjData(m)
+    # (1) at rest on the right foot
+    d.qpos[:] = hum.rest_qpos()
+    mujoco.mj_inverse(m, d)
+    jacs = [np.zeros((6, NV)) for _ in feet]
+    for b, J in zip(feet, jacs):
+        mujoco.mj_jacBody(m, d, J[:3], J[3:], b)
+    W = support_wrenches(jacs, [0.0, 1.0], d.qfrc_inverse[:6].copy())
+    np.testing.assert_array_equal(W[0], 0.0)
+    np.testing.assert_allclose(W[1][:3], [0.0, 0.0, weight], rtol=1e-9, atol=1e-6)
+    np.testing.assert_allclose(W[1][3:], np.cross(d.subtree_com[0] - d.xpos[feet[1]], [0.0, 0.0, weight]),
+                               rtol=1e-9, atol=1e-6)
+    W = support_wrenches(jacs, [0.3, 0.7], d.qfrc_inverse[:6].copy())  # two feet: the heavier share carries more
+    assert W[0][2] + W[1][2] == pytest.approx(weight, rel=1e-9) and 0.0 < W[0][2] < W[1][2]
+    # (2) forward dynamics round trip on the lifted reference
+    ref.qpos[:, 2] += 0.02
+    T = ref.n_frames
+    qacc = np.zeros((T, NV))
+    qacc[1:-1] = (ref.qvel[2:] - ref.qvel[:-2]) * (ref.fps / 2.0)
+    qacc[0], qacc[-1] = qacc[1], qacc[-2]
+    kp3 = np.repeat(np.asarray(hum.kp, dtype=float), 3)
+    contact = np.asarray(ref.meta["contact"], dtype=float)
+    two = np.tile([0.3, 0.7], (T, 1))  # both feet share the support, unevenly
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+    checked = 0
+    for weights, stance in ((contact, None), (two, None), (None, None)):
+        tau = feedforward_targets(m, ref, np.asarray(hum.kp, float), np.asarray(hum.kd, float), clip=1e9, lead=0.0,
+                                  contact=weights) * kp3
+        errs, falls = [], []
+        for t in range(T):
+            if weights is not None and not np.any(weights[t] > 0):
+                continue
+            d.qpos[:], d.qvel[:] = ref.qpos[t], ref.qvel[t]
+            mujoco.mj_forward(m, d)
+            assert d.ncon == 0
+            d.qfrc_applied[:] = 0.0
+            d.qfrc_applied[6:] = tau[t]
+            d.xfrc_applied[:] = 0.0
+            if weights is not None:
+                d.qacc[:] = qacc[t]
+                mujoco.mj_inverse(m, d)
+                for b, J in zip(feet, jacs):
+                    mujoco.mj_jacBody(m, d, J[:3], J[3:], b)
+                for b, Wf in zip(feet, support_wrenches(jacs, weights[t], d.qfrc_inverse[:6].copy())):
+                    # xfrc_applied acts at the body's centre of mass: move the moment there from the body's origin
+                    d.xfrc_applied[b, :3] = Wf[:3]
+                    d.xfrc_applied[b, 3:] = Wf[3:] + np.cross(d.xpos[b] - d.xipos[b], Wf[:3])
+            mujoco.mj_forward(m, d)
+            errs.append(np.abs(d.qacc - qacc[t]).max() / max(1.0, np.abs(qacc[t]).max()))
+            falls.append(d.qacc[2] - qacc[t, 2])
+            checked += 1
+        if weights is None:
+            assert np.median(falls) < -5.0  # no support: the body falls (-9.8 m/s^2 against the reference's own)
+        else:
+            assert max(errs) < 1e-6, max(errs)
+    assert checked > 2 * T - 10
+
+
+def test_feasible_wrench_keeps_what_a_floor_can_push_and_cuts_the_rest():
+    """Closed forms on a flat and on a turned foot: a wrench whose centre of pressure lies inside the sole and whose
+    force lies inside the friction cone comes back unchanged; one whose centre of pressure lies past the toe or the
+    side gets it on that edge, with the force and the moment about the foot's vertical axis through the ankle kept;
+    too much horizontal force is cut to the cone; a floor that would have to pull gives nothing."""
+    from physaug import rotations as R
+    from physaug.physics.correct.mpc import feasible_wrench
+
+    sole = (-0.06, 0.22, -0.04, 0.05, -0.07)  # x0, x1, y0, y1, z
+    for Rm in (np.eye(3), R.to_matrix(R.from_rotvec(np.array([0.05, -0.1, 0.8])))):
+        def wrench(r, F, mz):  # foot frame: a force F at the centre of pressure r on the sole, a yaw moment mz
+            Ff = np.asarray(F, dtype=float)
+            return np.r_[Rm @ Ff, Rm @ (np.cross([r[0], r[1], sole[4]], Ff) + [0.0, 0.0, mz])]
+
+        def local(W):
+            return np.r_[Rm.T @ W[:3], Rm.T @ W[3:]]
+
+        W = wrench((0.1, 0.02), (30.0, -20.0, 700.0), 3.0)
+        np.testing.assert_allclose(feasible_wrench(W, Rm, sole, 1.0), W, atol=1e-9)
+        for r, edge in (((0.5, 0.02), (0.22, 0.02)), ((0.0, -0.3), (0.0, -0.04)), ((-0.2, 0.09), (-0.06, 0.05))):
+            W = wrench(r, (30.0, -20.0, 700.0), 3.0)
+            out, want = local(feasible_wrench(W, Rm, sole, 1.0)), local(wrench(edge, (30.0, -20.0, 700.0), 3.0))
+            np.testing.assert_allclose(out[:5], want[:5], atol=1e-9)
+            assert out[5] == pytest.approx(local(W)[5], abs=1e-9)
+        W = wrench((0.1, 0.0), (600.0, 800.0, 500.0), 0.0)
+        out, want = local(feasible_wrench(W, Rm, sole, 0.8)), local(wrench((0.1, 0.0), (240.0, 320.0, 500.0), 0.0))
+        np.testing.assert_allclose(out[:5], want[:5], atol=1e-9)
+        assert out[5] == pytest.approx(local(W)[5], abs=1e-9)
+        np.testing.assert_array_equal(feasible_wrench(wrench((0.1, 0.0), (10.0, 0.0, -50.0), 0.0), Rm, sole, 1.0), 0.0)
+
+
+def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
+    """A reference without contact labels is refused by name. With them, one nominal sample (no noise, the same
+    start and feedback), the first executed goals of the supported and the plain tracker differ by the difference
+    of ``feedforward_targets`` with and without the labels (the oracle) at the step's frame, and by nothing else."""
+    from physaug.humanoid import Retargeter
+    from physaug.kinematics.fk import resample
+    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+
+    hum, ref = _kick_reference()
+    m = load_motion(SAMPLE)
+    plain_ref = Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="source")
+    base = dict(samples=1, horizon=2, knots=1, retries=0, fallback=None)
+    tk = MPCTracker(hum, MPCConfig(**base, ff_support="feasible"))
+    off = MPCTracker(hum, MPCConfig(**base))
+    try:
+        with pytest.raises(ValidationError, match="ff_support 'feasible' needs the reference's contact labels"):
+            tk.track(plain_ref, max_steps=1)
+        a, b = tk.track(ref, max_steps=1), off.track(ref, max_steps=1)
+        contact = np.asarray(ref.meta["contact"], dtype=float)
+        sup = feedforward_targets(tk.m, ref, tk.kp, tk.kd, 0.5, 1.0, contact=contact, feasible=True)
+        plain = feedforward_targets(off.m, ref, off.kp, off.kd, 0.5, 1.0)
+        assert np.abs(sup[1] - plain[1]).max() > 0.01  # the support moves the goals
+        np.testing.assert_allclose(a.ctrl[0] - b.ctrl[0], sup[1] - plain[1], atol=1e-12)
+    finally:
+        tk.close()
+        off.close()
+    with pytest.raises(ValidationError, match="ff_support"):
+        MPCConfig(ff_support="yes").validate()

@@ -289,6 +289,39 @@ def test_feedforward_offsets(setup):
     assert np.abs(ff.sim.qpos - plain.sim.qpos).max() > 1e-4
 
 
+def test_feedforward_support_offsets(setup, hdm_kick):
+    """ff_support: the environment steps with the supported feed-forward of the frame aimed at (the oracle:
+    ``feedforward_targets`` with the reference's contact labels, the servo goals set by hand); a reference without
+    contact labels is refused by name."""
+    hum, ref = setup
+    from physaug.errors import ValidationError
+    from physaug.physics.correct.mpc import feedforward_targets
+    from physaug.physics.env import pd_targets
+
+    cref = Retargeter(hum, hdm_kick.skeleton).to_reference(hdm_kick, fps=30.0, feet="contact")
+    sup = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True,
+                    ff_support="feasible")
+    manual = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False)
+    plain = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5)
+    off = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5, contact=cref.meta["contact"],
+                              feasible=True)
+    assert np.abs(off - plain).max() > 0.01
+    for e in (sup, manual):
+        e.load([0], [cref])
+        e.reset_idx(np.array([0]))
+    a = np.zeros((1, 45))
+    for t in range(3):
+        sup.step(a)
+        manual.sim.step(pd_targets(cref.qpos[t + 1][None], a) + off[t + 1][None], manual.nsub)
+    np.testing.assert_allclose(sup.sim.qpos, manual.sim.qpos, atol=1e-12)
+    env = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True, ff_support="full")
+    with pytest.raises(ValidationError, match="needs references with contact labels"):
+        env.load([0], [ref])
+    env.close()
+    with pytest.raises(ValidationError, match="ff_support"):
+        StreamEnv(hum, ref, 1, nthread=1, feedforward=True, ff_support="yes")
+
+
 def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
     hum, ref = setup
     from physaug.physics.correct.mpc import TrackResult as MPCTrackResult

@@ -73,6 +73,9 @@ def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, 
     assert tk.cfg.ctrl_ramp is False
     with pytest.raises(ValidationError, match="ctrl_ramp"):
         mpc_config_for(env_cfg, ctrl_ramp=True)
+    assert tk.cfg.ff_support == env_cfg.get("ff_support", "off") == "off"
+    with pytest.raises(ValidationError, match="ff_support 'feasible' differs from the environment's 'off'"):
+        mpc_config_for(env_cfg, ff_support="feasible")
     # and a wrong convention (the goals taken as actions) does not
     assert np.abs(pd_targets(ref.qpos[1:n + 1], tr.ctrl) - tr.ctrl).max() > 1e-3
 

@@ -77,6 +77,11 @@ class MPCConfig:
     stance_noise: float = 1.0
     feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
     ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
+    #: the feed-forward's inverse dynamics puts the root's residual (the floor's support) on the feet the reference
+    #: has in contact, so that the stance leg's torques carry the body: "full" all of it, "feasible" the part a floor
+    #: can apply to each foot (no pull, friction cone, centre of pressure inside the sole), "off" none (the residual
+    #: is dropped and the legs' torques hold only themselves; docs/correct.md "A feed-forward that carries the body")
+    ff_support: str = "off"
     ff_lead: float = 1.0  #: fraction of the servo velocity lead ``kv/kp * omega^`` in the feed-forward term
     ff_lead_scale: dict = field(default_factory=dict)  #: per joint group (as sigma_scale), times ff_lead (default 1)
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
@@ -272,6 +277,8 @@ class MPCConfig:
             raise ValidationError("MPCConfig: foot_torsion and foot_roll must be >= 0")
         if self.impratio <= 0 or self.noslip_iterations < 0:
             raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
+        if self.ff_support not in ("off", "full", "feasible"):
+            raise ValidationError(f"MPCConfig: ff_support must be 'off', 'full' or 'feasible', got {self.ff_support!r}")
         if not isinstance(self.toe_floor, (bool, np.bool_)):
             raise ValidationError(f"MPCConfig: toe_floor must be true or false, got {self.toe_floor!r}")
         if self.reference_feet not in ("contact", "source"):
@@ -298,15 +305,49 @@ class TrackResult:
     ctrl: np.ndarray | None = None
 
 
+#: m, the lever that weighs a contact moment against a contact force where two feet share the support
+#: (:func:`support_wrenches`)
+SUPPORT_LEVER = 0.1
+
+
+def support_wrenches(jacs: list[np.ndarray], weights, residual: np.ndarray) -> list[np.ndarray]:
+    """World wrenches ``[6]`` (force, moment) on the feet that supply a floating body's root residual.
+
+    ``jacs``: per foot its ``[6, nv]`` body Jacobian (``mj_jacBody``: translation of its origin, then rotation);
+    ``weights``: per foot its share of the support (the reference's contact weight; a foot at 0 carries nothing);
+    ``residual [6]``: the root's generalized force that inverse dynamics found no actuator for (free joint: world
+    force, then the moment in the root's frame). Returns the wrenches ``W_i`` with ``sum_i J_i[:, :6]^T W_i =
+    residual`` of least weighted norm (each foot's squared force plus squared moment over ``SUPPORT_LEVER^2``,
+    divided by its weight): one foot in contact carries it all, two share it by their weights."""
+    w = np.asarray(weights, dtype=float)
+    on = [i for i in range(len(jacs)) if w[i] > 0.0]
+    out = [np.zeros(6) for _ in jacs]
+    if not on:
+        return out
+    B = np.hstack([jacs[i][:, :6].T for i in on])  # [6, 6n]: foot wrenches -> the root's generalized force
+    D = np.concatenate([w[i] * np.r_[np.ones(3), np.full(3, SUPPORT_LEVER ** 2)] for i in on])
+    lam = np.linalg.solve((B * D) @ B.T, residual)
+    W = D * (B.T @ lam)
+    for k, i in enumerate(on):
+        out[i] = W[6 * k:6 * k + 6]
+    return out
+
+
 def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
-                        clip: float = 0.5, lead: float | np.ndarray = 1.0) -> np.ndarray:
+                        clip: float = 0.5, lead: float | np.ndarray = 1.0, contact: np.ndarray | None = None,
+                        feet=("l_foot", "r_foot"), feasible: bool = False) -> np.ndarray:
     """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
 
     ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
     of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``; ``kp`` and ``kd``
     are per joint ``[15]`` or per frame and joint ``[T, 15]`` (gains that change with the contact phase).
-    The 6 root components of ``tau`` (the residual the actuators cannot supply) are
-    ignored."""
+    The 6 root components of ``tau`` are the residual the actuators cannot supply: the floor's support, since the
+    reference's feet rest on the floor without pressing into it. Without ``contact`` they are ignored, so the
+    joints' torques hold the legs but not the body on them. With ``contact [T, 2]`` (the reference's contact
+    weights of ``feet``) the residual is put on the feet in contact (:func:`support_wrenches`) and the joints
+    get the torques that carry it, ``tau_joints - sum_i (J_i^T W_i)_joints``; frames with no foot in contact keep
+    the plain torques. ``feasible``: each foot's wrench is first cut to what the floor can apply to it
+    (:func:`feasible_wrench`: no pull, friction cone, centre of pressure inside the sole)."""
     import mujoco
 
     T = ref.n_frames
@@ -316,12 +357,28 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
         qacc[0], qacc[-1] = qacc[1], qacc[-2]
     d = mujoco.MjData(mjmodel)
     tau = np.zeros((T, NV))
+    if contact is not None:
+        contact = np.asarray(contact, dtype=float)
+        if contact.shape != (T, len(feet)):
+            raise ValidationError(f"feedforward_targets: contact shape {contact.shape}, expected {(T, len(feet))}")
+        bodies = [mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet]
+        jacs = [np.zeros((6, NV)) for _ in feet]
+        if feasible:
+            soles = [foot_sole(mjmodel, f) for f in feet]
+            mus = [float(mjmodel.geom_friction[mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_GEOM, f), 0]) for f in feet]
     for t in range(T):
         d.qpos[:] = ref.qpos[t]
         d.qvel[:] = ref.qvel[t]
         d.qacc[:] = qacc[t]
         mujoco.mj_inverse(mjmodel, d)
         tau[t] = d.qfrc_inverse
+        if contact is not None and np.any(contact[t] > 0.0):
+            for b, J in zip(bodies, jacs):
+                mujoco.mj_jacBody(mjmodel, d, J[:3], J[3:], b)
+            for i, (J, Wf) in enumerate(zip(jacs, support_wrenches(jacs, contact[t], tau[t, :6]))):
+                if feasible and contact[t, i] > 0.0:
+                    Wf = feasible_wrench(Wf, d.xmat[bodies[i]].reshape(3, 3), soles[i], mus[i])
+                tau[t] -= J.T @ Wf
     kp3 = np.repeat(kp, 3, axis=-1)
     kd3 = np.repeat(kd, 3, axis=-1)
     lead3 = np.repeat(np.broadcast_to(np.asarray(lead, dtype=float), kp.shape[-1:]), 3)
@@ -378,6 +435,28 @@ def _chord(poly: np.ndarray, axis: int) -> tuple[float, float]:
     return (min(hits), max(hits)) if hits else (None, None)
 
 
+def foot_sole(model, name: str) -> tuple[float, float, float, float, float]:
+    """The sole of foot box geom ``name`` in its body's frame: ``(x0, x1, y0, y1, z)``, the ends of its chords
+    through the body's origin (the ankle) along x and along y (the box's outline seen from above) and the height of
+    its lowest corner."""
+    import mujoco
+    from scipy.spatial import ConvexHull
+
+    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    if g < 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
+        raise ValidationError(f"foot_sole: the model has no foot box {name!r}")
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
+    corners = model.geom_pos[g] + (signs * model.geom_size[g]) @ rot.reshape(3, 3).T  # [8, 3] foot frame
+    xy = corners[:, :2]
+    sole = xy[ConvexHull(xy).vertices]
+    (y0, y1), (x0, x1) = _chord(sole, 0), _chord(sole, 1)
+    if None in (y0, x0) or not (y0 < 0 < y1 and x0 < 0 < x1):
+        raise ValidationError(f"foot_sole: the ankle of {name!r} is not above its foot box")
+    return float(x0), float(x1), float(y0), float(y1), float(corners[:, 2].min())
+
+
 def ankle_support_limits(model, scale: float, feet=("l_foot", "r_foot")) -> dict[str, np.ndarray]:
     """Per foot box geom of ``feet``: ``[2, 2]`` (low, high) limits of the roll and pitch torque (axes x and y of
     the foot body's frame, the ankle ball joint's) that keep the floor's centre of pressure inside the foot.
@@ -385,28 +464,37 @@ def ankle_support_limits(model, scale: float, feet=("l_foot", "r_foot")) -> dict
     A torque ``tau`` on the foot, held by a floor pushing up with the body's weight ``W`` (``model``'s total mass)
     at a centre of pressure ``r`` (foot frame, sole flat), balances when ``r x (0, 0, W) = -tau``:
     ``r_y = -tau_x / W``, ``r_x = tau_y / W``. A pure roll torque needs ``r`` on the sole's chord through the
-    ankle along y, a pure pitch torque on its chord along x (the sole: the box's outline seen from above, in the
-    foot frame); the limits are those chords' ends times ``W`` and ``scale``. The two are applied as independent
-    servo limits, so a torque with both parts may reach past a corner of the sole."""
-    import mujoco
-    from scipy.spatial import ConvexHull
-
+    ankle along y, a pure pitch torque on its chord along x (:func:`foot_sole`); the limits are those chords'
+    ends times ``W`` and ``scale``. The two are applied as independent servo limits, so a torque with both parts
+    may reach past a corner of the sole."""
     weight = float(model.body_subtreemass[0] * np.linalg.norm(model.opt.gravity))
     out = {}
     for name in feet:
-        g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-        if g < 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
-            raise ValidationError(f"ankle_support: the model has no foot box {name!r}")
-        rot = np.zeros(9)
-        mujoco.mju_quat2Mat(rot, model.geom_quat[g])
-        signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
-        xy = (model.geom_pos[g] + (signs * model.geom_size[g]) @ rot.reshape(3, 3).T)[:, :2]  # foot frame
-        sole = xy[ConvexHull(xy).vertices]
-        (y0, y1), (x0, x1) = _chord(sole, 0), _chord(sole, 1)
-        if None in (y0, x0) or not (y0 < 0 < y1 and x0 < 0 < x1):
-            raise ValidationError(f"ankle_support: the ankle of {name!r} is not above its foot box")
+        x0, x1, y0, y1, _ = foot_sole(model, name)
         out[name] = scale * weight * np.array([[-y1, -y0], [x0, x1]])
     return out
+
+
+def feasible_wrench(W: np.ndarray, R: np.ndarray, sole, mu: float) -> np.ndarray:
+    """The part of a world wrench ``W [6]`` (force, moment about the foot body's origin) that a floor can apply to a
+    flat foot: the normal force not negative, the horizontal force inside the friction cone (``mu``), the centre
+    of pressure inside the sole (``sole`` from :func:`foot_sole`; ``R [3, 3]`` the foot body's orientation, its z
+    taken as the floor's normal) and the moment about the foot's z axis through the ankle kept (the ankle's yaw
+    torque). Nothing where the floor would have to pull."""
+    x0, x1, y0, y1, zs = sole
+    F, M = R.T @ W[:3], R.T @ W[3:]  # foot frame
+    if F[2] <= 0.0:
+        return np.zeros(6)
+    # the centre of pressure r = (rx, ry, zs) of the force F with the moment M about the origin (M = r x F + a yaw
+    # moment), moved into the sole; then the horizontal force cut to the cone, at that centre of pressure
+    ry = float(np.clip((M[0] + zs * F[1]) / F[2], y0, y1))
+    rx = float(np.clip((zs * F[0] - M[1]) / F[2], x0, x1))
+    h = float(np.hypot(F[0], F[1]))
+    if h > mu * F[2]:
+        F[:2] *= mu * F[2] / h
+    Mf = np.cross(np.array([rx, ry, zs]), F)
+    Mf[2] = M[2]
+    return np.r_[R @ F, R @ Mf]
 
 
 def _phase(w) -> tuple[int, int]:
@@ -686,6 +774,9 @@ class MPCTracker(RolloutPoolOwner):
                 "up": rxmat[pad, 0, :, 2]}
         ref_jq = ref.qpos[pad, 7:].reshape(-1, 15, 4)
         contact = ref.meta.get("contact") if isinstance(ref.meta, dict) or hasattr(ref.meta, "get") else None
+        if contact is None and c.ff_support != "off":
+            raise ValidationError(f"MPC: ff_support {c.ff_support!r} needs the reference's contact labels "
+                                  "(Retargeter.to_reference(feet=\"contact\")); this reference has none")
         contact = np.zeros((T, 2)) if contact is None else np.asarray(contact, dtype=float)
         refs["contact"] = contact[pad]
         fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
@@ -694,7 +785,9 @@ class MPCTracker(RolloutPoolOwner):
             # the servo offsets that give the reference's torques, with each frame's contact-phase gains
             gains = [self._phase_models[_phase(w)][1:] for w in contact]
             kp_t, kd_t = (np.stack([g[i] for g in gains]) for i in (0, 1))
-            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead)[pad]
+            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead,
+                                     contact=None if c.ff_support == "off" else contact,
+                                     feasible=c.ff_support == "feasible")[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))

@@ -294,7 +294,7 @@ _RESUME_KEYS = ("method", "config", "seed", "format", "skeleton", "drop_first", 
 #: MPCConfig knobs added after run.json was first written, with the value a run made before them had in effect; a
 #: knob missing from an older run.json takes it (any other missing knob counts as a difference): a folder made
 #: before ``ankle_support`` existed resumes under the default, one made before the goals ramped does not
-_LEGACY_KNOBS = {"ctrl_ramp": False, "ankle_support": None}
+_LEGACY_KNOBS = {"ctrl_ramp": False, "ankle_support": None, "ff_support": "off"}
 
 
 def _check_resume_settings(out: Path, info: dict) -> None:

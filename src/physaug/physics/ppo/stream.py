@@ -96,13 +96,19 @@ class StreamEnv(_Core):
             policy's action is then a correction on top of it.
         kv_cap: cap each servo's kv at ``kv_cap x 2 I / dt``, as the sampling corrector does
             (:func:`physaug.physics.correct.mpc.cap_servo_damping`; 0, the default: the model's kv).
+        ff_support: with ``feedforward``, put the inverse dynamics' root residual (the floor's support) on the
+            feet the reference has in contact, as the sampling corrector's ``MPCConfig.ff_support`` ("off", the
+            default; "full"; "feasible"); needs references with contact labels (``feet="contact"``).
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
                  sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
-                 kv_cap: float = 0.0):
+                 kv_cap: float = 0.0, ff_support: str = "off"):
+        if ff_support not in ("off", "full", "feasible"):
+            raise ValidationError(f"StreamEnv: ff_support must be 'off', 'full' or 'feasible', got {ff_support!r}")
+        self.ff_support = ff_support
         if not (np.isfinite(kv_cap) and kv_cap >= 0):
             raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
         super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
@@ -176,12 +182,19 @@ class StreamEnv(_Core):
             self.slot_id[i] = -1 if ids is None else int(ids[k])
 
     def _ff(self, r: ReferenceTrajectory) -> np.ndarray:
-        key = (id(self.model), self.ff_clip, self.sim.dt, self.kv_cap)
+        key = (id(self.model), self.ff_clip, self.sim.dt, self.kv_cap, self.ff_support)
         per = _FF_CACHE.setdefault(r, {})  # a pooled motion is loaded many times: compute once
         if key not in per:
             from physaug.physics.correct.mpc import feedforward_targets
 
-            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip)
+            contact = None
+            if self.ff_support != "off":
+                contact = r.meta.get("contact") if hasattr(r.meta, "get") else None
+                if contact is None:
+                    raise ValidationError(f"StreamEnv: ff_support {self.ff_support!r} needs references with contact "
+                                          "labels (reference_feet \"contact\")")
+            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip,
+                                           contact=contact, feasible=self.ff_support == "feasible")
         return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
