@@ -184,10 +184,8 @@ def main(argv=None) -> int:
                 frames += 1
                 n = sum(1 for k in range(d.ncon) if geom[st] in (d.contact[k].geom1, d.contact[k].geom2))
                 air += n == 0
-                # the state at the frame's end, its contacts, forces and velocities computed afresh (after mj_step
-                # MjData holds those of the step's start)
-                e.qpos[:], e.qvel[:], e.ctrl[:], e.qacc_warmstart[:] = d.qpos, d.qvel, d.ctrl, d.qacc_warmstart
-                mujoco.mj_forward(mm, e)
+                # ``e`` holds the state at the frame's end, its contacts, forces and velocities computed afresh by the
+                # last substep's mj_forward (after mj_step MjData holds those of the step's start)
                 stance_xy.append((st, t, p0, e.xpos[body[st]][:2].copy()))
                 ks = [k for k in range(e.ncon) if geom[st] in (e.contact[k].geom1, e.contact[k].geom2)]
                 if ks:  # the foot's speed over the control step, its slip at the contacts, the floor's normal force

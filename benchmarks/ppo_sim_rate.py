@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--ff-clips", type=float, nargs="+", help="feed-forward clamps to compare (default: the config's)")
     ap.add_argument("--kv-caps", type=float, nargs="+", help="servo damping caps to compare (default: the config's)")
     ap.add_argument("--feet", nargs="+", default=["source", "contact"], choices=["source", "contact"])
-    ap.add_argument("--ff-support", nargs="+", default=None, choices=["off", "full", "feasible"],
+    ap.add_argument("--ff-support", nargs="+", default=None, choices=["off", "full", "feasible"],  # mpc.FF_SUPPORT_MODES
                     help="the feed-forward's support modes to compare (contact references only; default: the "
                          "config's; names get an _ffsup<mode> suffix when more than one is given)")
     args = ap.parse_args(argv)

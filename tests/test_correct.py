@@ -1243,7 +1243,7 @@ def test_support_wrenches_carry_the_body_as_statics_and_forward_dynamics_say():
     checked = 0
     for weights, stance in ((contact, None), (two, None), (None, None)):
         tau = feedforward_targets(m, ref, np.asarray(hum.kp, float), np.asarray(hum.kd, float), clip=1e9, lead=0.0,
-                                  contact=weights) * kp3
+                                  contact=weights, support="off" if weights is None else "full") * kp3
         errs, falls = [], []
         for t in range(T):
             if weights is not None and not np.any(weights[t] > 0):
@@ -1324,7 +1324,7 @@ def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
             tk.track(plain_ref, max_steps=1)
         a, b = tk.track(ref, max_steps=1), off.track(ref, max_steps=1)
         contact = np.asarray(ref.meta["contact"], dtype=float)
-        sup = feedforward_targets(tk.m, ref, tk.kp, tk.kd, 0.5, 1.0, contact=contact, feasible=True)
+        sup = feedforward_targets(tk.m, ref, tk.kp, tk.kd, 0.5, 1.0, contact=contact, support="feasible")
         plain = feedforward_targets(off.m, ref, off.kp, off.kd, 0.5, 1.0)
         assert np.abs(sup[1] - plain[1]).max() > 0.01  # the support moves the goals
         np.testing.assert_allclose(a.ctrl[0] - b.ctrl[0], sup[1] - plain[1], atol=1e-12)

@@ -304,7 +304,7 @@ def test_feedforward_support_offsets(setup, hdm_kick):
     manual = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False)
     plain = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5)
     off = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5, contact=cref.meta["contact"],
-                              feasible=True)
+                              support="feasible")
     assert np.abs(off - plain).max() > 0.01
     for e in (sup, manual):
         e.load([0], [cref])

@@ -277,8 +277,8 @@ class MPCConfig:
             raise ValidationError("MPCConfig: foot_torsion and foot_roll must be >= 0")
         if self.impratio <= 0 or self.noslip_iterations < 0:
             raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
-        if self.ff_support not in ("off", "full", "feasible"):
-            raise ValidationError(f"MPCConfig: ff_support must be 'off', 'full' or 'feasible', got {self.ff_support!r}")
+        if self.ff_support not in FF_SUPPORT_MODES:
+            raise ValidationError(f"MPCConfig: ff_support must be one of {FF_SUPPORT_MODES}, got {self.ff_support!r}")
         if not isinstance(self.toe_floor, (bool, np.bool_)):
             raise ValidationError(f"MPCConfig: toe_floor must be true or false, got {self.toe_floor!r}")
         if self.reference_feet not in ("contact", "source"):
@@ -304,6 +304,9 @@ class TrackResult:
     #: substeps (``ctrl[0]`` held)
     ctrl: np.ndarray | None = None
 
+
+#: how the feed-forward treats the root's residual (``MPCConfig.ff_support``, ``feedforward_targets(support=)``)
+FF_SUPPORT_MODES = ("off", "full", "feasible")
 
 #: m, the lever that weighs a contact moment against a contact force where two feet share the support
 #: (:func:`support_wrenches`)
@@ -335,19 +338,20 @@ def support_wrenches(jacs: list[np.ndarray], weights, residual: np.ndarray) -> l
 
 def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
                         clip: float = 0.5, lead: float | np.ndarray = 1.0, contact: np.ndarray | None = None,
-                        feet=("l_foot", "r_foot"), feasible: bool = False) -> np.ndarray:
+                        support: str = "off", feet=("l_foot", "r_foot")) -> np.ndarray:
     """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
 
     ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
     of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``; ``kp`` and ``kd``
     are per joint ``[15]`` or per frame and joint ``[T, 15]`` (gains that change with the contact phase).
     The 6 root components of ``tau`` are the residual the actuators cannot supply: the floor's support, since the
-    reference's feet rest on the floor without pressing into it. Without ``contact`` they are ignored, so the
-    joints' torques hold the legs but not the body on them. With ``contact [T, 2]`` (the reference's contact
-    weights of ``feet``) the residual is put on the feet in contact (:func:`support_wrenches`) and the joints
-    get the torques that carry it, ``tau_joints - sum_i (J_i^T W_i)_joints``; frames with no foot in contact keep
-    the plain torques. ``feasible``: each foot's wrench is first cut to what the floor can apply to it
-    (:func:`feasible_wrench`: no pull, friction cone, centre of pressure inside the sole)."""
+    reference's feet rest on the floor without pressing into it. ``support`` "off": they are ignored, so the
+    joints' torques hold the legs but not the body on them. "full": the residual is put on the feet the contact
+    labels ``contact [T, 2]`` (the reference's contact weights of ``feet``) have in contact
+    (:func:`support_wrenches`), and the joints get the torques that carry it, ``tau_joints - sum_i (J_i^T
+    W_i)_joints``; frames with no foot in contact keep the plain torques. "feasible": the same, each foot's wrench
+    first cut to what the floor can apply to it (:func:`feasible_wrench`: no pull, friction cone, centre of
+    pressure inside the sole)."""
     import mujoco
 
     T = ref.n_frames
@@ -357,7 +361,14 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
         qacc[0], qacc[-1] = qacc[1], qacc[-2]
     d = mujoco.MjData(mjmodel)
     tau = np.zeros((T, NV))
-    if contact is not None:
+    if support not in FF_SUPPORT_MODES:
+        raise ValidationError(f"feedforward_targets: support must be one of {FF_SUPPORT_MODES}, got {support!r}")
+    feasible = support == "feasible"
+    if support == "off":
+        contact = None
+    elif contact is None:
+        raise ValidationError(f"feedforward_targets: support {support!r} needs the reference's contact labels")
+    else:
         contact = np.asarray(contact, dtype=float)
         if contact.shape != (T, len(feet)):
             raise ValidationError(f"feedforward_targets: contact shape {contact.shape}, expected {(T, len(feet))}")
@@ -785,9 +796,8 @@ class MPCTracker(RolloutPoolOwner):
             # the servo offsets that give the reference's torques, with each frame's contact-phase gains
             gains = [self._phase_models[_phase(w)][1:] for w in contact]
             kp_t, kd_t = (np.stack([g[i] for g in gains]) for i in (0, 1))
-            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead,
-                                     contact=None if c.ff_support == "off" else contact,
-                                     feasible=c.ff_support == "feasible")[pad]
+            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead, contact=contact,
+                                     support=c.ff_support)[pad]
         else:
             ff = np.zeros((len(pad), NU))
         qpos_out = np.zeros((T, NQ))

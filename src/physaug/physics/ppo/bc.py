@@ -103,9 +103,8 @@ def _env_feedforward(tracker, humanoid, ref, env_cfg: dict):
     if not env_cfg.get("feedforward"):
         return None
     kd = capped_damping(tracker.m, humanoid.kd, float(env_cfg.get("kv_cap", 0.0)))  # the environment's servos
-    sup = env_cfg.get("ff_support", "off")
     return feedforward_targets(tracker.m, ref, humanoid.kp, kd, float(env_cfg.get("ff_clip", 0.5)),
-                               contact=None if sup == "off" else ref.meta.get("contact"), feasible=sup == "feasible")
+                               contact=ref.meta.get("contact"), support=env_cfg.get("ff_support", "off"))
 
 
 def _pairs(tr, ref, n: int, ff, t: int = 0):

@@ -106,8 +106,10 @@ class StreamEnv(_Core):
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
                  kv_cap: float = 0.0, ff_support: str = "off"):
-        if ff_support not in ("off", "full", "feasible"):
-            raise ValidationError(f"StreamEnv: ff_support must be 'off', 'full' or 'feasible', got {ff_support!r}")
+        from physaug.physics.correct.mpc import FF_SUPPORT_MODES
+
+        if ff_support not in FF_SUPPORT_MODES:
+            raise ValidationError(f"StreamEnv: ff_support must be one of {FF_SUPPORT_MODES}, got {ff_support!r}")
         self.ff_support = ff_support
         if not (np.isfinite(kv_cap) and kv_cap >= 0):
             raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
@@ -194,7 +196,7 @@ class StreamEnv(_Core):
                     raise ValidationError(f"StreamEnv: ff_support {self.ff_support!r} needs references with contact "
                                           "labels (reference_feet \"contact\")")
             per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip,
-                                           contact=contact, feasible=self.ff_support == "feasible")
+                                           contact=contact, support=self.ff_support)
         return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
