@@ -178,6 +178,11 @@ def main(argv=None) -> int:
             lines[f"fid_{name}_mean"] = float(np.mean([r["fid"] for r in runs]))
             lines[f"recog_acc_{name}_mean"] = float(np.mean([r["accuracy"] for r in runs]))
             lines[f"multimodality_{name}_mean"] = float(np.mean([r["multimodality"] for r in runs]))
+        # the paired comparison the aim asks for: per training seed, full minus ablation
+        diff = np.array([lines[f"fid_full_seed{k}"] - lines[f"fid_no_discriminators_seed{k}"] for k in args.seeds])
+        lines["fid_full_minus_no_discriminators_mean"] = float(diff.mean())
+        lines["fid_full_minus_no_discriminators_se"] = float(diff.std(ddof=1) / np.sqrt(len(diff)))
+        lines["fid_full_lower_seeds"] = int(np.sum(diff < 0))
         lines["seeds"] = len(args.seeds)
     if "ik" in res:
         gi = res["generated_ik_classes"]

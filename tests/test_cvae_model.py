@@ -3,6 +3,7 @@ outputs, determinism, resume after a kill, sampling onto a skeleton."""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -188,6 +189,51 @@ def test_presets_load():
         load_config("nonexistent")
     with pytest.raises(ValidationError):
         load_config("tiny", adv_form="bogus")
+
+
+_TRAIN_AND_HASH = """
+import hashlib, sys
+import torch
+from physaug.augment.cvae.train import load_config, train
+from physaug.io.datasets import scan
+clips = scan(sys.argv[1], classes=["kickLFront1Reps", "grabHighR"])
+cfg = load_config("tiny", epochs=1, adv_start_epoch=0)
+p = train(clips, ["kickLFront1Reps", "grabHighR"], cfg, sys.argv[2], progress=False, resume=False)
+b = torch.load(p, weights_only=False)
+print(hashlib.sha1(b"".join(t.numpy().tobytes() for t in b["cvae"].values())).hexdigest())
+"""
+
+
+def _train_hash(sample_dir, out, env):
+    import os
+    import subprocess
+    import sys
+
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    e = {k: v for k, v in os.environ.items() if k not in ("MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS",
+                                                          "ATEN_CPU_CAPABILITY", "PHYSAUG_PORTABLE_NUMERICS")}
+    e.update(env, PYTHONPATH=src + os.pathsep + e.get("PYTHONPATH", ""))
+    r = subprocess.run([sys.executable, "-c", _TRAIN_AND_HASH, str(sample_dir / "hdm05"), str(out)], env=e,
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return r.stdout.split()[-1]
+
+
+def test_same_seed_trains_the_same_weights_on_an_avx2_host(sample_dir, tmp_path):
+    """The oracle is an AVX2 host, emulated by holding MKL, oneDNN and ATen to AVX2 kernels: with the portable numerics
+    (``PHYSAUG_PORTABLE_NUMERICS=1``) this host trains the same weights, bit for bit. (On an AVX-512 host the test
+    fails without them: the native kernels, the default, train other weights, checked below; on an AVX2 host both
+    agree.)"""
+    import physaug
+
+    assert physaug.PORTABLE_NUMERICS == {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    avx2_host = _train_hash(sample_dir, tmp_path / "avx2", {"MKL_ENABLE_INSTRUCTIONS": "AVX2",  # all 3 libraries
+                                                            "ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"})
+    here = _train_hash(sample_dir, tmp_path / "here", {"PHYSAUG_PORTABLE_NUMERICS": "1"})
+    assert here == avx2_host
+    if torch.backends.cpu.get_cpu_capability() == "AVX512":  # the native kernels differ here: the fix is needed
+        native = _train_hash(sample_dir, tmp_path / "native", {})
+        assert native != avx2_host
 
 
 def test_tiny_training_smoke(sample_clips, tmp_path):

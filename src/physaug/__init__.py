@@ -4,8 +4,22 @@ The shared language is :class:`~physaug.types.Skeleton` and
 :class:`~physaug.types.Motion`; files come in and go out through
 :mod:`physaug.io`; kinematics live in :mod:`physaug.kinematics`.
 """
-from physaug.errors import FormatError, PhysaugError, ValidationError
-from physaug.types import Motion, Skeleton
+import os as _os
+
+#: Portable CPU numerics, opt-in: with ``PHYSAUG_PORTABLE_NUMERICS=1`` in the environment, ``import physaug`` sets
+#: these (as defaults) before torch loads MKL and oneDNN. Both libraries pick their kernels by the host's
+#: instruction set, and an AVX-512 kernel rounds differently from an AVX2 one, so the same seed trains a different
+#: network on another CPU (measured: two epochs of the CVAE already give other weights). With them an AVX-512 host
+#: computes what an AVX2 host does, bit for bit, at AVX2 speed (``benchmarks/portable_numerics.py``: CVAE epochs
+#: 1.5-1.9x slower on an AVX-512 host), so they are off by default; on one host the same seed gives the same
+#: output either way. :func:`physaug.io.manifest.versions` records what was in effect.
+PORTABLE_NUMERICS = {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+if _os.environ.get("PHYSAUG_PORTABLE_NUMERICS", "").strip().lower() in ("1", "true", "yes", "on"):
+    for _k, _v in PORTABLE_NUMERICS.items():
+        _os.environ.setdefault(_k, _v)
+
+from physaug.errors import FormatError, PhysaugError, ValidationError  # noqa: E402
+from physaug.types import Motion, Skeleton  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["Motion", "Skeleton", "FormatError", "PhysaugError", "ValidationError", "__version__"]

@@ -40,7 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Grow a small motion-capture dataset into a large, class-true, physically plausible one "
                     "(IK and CVAE augmentation, MuJoCo physics correction, motion-prediction benchmark).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog="Run 'physaug COMMAND --help' for the options of a command.",
+        epilog="Run 'physaug COMMAND --help' for the options of a command.\n\n"
+               "Environment: PHYSAUG_PORTABLE_NUMERICS=1 holds torch's MKL and oneDNN kernels to AVX2, so that a\n"
+               "seed trains the same network on AVX2 and AVX-512 CPUs (checked on the CVAE), at AVX2 speed\n"
+               "(docs/pipeline.md).",
     )
     p.add_argument("--version", action="version", version=f"physaug {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")

@@ -84,16 +84,40 @@ def _jsonable(o: Any) -> Any:
 
 
 def versions(packages: Iterable[str] = ("physaug", "numpy", "scipy", "mujoco", "torch", "gymnasium", "ray")) -> dict:
-    """Versions of Python, the platform and the given packages (None where not installed)."""
+    """Versions of Python, the platform and the given packages (None where not installed), and the CPU.
+
+    The CPU matters: MKL and oneDNN pick their kernels by the host's instruction set, and kernels that round
+    differently make the same seed train a different network on another host, unless the portable settings
+    (``PHYSAUG_PORTABLE_NUMERICS=1``, :data:`physaug.PORTABLE_NUMERICS`) are in effect: ``numerics`` records
+    them. ``torch_cpu_capability`` (ATen's own kernels) is recorded when torch is already loaded (this
+    function does not import it)."""
     from importlib import metadata
 
-    out: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform()}
+    out: dict[str, Any] = {"python": sys.version.split()[0], "platform": platform.platform(), "cpu": cpu_model()}
     for p in packages:
         try:
             out[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             out[p] = None
+    out["numerics"] = {k: os.environ.get(k) for k in ("PHYSAUG_PORTABLE_NUMERICS", "MKL_CBWR", "ONEDNN_MAX_CPU_ISA")}
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        try:
+            out["torch_cpu_capability"] = str(torch.backends.cpu.get_cpu_capability())
+        except Exception:  # noqa: BLE001 - an old or partial torch
+            out["torch_cpu_capability"] = None
     return out
+
+
+def cpu_model() -> str | None:
+    """The processor's model name (``/proc/cpuinfo`` on Linux, else :func:`platform.processor`), None if unknown."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip() or None
+    except OSError:
+        pass
+    return platform.processor() or None
 
 
 def write_run_info(out_dir: str | Path, config: Mapping[str, Any], name: str = "run.json") -> Path:
