@@ -42,8 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="Run 'physaug COMMAND --help' for the options of a command.\n\n"
                "Environment: PHYSAUG_PORTABLE_NUMERICS=1 holds torch's MKL and oneDNN kernels to AVX2, so that a\n"
-               "seed trains the same network on AVX2 and AVX-512 CPUs (checked on the CVAE), at AVX2 speed\n"
-               "(docs/pipeline.md).",
+               "seed trains the same network on AVX2 and AVX-512 CPUs (checked: CVAE, PPO, GRU predictor), at AVX2\n"
+               "speed (docs/pipeline.md).",
     )
     p.add_argument("--version", action="version", version=f"physaug {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
