@@ -12,7 +12,9 @@ Setting: the six MotionAug classes in ../shared/data, train on actors bd, bk, dg
 
 ``--seeds 0 1 ...``: also train full and ablation with each further training seed (in
 ``--out/seed<k>/``) and print ``fid_full_mean`` / ``fid_no_discriminators_mean`` (and the accuracies)
-over all seeds, with per-seed lines; one run's FID moves by ~0.5-1 between training seeds.
+over all seeds, with per-seed lines, and the paired comparison the aim asks for:
+``fid_full_minus_no_discriminators_mean`` / ``_se`` and ``fid_full_lower_seeds``; one run's FID moves by ~0.5-1
+(up to 3) between training seeds.
 
 Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
 run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
