@@ -1,5 +1,6 @@
 """Manifest resume semantics and atomic writes."""
 import json
+from pathlib import Path
 
 import pytest
 
@@ -41,3 +42,19 @@ def test_run_info(tmp_path):
     write_run_info(tmp_path, {"seed": 3})
     d = json.loads((tmp_path / "run.json").read_text())
     assert d["config"]["seed"] == 3 and d["versions"]["numpy"]
+
+
+def test_run_info_records_the_cpu_and_the_numerics_in_effect(tmp_path, monkeypatch):
+    from physaug.io.manifest import versions
+
+    monkeypatch.setenv("MKL_CBWR", "AVX2")
+    monkeypatch.delenv("ONEDNN_MAX_CPU_ISA", raising=False)
+    write_run_info(tmp_path, {})
+    v = json.loads((tmp_path / "run.json").read_text())["versions"]
+    assert v["numerics"]["MKL_CBWR"] == "AVX2" and v["numerics"]["ONEDNN_MAX_CPU_ISA"] is None
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.is_file() and "model name" in cpuinfo.read_text():
+        assert v["cpu"] and v["cpu"] in cpuinfo.read_text()
+    import torch  # loaded: its kernel level is recorded too
+
+    assert versions()["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
