@@ -26,6 +26,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
 CLASSES = ["kickLFront1Reps", "jogLeftCircle4StepsRstart", "sneak2StepsLStart", "grabHighR", "depositFloorR",
            "throwBasketball"]
 MODES = {
@@ -54,9 +55,10 @@ print(json.dumps({"hash": hashlib.sha1(b"".join(v.numpy().tobytes() for v in b["
 
 
 def run(mode: str, data: Path, out: Path, epochs: int) -> dict:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS", "ATEN_CPU_CAPABILITY",
-                         "PHYSAUG_PORTABLE_NUMERICS")}
+    from physaug import NUMERICS_ENV
+
+    drop = {*NUMERICS_ENV, *MODES["avx2_host"]}
+    env = {k: v for k, v in os.environ.items() if k not in drop}
     env.update(MODES[mode], PYTHONPATH=str(ROOT / "src") + os.pathsep + env.get("PYTHONPATH", ""))
     r = subprocess.run([sys.executable, "-c", CHILD, str(data), str(out), str(epochs), ",".join(CLASSES)],
                        env=env, capture_output=True, text=True)

@@ -204,14 +204,19 @@ print(hashlib.sha1(b"".join(t.numpy().tobytes() for t in b["cvae"].values())).he
 """
 
 
+_AVX2_HOST = {"MKL_ENABLE_INSTRUCTIONS": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"}
+
+
 def _train_hash(sample_dir, out, env):
     import os
     import subprocess
     import sys
 
     src = str(Path(__file__).resolve().parents[1] / "src")
-    e = {k: v for k, v in os.environ.items() if k not in ("MKL_CBWR", "ONEDNN_MAX_CPU_ISA", "MKL_ENABLE_INSTRUCTIONS",
-                                                          "ATEN_CPU_CAPABILITY", "PHYSAUG_PORTABLE_NUMERICS")}
+    from physaug import NUMERICS_ENV
+
+    drop = {*NUMERICS_ENV, *_AVX2_HOST}
+    e = {k: v for k, v in os.environ.items() if k not in drop}
     e.update(env, PYTHONPATH=src + os.pathsep + e.get("PYTHONPATH", ""))
     r = subprocess.run([sys.executable, "-c", _TRAIN_AND_HASH, str(sample_dir / "hdm05"), str(out)], env=e,
                        capture_output=True, text=True, timeout=600)
@@ -227,8 +232,7 @@ def test_same_seed_trains_the_same_weights_on_an_avx2_host(sample_dir, tmp_path)
     import physaug
 
     assert physaug.PORTABLE_NUMERICS == {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
-    avx2_host = _train_hash(sample_dir, tmp_path / "avx2", {"MKL_ENABLE_INSTRUCTIONS": "AVX2",  # all 3 libraries
-                                                            "ONEDNN_MAX_CPU_ISA": "AVX2", "ATEN_CPU_CAPABILITY": "avx2"})
+    avx2_host = _train_hash(sample_dir, tmp_path / "avx2", _AVX2_HOST)  # all three libraries held to AVX2
     here = _train_hash(sample_dir, tmp_path / "here", {"PHYSAUG_PORTABLE_NUMERICS": "1"})
     assert here == avx2_host
     if torch.backends.cpu.get_cpu_capability() == "AVX512":  # the native kernels differ here: the fix is needed

@@ -14,6 +14,8 @@ import os as _os
 #: 1.5-1.9x slower on an AVX-512 host), so they are off by default; on one host the same seed gives the same
 #: output either way. :func:`physaug.io.manifest.versions` records what was in effect.
 PORTABLE_NUMERICS = {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+#: the environment variables that decide the numerics (what ``versions()`` records)
+NUMERICS_ENV = ("PHYSAUG_PORTABLE_NUMERICS", *PORTABLE_NUMERICS)
 if _os.environ.get("PHYSAUG_PORTABLE_NUMERICS", "").strip().lower() in ("1", "true", "yes", "on"):
     for _k, _v in PORTABLE_NUMERICS.items():
         _os.environ.setdefault(_k, _v)

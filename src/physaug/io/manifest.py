@@ -8,6 +8,7 @@ appended, so a row always points at a complete file.
 """
 from __future__ import annotations
 
+import functools
 import json
 import logging
 import os
@@ -99,7 +100,9 @@ def versions(packages: Iterable[str] = ("physaug", "numpy", "scipy", "mujoco", "
             out[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             out[p] = None
-    out["numerics"] = {k: os.environ.get(k) for k in ("PHYSAUG_PORTABLE_NUMERICS", "MKL_CBWR", "ONEDNN_MAX_CPU_ISA")}
+    from physaug import NUMERICS_ENV
+
+    out["numerics"] = {k: os.environ.get(k) for k in NUMERICS_ENV}
     torch = sys.modules.get("torch")
     if torch is not None:
         try:
@@ -109,6 +112,7 @@ def versions(packages: Iterable[str] = ("physaug", "numpy", "scipy", "mujoco", "
     return out
 
 
+@functools.cache
 def cpu_model() -> str | None:
     """The processor's model name (``/proc/cpuinfo`` on Linux, else :func:`platform.processor`), None if unknown."""
     try:
