@@ -271,6 +271,38 @@ def test_tiny_training_smoke(sample_clips, tmp_path):
         generate(b, "walk", 1, seed=0)
 
 
+def test_adv_project_shows_the_discriminators_projected_fakes(sample_clips, tmp_path):
+    """With ``adv_project`` every fake both discriminators see, in their update and in the generator's,
+    is a fixed point of the projection (on the manifold); without it the raw output is not."""
+    from physaug.augment.cvae.manifold import FeatureProjector
+    from physaug.augment.cvae.representation import Normalizer, ReprSpec
+    from physaug.augment.cvae.train import build, epoch_windows, load_training_data, train_step
+    from physaug.io import load_motion
+
+    sk = load_motion(sample_clips[0].path).skeleton
+    for on in (True, False):
+        cfg = _cfg(adv_project=on, length=16)
+        spec = ReprSpec.for_skeleton(sk, cfg.fps, cfg.length)
+        data = load_training_data(sample_clips, ["kickLFront1Reps"], spec)
+        norm = Normalizer.fit(data.features)
+        proj = FeatureProjector(spec, sk, norm)
+        cvae, disc, opt_g, opt_d = build(cfg, spec.n_features, 1)
+        seen = []
+        for d in (disc.seq, disc.frame):
+            d.register_forward_pre_hook(lambda mod, args: seen.append(args[0].detach().clone()))
+        x, y = epoch_windows(data, norm, cfg.length, 1, np.random.default_rng(0))
+        x, y = torch.from_numpy(x[:4]), torch.from_numpy(y[:4])
+        train_step(cvae, disc, opt_g, opt_d, x, y, cfg, torch.Generator().manual_seed(0), proj if on else None)
+        fakes = [s for s in seen if not torch.equal(s, x)]
+        assert len(fakes) == 4  # two discriminators, each in its own update and the generator's
+        gaps = [float((proj(f) - f).abs().max()) for f in fakes]
+        assert (max(gaps) < 1e-4) if on else (min(gaps) > 1e-3), gaps
+    from physaug.augment.cvae.train import train
+
+    p = train(sample_clips, ["kickLFront1Reps"], _cfg(adv_project=True, epochs=1), tmp_path / "m", progress=False)
+    assert torch.load(p, weights_only=False)["config"]["adv_project"] is True
+
+
 def test_same_seed_same_model_and_resume_after_kill(sample_clips, tmp_path):
     from physaug.augment.cvae.train import train
 

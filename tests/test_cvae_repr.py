@@ -147,3 +147,45 @@ def test_normalizer_round_trip():
     assert np.allclose(z[:, :4].mean(0), 0, atol=1e-9) and np.allclose(z[:, :4].std(0), 1, atol=1e-9)
     assert np.allclose(n.inverse(z), np.concatenate(xs))
     assert np.allclose(Normalizer.from_dict(n.to_dict()).mean, n.mean)
+
+
+# ---------------------------------------------------------------------------
+# the torch projection the discriminators see (augment.cvae.manifold)
+# ---------------------------------------------------------------------------
+def _projector_case(hdm_kick, kick30, spec, noise, seed=5):
+    import torch
+
+    from physaug.augment.cvae.manifold import FeatureProjector
+
+    f = crop_or_pad(encode(kick30, spec), spec.length)
+    norm = Normalizer.fit([encode(kick30, spec)])
+    rng = np.random.default_rng(seed)
+    raw = f[None] + noise * rng.normal(size=(3,) + f.shape)  # off the manifold, as a decoder's output is
+    proj = FeatureProjector(spec, hdm_kick.skeleton, norm)
+    x = torch.tensor(norm(raw), dtype=torch.float32)
+    return proj, norm, raw, x
+
+
+def test_projector_equals_decoding_then_encoding(hdm_kick, kick30, spec):
+    """Oracle: what ``encode(decode(f))`` (numpy, float64) gives, frame for frame, except the last
+    frame's root channels, which ``encode`` repeats from the frame before at a clip's end."""
+    proj, norm, raw, x = _projector_case(hdm_kick, kick30, spec, 0.08)
+    got = norm.inverse(proj(x).double().numpy())
+    for g, r in zip(got, raw):
+        ref = encode(decode(r, spec, hdm_kick.skeleton), spec)
+        assert np.max(np.abs(g[:, N_ROOT:] - ref[:, N_ROOT:])) < 2e-5
+        assert np.max(np.abs(g[:-1, :N_ROOT] - ref[:-1, :N_ROOT])) < 2e-4
+    assert np.max(np.abs(got - raw)) > 0.05  # the noise was projected away, not passed through
+
+
+def test_projector_keeps_encoded_windows_and_is_idempotent(hdm_kick, kick30, spec):
+    import torch
+
+    proj, norm, raw, x = _projector_case(hdm_kick, kick30, spec, 0.08)
+    real = torch.tensor(norm(crop_or_pad(encode(kick30, spec), spec.length))[None], dtype=torch.float32)
+    assert float((proj(real) - real).abs().max()) < 1e-4  # a real window is on the manifold already
+    once = proj(x)
+    assert float((proj(once) - once).abs().max()) < 1e-4
+    x.requires_grad_(True)
+    (proj(x) ** 2).sum().backward()
+    assert bool(torch.isfinite(x.grad).all()) and float(x.grad.abs().sum()) > 0
