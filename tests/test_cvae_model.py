@@ -185,6 +185,7 @@ def test_presets_load():
     fast = load_config("fast")
     assert (fast.latent, fast.hidden) == (128, 256)
     assert fast.spectral_norm and not paper.spectral_norm  # spectrally normalised D: the fast preset only
+    assert fast.adv_project and not paper.adv_project  # fakes projected onto the data's manifold: the fast preset only
     with pytest.raises(ValidationError):
         load_config("nonexistent")
     with pytest.raises(ValidationError):
