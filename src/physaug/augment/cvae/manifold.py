@@ -3,8 +3,9 @@
 Encoded real motions have exactly orthonormal 6-D columns, and a joint with 1 or 2
 dofs (HDM05 knees ``x``, ankles ``zx``) has rotations inside its dof subspace. The
 decoder's raw output does not: its 6-D columns are off unit length by a few per
-cent and its knees turn a little about the missing axes. :func:`decode` removes
-that (Gram-Schmidt, then :func:`representation.project_to_dofs`), so a sampled
+cent, its knees turn a little about the missing axes, and its root rotation, whose
+heading the encoding removes, keeps a little. :func:`decode` removes that
+(Gram-Schmidt, then :func:`representation.project_to_dofs`), so a sampled
 motion never shows it, but a discriminator that sees the raw output can tell
 generated from real by it alone. :class:`FeatureProjector` makes the same
 projection in torch, so that the discriminators judge the motion the sampler
@@ -16,8 +17,6 @@ axes; the missing angles are dropped; of the two Euler branches the one whose
 result is closer to the input is kept (the choice carries no gradient).
 """
 from __future__ import annotations
-
-from typing import Sequence
 
 import numpy as np
 
@@ -72,7 +71,8 @@ class FeatureProjector:
     """``project(x)``: normalised features ``[B, T, F]`` -> the same features of the motion :func:`decode` makes.
 
     Built from the representation's ``spec``, the ``skeleton`` whose dofs the
-    joints have and the training ``normalizer``. Root channels pass unchanged."""
+    joints have and the training ``normalizer``. The root's height passes unchanged;
+    its velocity and yaw rate take up the heading removed from its rotation."""
 
     def __init__(self, spec, skeleton: Skeleton, normalizer, project_dofs: bool = True):
         import torch
@@ -142,9 +142,4 @@ class FeatureProjector:
         return torch.cat([vel, root[..., 3:4]], dim=-1), m0
 
 
-def projection_gap(x, projector) -> float:
-    """Mean absolute change (normalised units) that ``projector`` makes to ``x`` (a diagnostic)."""
-    return float((projector(x) - x).abs().mean())
-
-
-__all__: Sequence[str] = ("FeatureProjector", "gram_schmidt", "projection_gap")
+__all__ = ("FeatureProjector", "gram_schmidt")
