@@ -65,6 +65,7 @@ def main(argv=None) -> int:
         print(f"cvae_manifold: no data at {data}", file=sys.stderr)
         return 2
     train_c, _ = leave_one_actor_out(scan(data, classes=B.CLASSES), B.HOLDOUT)
+    motions = [load_motion(c.path) for c in train_c]  # read once: the same real windows for every model
     real_printed = False
     for folder in args.models:
         ck_path = folder / "checkpoint.pt"
@@ -74,7 +75,6 @@ def main(argv=None) -> int:
         b = load_model(folder / "model.pt")
         ck = torch.load(ck_path, weights_only=False, map_location="cpu")
         spec, norm = ReprSpec.from_dict(ck["spec"]), Normalizer.from_dict(ck["normalizer"])
-        motions = [load_motion(c.path) for c in train_c]
         labels = torch.tensor([list(ck["classes"]).index(c.label) for c in train_c])
         real = np.stack([crop_or_pad(encode(m, spec), spec.length) for m in motions])
         if not real_printed:
