@@ -5,7 +5,13 @@ out/bench_cvae_proj/no_discriminators), samples 50 motions per class exactly as 
 does, embeds them with the benchmark's recogniser (``--recogniser``) and prints, against the real
 training-actor clips: ``fid`` = ``mean_part`` (|mu_g - mu_r|^2) + ``cov_part`` (the trace term), the
 mean within-class feature scatter (trace of each class's covariance) and the mean over classes of
-|mu_g(c) - mu_r(c)|^2 (``class_mean_shift``). Usage: python benchmarks/cvae_fid_parts.py DIR [DIR ...]
+|mu_g(c) - mu_r(c)|^2 (``class_mean_shift``).
+
+With ``--versus DIR ...`` (as many folders as the first list, in the same order: e.g. the same training seeds of
+another variant) it also scores those and prints, per quantity, the paired difference first list minus second:
+``paired_<quantity>_mean``, ``paired_<quantity>_se`` (standard error over the pairs) and ``paired_<quantity>_lower``
+(pairs where the first is lower).
+Usage: python benchmarks/cvae_fid_parts.py DIR [DIR ...] [--versus DIR [DIR ...]]
 """
 from __future__ import annotations
 
@@ -40,7 +46,17 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
     ap.add_argument("--recogniser", type=Path, default=ROOT / "out" / "bench_cvae_proj" / "recogniser.pt")
     ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--versus", nargs="+", type=Path, default=[],
+                    help="as many model folders as the first list: print paired differences (first minus these)")
     args = ap.parse_args(argv)
+    if args.versus and len(args.versus) != len(args.models):
+        print(f"cvae_fid_parts: --versus needs as many folders as the first list ({len(args.models)}), got {len(args.versus)}",
+              file=sys.stderr)
+        return 2
+    for d in [*args.models, *args.versus]:
+        if not (d / "model.pt").is_file():
+            print(f"cvae_fid_parts: no model.pt in {d}", file=sys.stderr)
+            return 2
 
     import cvae as B
 
@@ -57,16 +73,25 @@ def main(argv=None) -> int:
     _, f_real = rec.predict([load_motion(c.path) for c in train_c])
     w_real, mu_real = class_stats(f_real, [c.label for c in train_c], B.CLASSES)
     print(f"real_within_class_scatter: {w_real:.2f}")
-    for d in args.models:
+    scores = {}
+    for d in [*args.models, *args.versus]:
         ms, ls = B.generated_set(load_model(d / "model.pt"), args.n)
         _, f = rec.predict(ms)
         mp, cp = fid_parts(f, f_real)
         w, mu = class_stats(f, ls, B.CLASSES)
         shift = float(np.mean([np.sum((mu[c] - mu_real[c]) ** 2) for c in B.CLASSES]))
         name = str(d).replace("/", "_")
-        for k, v in (("fid", mp + cp), ("mean_part", mp), ("cov_part", cp), ("within_class_scatter", w),
-                     ("class_mean_shift", shift)):
-            print(f"{name}_{k}: {v:.2f}")
+        scores[d] = {"fid": mp + cp, "mean_part": mp, "cov_part": cp, "within_class_scatter": w,
+                     "class_mean_shift": shift}
+        for k, v in scores[d].items():
+            print(f"{name}_{k}: {v:.2f}", flush=True)
+    if args.versus:
+        for k in scores[args.models[0]]:
+            diff = np.array([scores[a][k] - scores[b][k] for a, b in zip(args.models, args.versus)])
+            se = float(diff.std(ddof=1) / np.sqrt(len(diff))) if len(diff) > 1 else float("nan")
+            print(f"paired_{k}_mean: {diff.mean():.4f}")
+            print(f"paired_{k}_se: {se:.4f}")
+            print(f"paired_{k}_lower: {int(np.sum(diff < 0))}")
     return 0
 
 
