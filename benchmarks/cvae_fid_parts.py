@@ -50,8 +50,8 @@ def main(argv=None) -> int:
                     help="as many model folders as the first list: print paired differences (first minus these)")
     args = ap.parse_args(argv)
     if args.versus and len(args.versus) != len(args.models):
-        print(f"cvae_fid_parts: --versus needs as many folders as the first list ({len(args.models)}), got {len(args.versus)}",
-              file=sys.stderr)
+        print(f"cvae_fid_parts: --versus needs as many folders as the first list ({len(args.models)}), "
+              f"got {len(args.versus)}", file=sys.stderr)
         return 2
     for d in [*args.models, *args.versus]:
         if not (d / "model.pt").is_file():
