@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     w_real, mu_real = class_stats(f_real, [c.label for c in train_c], B.CLASSES)
     print(f"real_within_class_scatter: {w_real:.2f}")
     scores = {}
-    for d in [*args.models, *args.versus]:
+    for d in dict.fromkeys([*args.models, *args.versus]):  # a folder in both lists is scored once
         ms, ls = B.generated_set(load_model(d / "model.pt"), args.n)
         _, f = rec.predict(ms)
         mp, cp = fid_parts(f, f_real)

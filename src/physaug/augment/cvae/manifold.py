@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from physaug import rotations as R
+from physaug.kinematics.fk import rest_forward
 from physaug.types import Skeleton
 
 _AXIS = {"x": 0, "y": 1, "z": 2}
@@ -90,8 +91,6 @@ class FeatureProjector:
                 self.partial.append((k, o, o + "".join(a for a in "xyz" if a not in o)))
                 axes.append(R.to_matrix(skeleton.axes[j]))
         self.axes = torch.as_tensor(np.array(axes), dtype=torch.float32) if axes else None
-        from physaug.kinematics.fk import rest_forward
-
         self.forward = torch.as_tensor(rest_forward(skeleton), dtype=torch.float32)
         self.fps = float(spec.fps)
 
