@@ -4,17 +4,23 @@ Setting: the six MotionAug classes in ../shared/data, train on actors bd, bk, dg
 
 1. train the CVAE (preset ``fast`` unless ``--preset``) and the ablation without discriminators,
    on the same data, epochs and seed (both resume from their checkpoints in ``--out``);
-2. generate ``--n`` motions per class from each (seed 0), decoded onto the reference skeleton (bd);
-3. IK-augmented motions too, when ``physaug.augment.ik`` offers a generator (else the row is pending);
+2. generate ``--n`` motions per class from each (default 300; class ``k`` with sampling seed ``k``), decoded onto the
+   reference skeleton (bd);
+3. IK-augmented motions too (``--n-ik`` per class, default 50), when ``physaug.augment.ik`` offers a generator (else
+   the row is pending);
 4. train the GRU recogniser on real clips of the training actors; score real held-out clips and
    every generated set: recognition accuracy, FID (vs real training-actor clips; ``fid_heldout_*``:
-   vs the held-out actor's real clips, ACTOR's FID_test), diversity, multimodality.
+   vs the held-out actor's real clips, ACTOR's FID_test), diversity, multimodality, and ``fid_*_sampling_se``: the
+   FID's standard error from the sampling of the generated motions (``recognition.fid_sampling_se``, a bootstrap
+   within each class).
+
+Why 300 motions per class, not 50: with 50, one model's FID moves by 0.89 (standard deviation) between draws of its
+motions alone, as much as it moves between training seeds; 300 cut that spread (docs/cvae.md).
 
 ``--seeds 0 1 ...``: also train full and ablation with each further training seed (in
 ``--out/seed<k>/``) and print ``fid_full_mean`` / ``fid_no_discriminators_mean`` (and the accuracies)
 over all seeds, with per-seed lines, and the paired comparison the aim asks for:
-``fid_full_minus_no_discriminators_mean`` / ``_se`` and ``fid_full_lower_seeds``; one run's FID moves by ~0.5-1
-(up to 3) between training seeds.
+``fid_full_minus_no_discriminators_mean`` / ``_se`` and ``fid_full_lower_seeds``.
 
 Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
 run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
@@ -61,13 +67,14 @@ def ik_set(train_clips, classes, n_per_class, seed):
     return ((ms, ls) if ms else None), note
 
 
-def generated_set(bundle, n_per_class: int):
-    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``."""
+def generated_set(bundle, n_per_class: int, sample_offset: int = 0):
+    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``
+    (``k + 1000 * sample_offset`` for another draw of the same model)."""
     from physaug.augment.cvae.sample import generate
 
     ms, ls = [], []
     for k, c in enumerate(CLASSES):
-        g = generate(bundle, c, n_per_class, seed=k)
+        g = generate(bundle, c, n_per_class, seed=k + 1000 * sample_offset)
         ms += g
         ls += [c] * len(g)
     return ms, ls
@@ -80,7 +87,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_proj"))
     ap.add_argument("--preset", default=None)
     ap.add_argument("--epochs", type=int)
-    ap.add_argument("--n", type=int, default=None, help="generated motions per class (default 50)")
+    ap.add_argument("--n", type=int, default=None, help="generated motions per class (default 300)")
+    ap.add_argument("--n-ik", type=int, default=None, help="IK-augmented motions per class (default 50)")
     ap.add_argument("--recogniser-epochs", type=int, default=None)
     ap.add_argument("--gif", action="store_true")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0],
@@ -103,7 +111,8 @@ def main(argv=None) -> int:
     out = Path(args.out + ("_quick" if args.quick else ""))
     preset = args.preset or ("tiny" if args.quick else "fast")
     epochs = args.epochs or (2 if args.quick else None)
-    n = args.n or (4 if args.quick else 50)
+    n = args.n or (4 if args.quick else 300)
+    n_ik = args.n_ik or (4 if args.quick else 50)
     rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 12),
                                length=load_config(preset).length)
     clips = scan(data, classes=CLASSES)
@@ -137,7 +146,7 @@ def main(argv=None) -> int:
             cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=k)
             b = load_model(train(train_c, CLASSES, cfg, out / f"seed{k}" / name, progress=not args.quick))
             sets[f"seed{k}_{name}"] = generated_set(b, n)
-    ik, ik_note = ik_set(train_c, CLASSES, n, 0)
+    ik, ik_note = ik_set(train_c, CLASSES, n_ik, 0)
     if ik is not None:
         sets["ik"] = ik
         ik_classes = set(ik[1])
@@ -156,6 +165,8 @@ def main(argv=None) -> int:
         "fid_real_heldout": res["real_heldout"]["fid"],
         "fid_full": g["fid"],
         "fid_no_discriminators": a["fid"],
+        "fid_full_sampling_se": g["fid_se"],
+        "fid_no_discriminators_sampling_se": a["fid_se"],
         "fid_heldout_real_train": res["real_train"]["fid_heldout"],
         "fid_heldout_full": g["fid_heldout"],
         "fid_heldout_no_discriminators": a["fid_heldout"],
@@ -170,12 +181,14 @@ def main(argv=None) -> int:
         "train_minutes_no_discriminators": minutes["no_discriminators"],
         "epochs": models["full"].epoch,
         "generated_per_class": n,
+        "ik_per_class": n_ik,
     }
     if more:
         for name, key in (("full", "generated"), ("no_discriminators", "no_discriminators")):
             runs = [res[key]] + [res[f"seed{k}_{name}"] for k in more]
             for k, r in zip(args.seeds, runs):
                 lines[f"fid_{name}_seed{k}"] = r["fid"]
+                lines[f"fid_{name}_seed{k}_sampling_se"] = r["fid_se"]
                 lines[f"recog_acc_{name}_seed{k}"] = r["accuracy"]
             lines[f"fid_{name}_mean"] = float(np.mean([r["fid"] for r in runs]))
             lines[f"recog_acc_{name}_mean"] = float(np.mean([r["accuracy"] for r in runs]))

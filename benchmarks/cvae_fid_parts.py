@@ -11,11 +11,20 @@ With ``--versus DIR ...`` (as many folders as the first list, in the same order:
 another variant) it also scores those and prints, per quantity, the paired difference first list minus second:
 ``paired_<quantity>_mean``, ``paired_<quantity>_se`` (standard error over the pairs) and ``paired_<quantity>_lower``
 (pairs where the first is lower).
-Usage: python benchmarks/cvae_fid_parts.py DIR [DIR ...] [--versus DIR [DIR ...]]
+With ``--sample-offsets 0 1 2 ...`` each model is sampled that many times (offset 0: the benchmark's sampling
+seeds, offset ``o``: seeds ``k + 1000 o``); its figures are the means over the draws, and ``fid_sampling_sd`` (the
+FID's standard deviation between draws of one model, pooled) and ``fid_between_model_sd`` (of the models' mean FIDs)
+say how much of the spread is the sampling. ``--n`` sets the motions per class and draw. Each draw's figures are
+kept in ``fid_parts_cache.json`` in the model's folder (keyed by the recogniser's hash, data, n and offset), so a
+rerun scores only what is new. ``--bootstrap`` adds each model's bootstrap FID standard error
+(``recognition.fid_sampling_se``), to check it against ``fid_sampling_sd``.
+Usage: python benchmarks/cvae_fid_parts.py DIR [DIR ...] [--versus DIR [DIR ...]] [--n N] [--sample-offsets O ...]
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import sys
 from pathlib import Path
 
@@ -23,6 +32,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
+
+
+QUANTITIES = ("fid", "mean_part", "cov_part", "within_class_scatter", "class_mean_shift")
 
 
 def fid_parts(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -46,6 +58,12 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
     ap.add_argument("--recogniser", type=Path, default=ROOT / "out" / "bench_cvae_proj" / "recogniser.pt")
     ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--sample-offsets", type=int, nargs="+", default=[0],
+                    help="draws of each model (0: the benchmark's sampling seeds); with several, each model's "
+                         "figures are the mean over the draws, and the sampling noise is printed")
+    ap.add_argument("--bootstrap", action="store_true",
+                    help="also print each model's bootstrap FID standard error (recognition.fid_sampling_se), the "
+                         "mean over its draws: to set beside fid_sampling_sd")
     ap.add_argument("--versus", nargs="+", type=Path, default=[],
                     help="as many model folders as the first list: print paired differences (first minus these)")
     args = ap.parse_args(argv)
@@ -61,7 +79,7 @@ def main(argv=None) -> int:
     import cvae as B
 
     from physaug.augment.cvae.sample import load_model
-    from physaug.evaluate.recognition import Recogniser
+    from physaug.evaluate.recognition import Recogniser, fid_sampling_se
     from physaug.io import load_motion
     from physaug.io.datasets import leave_one_actor_out, scan
 
@@ -69,22 +87,54 @@ def main(argv=None) -> int:
         print(f"cvae_fid_parts: no recogniser at {args.recogniser} (run benchmarks/cvae.py first)", file=sys.stderr)
         return 2
     rec = Recogniser.load(args.recogniser)
+    rec_id = hashlib.sha256(args.recogniser.read_bytes()).hexdigest()[:16]
     train_c, _ = leave_one_actor_out(scan(Path(args.data), classes=B.CLASSES), B.HOLDOUT)
     _, f_real = rec.predict([load_motion(c.path) for c in train_c])
     w_real, mu_real = class_stats(f_real, [c.label for c in train_c], B.CLASSES)
     print(f"real_within_class_scatter: {w_real:.2f}")
-    scores = {}
+    scores, draws_fid, draws = {}, {}, {}
     for d in dict.fromkeys([*args.models, *args.versus]):  # a folder in both lists is scored once
-        ms, ls = B.generated_set(load_model(d / "model.pt"), args.n)
-        _, f = rec.predict(ms)
-        mp, cp = fid_parts(f, f_real)
-        w, mu = class_stats(f, ls, B.CLASSES)
-        shift = float(np.mean([np.sum((mu[c] - mu_real[c]) ** 2) for c in B.CLASSES]))
+        bundle = None
         name = str(d).replace("/", "_")
-        scores[d] = {"fid": mp + cp, "mean_part": mp, "cov_part": cp, "within_class_scatter": w,
-                     "class_mean_shift": shift}
+        per_draw = []
+        cache_path = d / "fid_parts_cache.json"
+        cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+        for off in args.sample_offsets:
+            key = f"recogniser={rec_id}|data={args.data}|n={args.n}|offset={off}"
+            if key not in cache or (args.bootstrap and "fid_bootstrap_se" not in cache[key]):
+                bundle = bundle or load_model(d / "model.pt")
+                ms, ls = B.generated_set(bundle, args.n, off)
+                _, f = rec.predict(ms)
+                mp, cp = fid_parts(f, f_real)
+                w, mu = class_stats(f, ls, B.CLASSES)
+                shift = float(np.mean([np.sum((mu[c] - mu_real[c]) ** 2) for c in B.CLASSES]))
+                cache[key] = {"fid": mp + cp, "mean_part": mp, "cov_part": cp, "within_class_scatter": w,
+                              "class_mean_shift": shift}
+                if args.bootstrap:
+                    cache[key]["fid_bootstrap_se"] = fid_sampling_se(f, f_real, ls)
+                tmp = cache_path.with_suffix(".tmp")
+                tmp.write_text(json.dumps(cache, indent=1))
+                tmp.replace(cache_path)  # atomic: a killed run keeps the draws already scored
+            per_draw.append(cache[key])
+            if len(args.sample_offsets) > 1:
+                print(f"{name}_draw{off}_fid: {cache[key]['fid']:.2f}", flush=True)
+        scores[d] = {k: float(np.mean([p[k] for p in per_draw])) for k in QUANTITIES}
+        if args.bootstrap:
+            print(f"{name}_fid_bootstrap_se: {np.mean([p['fid_bootstrap_se'] for p in per_draw]):.2f}", flush=True)
+        draws_fid[d] = [p["fid"] for p in per_draw]
+        draws[d] = per_draw
         for k, v in scores[d].items():
             print(f"{name}_{k}: {v:.2f}", flush=True)
+    if len(args.sample_offsets) > 1:
+        # one-way decomposition of the per-draw FIDs: within a model (the sampling) and between models
+        fids = np.array(list(draws_fid.values()))  # [models, draws]
+        within = float(np.sqrt(fids.var(axis=1, ddof=1).mean()))
+        print(f"fid_sampling_sd: {within:.4f}")
+        if args.bootstrap:  # the bootstrap's estimate of the same, pooled the same way (root mean square)
+            boot = np.array([[p["fid_bootstrap_se"] for p in draws[d]] for d in draws])
+            print(f"fid_bootstrap_se_pooled: {float(np.sqrt((boot ** 2).mean())):.4f}")
+        if len(fids) > 1:
+            print(f"fid_between_model_sd: {float(fids.mean(axis=1).std(ddof=1)):.4f}")
     if args.versus:
         for k in scores[args.models[0]]:
             diff = np.array([scores[a][k] - scores[b][k] for a, b in zip(args.models, args.versus)])

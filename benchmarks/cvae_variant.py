@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "exp_cvae")
     ap.add_argument("--recogniser", type=Path, default=ROOT / "out" / "bench_cvae_proj" / "recogniser.pt")
-    ap.add_argument("--n", type=int, default=50)
+    ap.add_argument("--n", type=int, default=300, help="motions per class scored (default 300, as benchmarks/cvae.py)")
     args = ap.parse_args(argv)
 
     import cvae as B

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from physaug.evaluate.recognition import (accuracy, confusion, diversity, fid, frechet_distance, multimodality,
-                                          read_manifest)
+from physaug.evaluate.recognition import (accuracy, confusion, diversity, fid, fid_sampling_se, frechet_distance,
+                                          multimodality, read_manifest)
 
 
 def test_frechet_distance_closed_form_for_diagonal_gaussians():
@@ -33,6 +33,33 @@ def test_frechet_distance_rotation_invariant_and_zero_on_itself():
     y = rng.multivariate_normal(mu2, S2, 20000)
     assert fid(x, y) == pytest.approx(d, rel=0.05)
     assert fid(x[:10000], x[10000:]) < 0.05 * d
+
+
+def test_fid_sampling_se_matches_the_spread_of_fresh_draws():
+    """The oracle: the standard deviation of the FID over 200 fresh draws of the generated set from a known
+    Gaussian (the reference set held fixed). The bootstrap estimate from a single draw must be within 25 % of it
+    (mean over 8 single draws), and the per-class resampling must keep the class mix."""
+    rng = np.random.default_rng(3)
+    d, n = 8, 300
+    A = rng.normal(size=(d, d))
+    S = A @ A.T / d + 0.1 * np.eye(d)
+    ref = rng.multivariate_normal(np.zeros(d), S, 109)
+
+    def draw():
+        return rng.multivariate_normal(0.3 * np.ones(d), 1.5 * S, n)
+
+    true_sd = np.std([fid(draw(), ref) for _ in range(200)], ddof=1)
+    est = np.mean([fid_sampling_se(draw(), ref, n_boot=100, seed=k) for k in range(8)])
+    assert est == pytest.approx(true_sd, rel=0.25)
+    # two classes far apart: resampling the pooled set changes the class mix and with it the mean, resampling
+    # within each class does not, so its spread is the smaller
+    x = np.concatenate([rng.normal(0, 1, (100, 2)), rng.normal(20, 1, (100, 2))])
+    labels = ["a"] * 100 + ["b"] * 100
+    r = np.concatenate([rng.normal(0, 1, (50, 2)), rng.normal(20, 1, (50, 2))])
+    assert fid_sampling_se(x, r, labels, seed=0) < 0.5 * fid_sampling_se(x, r, seed=0)
+    assert fid_sampling_se(x, r, labels, seed=1) == fid_sampling_se(x, r, labels, seed=1)  # same seed, same output
+    with pytest.raises(Exception, match="labels"):
+        fid_sampling_se(x, r, labels[:-1])
 
 
 def test_diversity_and_multimodality_by_hand():
@@ -110,3 +137,5 @@ def test_cli_evaluate_generation(sample_dir, tmp_path, capsys):
     out = capsys.readouterr().out
     assert "recog_acc_real_heldout: " in out or "real_heldout_accuracy: " in out
     assert "copies_fid: " in out and (tmp_path / "ev" / "metrics.json").is_file() and (tmp_path / "rec.pt").is_file()
+    se = float(out.split("copies_fid_se: ")[1].split()[0])  # the bootstrap standard error is printed beside it
+    assert np.isfinite(se) and se >= 0

@@ -27,7 +27,7 @@ def print_metrics(res: dict) -> None:
     for name, r in res.items():
         if isinstance(r, dict) and "accuracy" in r:
             print(f"{name}_n: {r['n']}")
-            for k in ("accuracy", "fid", "diversity", "multimodality"):
+            for k in ("accuracy", "fid", "fid_se", "diversity", "multimodality"):
                 print(f"{name}_{k}: {r[k]:.4f}")
 
 

@@ -227,6 +227,40 @@ def fid(features_a: np.ndarray, features_b: np.ndarray) -> float:
     return frechet_distance(a.mean(0), np.cov(a, rowvar=False), b.mean(0), np.cov(b, rowvar=False))
 
 
+def fid_sampling_se(features: np.ndarray, reference: np.ndarray, labels: Sequence[str] | None = None, *,
+                    n_boot: int = 200, seed: int = 0) -> float:
+    """The FID's standard error from the sampling of ``features`` (the generated set): the standard deviation of
+    ``fid(resample, reference)`` over ``n_boot`` bootstrap resamples of the set, drawn within each label where
+    ``labels`` are given (the class mix stays as generated). The reference set is held fixed: it is shared by every
+    set scored against it, so it moves their FIDs together.
+
+    Two FIDs of sets that differ by less than about twice this are not told apart by the sampling alone. It tracks
+    the spread between fresh draws of a few hundred motions (docs/cvae.md measures both); it underestimates that
+    spread for very heavy-tailed features and overestimates it for small sets (tens of motions in tens of
+    dimensions)."""
+    import warnings
+
+    from scipy import linalg
+
+    a, b = np.asarray(features, np.float64), np.asarray(reference, np.float64)
+    if len(a) < 2 or len(b) < 2:
+        raise ValidationError(f"fid_sampling_se: need at least 2 samples per set, got {len(a)} and {len(b)}")
+    if labels is not None and len(labels) != len(a):
+        raise ValidationError(f"fid_sampling_se: {len(labels)} labels for {len(a)} feature rows")
+    groups = [np.arange(len(a))] if labels is None else \
+        [np.flatnonzero(np.asarray(labels) == c) for c in dict.fromkeys(labels)]
+    rng = np.random.default_rng(seed)
+    mu_b, s_b = b.mean(0), np.cov(b, rowvar=False)
+    out = []
+    with warnings.catch_warnings():  # a resample of a small set repeats rows: its covariance may be singular
+        warnings.simplefilter("ignore", category=linalg.LinAlgWarning)
+        for _ in range(n_boot):
+            idx = np.concatenate([g[rng.integers(0, len(g), len(g))] for g in groups])
+            x = a[idx]
+            out.append(frechet_distance(x.mean(0), np.cov(x, rowvar=False), mu_b, s_b))
+    return float(np.std(out, ddof=1))
+
+
 def diversity(features: np.ndarray, n_pairs: int = 200, seed: int = 0) -> float:
     """Mean distance between ``n_pairs`` random pairs (two index sets drawn without
     replacement where there are enough motions; Action2Motion's ``S_d``)."""
@@ -263,7 +297,8 @@ def evaluate_set(rec: Recogniser, motions: Sequence[Motion], labels: Sequence[st
     """Accuracy, FID (vs ``reference_features``), diversity, multimodality and the confusion matrix."""
     probs, feats = rec.predict(motions)
     return {"n": len(motions), "accuracy": accuracy(probs, labels, rec.classes),
-            "fid": fid(feats, reference_features), "diversity": diversity(feats, n_div, seed),
+            "fid": fid(feats, reference_features), "fid_se": fid_sampling_se(feats, reference_features, labels, seed=seed),
+            "diversity": diversity(feats, n_div, seed),
             "multimodality": multimodality(feats, labels, n_mm, seed),
             "confusion": confusion(probs, labels, rec.classes).tolist(), "features": feats}
 
@@ -369,7 +404,7 @@ def evaluate_generation(data: str | Path, classes: Sequence[str], holdout: str,
         r["classes"] = [c for c in classes if c in present]
         r.pop("features")
         res[name] = r
-    res["real_train"]["fid"] = 0.0  # against itself
+    res["real_train"]["fid"] = res["real_train"]["fid_se"] = 0.0  # against itself
     if out is not None:
         atomic_write_json(Path(out) / "metrics.json", res)
     return res
