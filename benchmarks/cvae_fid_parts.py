@@ -37,6 +37,21 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 QUANTITIES = ("fid", "mean_part", "cov_part", "within_class_scatter", "class_mean_shift")
 
 
+def read_cache(path: Path) -> dict:
+    """The scored draws kept beside a model; an unreadable cache is reported and scored again, not trusted."""
+    if not path.is_file():
+        return {}
+    try:
+        cache = json.loads(path.read_text())
+        if isinstance(cache, dict):
+            return cache
+        problem = "not a JSON object"
+    except (OSError, ValueError) as e:
+        problem = str(e)
+    print(f"cvae_fid_parts: {path}: unreadable cache ({problem}); its draws are scored again", file=sys.stderr)
+    return {}
+
+
 def fid_parts(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
     """``(mean part, covariance part)`` of the Frechet distance between feature sets ``a`` and ``b``."""
     from scipy import linalg
@@ -80,6 +95,7 @@ def main(argv=None) -> int:
 
     from physaug.augment.cvae.sample import load_model
     from physaug.evaluate.recognition import Recogniser, fid_sampling_se
+    from physaug.io.atomic import atomic_write_json
     from physaug.io import load_motion
     from physaug.io.datasets import leave_one_actor_out, scan
 
@@ -92,13 +108,13 @@ def main(argv=None) -> int:
     _, f_real = rec.predict([load_motion(c.path) for c in train_c])
     w_real, mu_real = class_stats(f_real, [c.label for c in train_c], B.CLASSES)
     print(f"real_within_class_scatter: {w_real:.2f}")
-    scores, draws_fid, draws = {}, {}, {}
+    scores, draws = {}, {}
     for d in dict.fromkeys([*args.models, *args.versus]):  # a folder in both lists is scored once
         bundle = None
         name = str(d).replace("/", "_")
         per_draw = []
         cache_path = d / "fid_parts_cache.json"
-        cache = json.loads(cache_path.read_text()) if cache_path.is_file() else {}
+        cache = read_cache(cache_path)
         for off in args.sample_offsets:
             key = f"recogniser={rec_id}|data={args.data}|n={args.n}|offset={off}"
             if key not in cache or (args.bootstrap and "fid_bootstrap_se" not in cache[key]):
@@ -112,26 +128,23 @@ def main(argv=None) -> int:
                               "class_mean_shift": shift}
                 if args.bootstrap:
                     cache[key]["fid_bootstrap_se"] = fid_sampling_se(f, f_real, ls)
-                tmp = cache_path.with_suffix(".tmp")
-                tmp.write_text(json.dumps(cache, indent=1))
-                tmp.replace(cache_path)  # atomic: a killed run keeps the draws already scored
+                atomic_write_json(cache_path, cache)  # a killed run keeps the draws already scored
             per_draw.append(cache[key])
             if len(args.sample_offsets) > 1:
                 print(f"{name}_draw{off}_fid: {cache[key]['fid']:.2f}", flush=True)
         scores[d] = {k: float(np.mean([p[k] for p in per_draw])) for k in QUANTITIES}
         if args.bootstrap:
             print(f"{name}_fid_bootstrap_se: {np.mean([p['fid_bootstrap_se'] for p in per_draw]):.2f}", flush=True)
-        draws_fid[d] = [p["fid"] for p in per_draw]
         draws[d] = per_draw
         for k, v in scores[d].items():
             print(f"{name}_{k}: {v:.2f}", flush=True)
     if len(args.sample_offsets) > 1:
         # one-way decomposition of the per-draw FIDs: within a model (the sampling) and between models
-        fids = np.array(list(draws_fid.values()))  # [models, draws]
+        fids = np.array([[p["fid"] for p in per_draw] for per_draw in draws.values()])  # [models, draws]
         within = float(np.sqrt(fids.var(axis=1, ddof=1).mean()))
         print(f"fid_sampling_sd: {within:.4f}")
         if args.bootstrap:  # the bootstrap's estimate of the same, pooled the same way (root mean square)
-            boot = np.array([[p["fid_bootstrap_se"] for p in draws[d]] for d in draws])
+            boot = np.array([[p["fid_bootstrap_se"] for p in per_draw] for per_draw in draws.values()])
             print(f"fid_bootstrap_se_pooled: {float(np.sqrt((boot ** 2).mean())):.4f}")
         if len(fids) > 1:
             print(f"fid_between_model_sd: {float(fids.mean(axis=1).std(ddof=1)):.4f}")
