@@ -1,11 +1,12 @@
 """Diagnosis of the CVAE benchmark's FID: its mean and covariance parts, and per-class mean shifts.
 
 For each trained model folder given (``model.pt`` inside; e.g. out/bench_cvae_proj/full and
-out/bench_cvae_proj/no_discriminators), samples 50 motions per class exactly as ``benchmarks/cvae.py``
-does, embeds them with the benchmark's recogniser (``--recogniser``) and prints, against the real
-training-actor clips: ``fid`` = ``mean_part`` (|mu_g - mu_r|^2) + ``cov_part`` (the trace term), the
-mean within-class feature scatter (trace of each class's covariance) and the mean over classes of
-|mu_g(c) - mu_r(c)|^2 (``class_mean_shift``).
+out/bench_cvae_proj/no_discriminators), samples ``--n`` motions per class (default 50; ``benchmarks/cvae.py``
+scores 300, so pass ``--n 300`` to match it) with the benchmark's sampling seeds, embeds them with the
+benchmark's recogniser (``--recogniser``) and prints, against the real training-actor clips:
+``fid`` = ``mean_part`` (|mu_g - mu_r|^2) + ``cov_part`` (the trace term), the mean within-class feature
+scatter (trace of each class's covariance) and the mean over classes of |mu_g(c) - mu_r(c)|^2
+(``class_mean_shift``).
 
 With ``--versus DIR ...`` (as many folders as the first list, in the same order: e.g. the same training seeds of
 another variant) it also scores those and prints, per quantity, the paired difference first list minus second:

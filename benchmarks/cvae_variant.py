@@ -2,10 +2,10 @@
 
 Trains the fast preset with ``key=value`` overrides (values in JSON: ``seed=1``,
 ``discriminator_conditioning='"projection"'``, ``r1_gamma=1.0``, ``discriminators=false``) into
-``--out/NAME`` (resumed if there), samples 50 motions per class and scores them with the
-recogniser that ``benchmarks/cvae.py`` trained (``--recogniser``, default out/bench_cvae_proj/recogniser.pt;
-trained and saved there if missing). Prints ``name: value`` lines: recog_acc, fid, fid_heldout,
-diversity, multimodality, train_minutes. The variants of docs/cvae.md were run this way.
+``--out/NAME`` (resumed if there), samples ``--n`` motions per class (default 300, as ``benchmarks/cvae.py``)
+and scores them with the recogniser that ``benchmarks/cvae.py`` trained (``--recogniser``, default
+out/bench_cvae_proj/recogniser.pt; trained and saved there if missing). Prints ``name: value`` lines:
+recog_acc, fid, fid_heldout, diversity, multimodality, train_minutes. The variants of docs/cvae.md were run this way.
 Usage: python benchmarks/cvae_variant.py NAME [key=value ...] [--out DIR] [--recogniser FILE]
 """
 from __future__ import annotations
