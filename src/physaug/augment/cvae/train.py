@@ -152,6 +152,9 @@ def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) ->
     if unknown:
         raise ValidationError(f"{p}: unknown cvae config keys {unknown}")
     raw.setdefault("preset", p.stem)
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise ValidationError(f"cvae config: unknown settings {unknown} (known: {sorted(known)})")
     raw.update({k: v for k, v in overrides.items() if v is not None})
     return CVAEConfig(**raw).validate()
 
