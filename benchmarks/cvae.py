@@ -22,6 +22,12 @@ motions alone, as much as it moves between training seeds; 300 cut that spread (
 over all seeds, with per-seed lines, and the paired comparison the aim asks for:
 ``fid_full_minus_no_discriminators_mean`` / ``_se`` and ``fid_full_lower_seeds``.
 
+``--set KEY=VALUE ...`` (JSON values, e.g. ``w_adv_seq=0.0``): settings on top of the preset, for both models (the
+ablation ignores the discriminators' own). ``--train-only``: train the models and stop, scoring nothing; with
+``--worker I/N`` this process trains only every N-th seed of ``--seeds`` from the I-th (I = 0 .. N-1), into the
+same folders a full run uses, so that N processes with the same ``--seeds`` train side by side (one thread each:
+``OMP_NUM_THREADS=1``) and a last run without ``--train-only`` loads every model and scores them.
+
 Prints ``name: value`` lines. ``--quick``: the tiny preset, 2 epochs, 4 motions per class (a smoke
 run; its numbers mean nothing). ``--gif``: also draw generated motions of two classes.
 """
@@ -80,7 +86,31 @@ def generated_set(bundle, n_per_class: int, sample_offset: int = 0):
     return ms, ls
 
 
+def parse_worker(text: str, seeds) -> list[int]:
+    """``"I/N"`` -> the seeds worker I of N trains: ``seeds[I::N]``."""
+    from physaug.errors import ValidationError
+
+    i, sep, n = text.partition("/")
+    try:
+        i, n = int(i), int(n)
+    except ValueError:
+        i, n = -1, 0
+    if not sep or n < 1 or not 0 <= i < n:
+        raise ValidationError(f"--worker {text!r} is not I/N with 0 <= I < N")
+    return list(seeds)[i::n]
+
+
 def main(argv=None) -> int:
+    from physaug.errors import ValidationError
+
+    try:
+        return _main(argv)
+    except ValidationError as e:  # a checkpoint of other settings in --out, bad data...: one line, not a traceback
+        print(f"cvae benchmark: {e}", file=sys.stderr)
+        return 2
+
+
+def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
@@ -93,6 +123,11 @@ def main(argv=None) -> int:
     ap.add_argument("--gif", action="store_true")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0],
                     help="training seeds of full and ablation (the first gives the headline lines)")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="settings on top of the preset, JSON values (strings need quotes)")
+    ap.add_argument("--train-only", action="store_true", help="train the models, score nothing")
+    ap.add_argument("--worker", default=None, metavar="I/N",
+                    help="with --train-only: train every N-th seed of --seeds from the I-th")
     args = ap.parse_args(argv)
 
     import numpy as np
@@ -104,27 +139,51 @@ def main(argv=None) -> int:
     from physaug.io.atomic import atomic_write_json
     from physaug.io.datasets import leave_one_actor_out, scan
 
+    from physaug.commands import parse_key_values
+    from physaug.errors import ValidationError
+
     data = Path(args.data)
     if not data.is_dir():
         print(f"cvae benchmark: no data at {data}", file=sys.stderr)
         return 2
-    out = Path(args.out + ("_quick" if args.quick else ""))
+    overrides = parse_key_values(args.set, "--set", bare_words=False)
+    part = parse_worker(args.worker, args.seeds) if args.worker else list(args.seeds)
+    if args.worker and not args.train_only:
+        raise ValidationError("--worker needs --train-only (the scoring run takes every seed)")
     preset = args.preset or ("tiny" if args.quick else "fast")
+    load_config(preset, **overrides)  # refuses unknown settings before anything is trained
+    out = Path(args.out + ("_quick" if args.quick else ""))
     epochs = args.epochs or (2 if args.quick else None)
     n = args.n or (4 if args.quick else 300)
     n_ik = args.n_ik or (4 if args.quick else 50)
     rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 12),
-                               length=load_config(preset).length)
+                               length=load_config(preset, **overrides).length)
     clips = scan(data, classes=CLASSES)
     train_c, test_c = leave_one_actor_out(clips, HOLDOUT)
     assert sorted({c.actor for c in train_c}) == TRAIN_ACTORS, sorted({c.actor for c in train_c})
 
+    def cfg_for(k: int, disc: bool):
+        """The preset, then --set, then --epochs (if given), the model's discriminators flag and seed."""
+        return load_config(preset, **{**overrides, **({"epochs": epochs} if epochs else {}),
+                                      "discriminators": disc, "seed": k})
+
+    def folder(k: int, name: str) -> Path:
+        return out / name if k == args.seeds[0] else out / f"seed{k}" / name
+
+    if args.train_only:
+        for k in part:
+            for name, disc in (("full", True), ("no_discriminators", False)):
+                cfg = cfg_for(k, disc)
+                b = load_model(train(train_c, CLASSES, cfg, folder(k, name), progress=not args.quick))
+                print(f"trained_seed{k}_{name}_minutes: {b.seconds / 60:.4f}", flush=True)
+        return 0
+
     models, minutes = {}, {}
     seed0, more = args.seeds[0], args.seeds[1:]
     for name, disc in (("full", True), ("no_discriminators", False)):
-        cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=seed0)
+        cfg = cfg_for(seed0, disc)
         t0 = time.perf_counter()
-        path = train(train_c, CLASSES, cfg, out / name, progress=not args.quick)
+        path = train(train_c, CLASSES, cfg, folder(seed0, name), progress=not args.quick)
         b = load_model(path)
         models[name] = b
         minutes[name] = b.seconds / 60.0
@@ -143,8 +202,8 @@ def main(argv=None) -> int:
         sets["generated" if name == "full" else name] = (ms, ls)
     for k in more:  # further training seeds: the same protocol, scored beside the headline sets
         for name, disc in (("full", True), ("no_discriminators", False)):
-            cfg = load_config(preset, epochs=epochs, discriminators=disc, seed=k)
-            b = load_model(train(train_c, CLASSES, cfg, out / f"seed{k}" / name, progress=not args.quick))
+            cfg = cfg_for(k, disc)
+            b = load_model(train(train_c, CLASSES, cfg, folder(k, name), progress=not args.quick))
             sets[f"seed{k}_{name}"] = generated_set(b, n)
     ik, ik_note = ik_set(train_c, CLASSES, n_ik, 0)
     if ik is not None:
@@ -212,7 +271,8 @@ def main(argv=None) -> int:
     for k, v in lines.items():
         print(f"{k}: {v:.4f}" if isinstance(v, float) else f"{k}: {v}")
     atomic_write_json(out / "benchmark.json", {"lines": lines, "ik": ik_note,
-                                               "preset": preset, "confusion_generated": g["confusion"],
+                                               "preset": preset, "set": overrides,
+                                               "confusion_generated": g["confusion"],
                                                "confusion_no_discriminators": a["confusion"],
                                                "confusion_real_heldout": res["real_heldout"]["confusion"],
                                                "classes": CLASSES})
