@@ -186,10 +186,14 @@ def test_presets_load():
     assert (fast.latent, fast.hidden) == (128, 256)
     assert fast.spectral_norm and not paper.spectral_norm  # spectrally normalised D: the fast preset only
     assert fast.adv_project and not paper.adv_project  # fakes projected onto the data's manifold: the fast preset only
+    # the fast preset's generator answers the frame discriminator only; both discriminators train
+    assert fast.discriminators and (fast.w_adv_seq, fast.w_adv_frame) == (0.0, 0.01)
     with pytest.raises(ValidationError):
         load_config("nonexistent")
     with pytest.raises(ValidationError):
         load_config("tiny", adv_form="bogus")
+    with pytest.raises(ValidationError, match="w_adv_sequence"):  # a misspelt setting: one error, not a TypeError
+        load_config("tiny", w_adv_sequence=0.0)
 
 
 _TRAIN_AND_HASH = """
