@@ -151,13 +151,13 @@ def _main(argv=None) -> int:
     if args.worker and not args.train_only:
         raise ValidationError("--worker needs --train-only (the scoring run takes every seed)")
     preset = args.preset or ("tiny" if args.quick else "fast")
-    load_config(preset, **overrides)  # refuses unknown settings before anything is trained
+    base_cfg = load_config(preset, **overrides)  # refuses unknown settings before anything is trained
     out = Path(args.out + ("_quick" if args.quick else ""))
     epochs = args.epochs or (2 if args.quick else None)
     n = args.n or (4 if args.quick else 300)
     n_ik = args.n_ik or (4 if args.quick else 50)
     rec_cfg = RecogniserConfig(epochs=args.recogniser_epochs or (2 if args.quick else 12),
-                               length=load_config(preset, **overrides).length)
+                               length=base_cfg.length)
     clips = scan(data, classes=CLASSES)
     train_c, test_c = leave_one_actor_out(clips, HOLDOUT)
     assert sorted({c.actor for c in train_c}) == TRAIN_ACTORS, sorted({c.actor for c in train_c})
@@ -167,24 +167,23 @@ def _main(argv=None) -> int:
         return load_config(preset, **{**overrides, **({"epochs": epochs} if epochs else {}),
                                       "discriminators": disc, "seed": k})
 
-    def folder(k: int, name: str) -> Path:
-        return out / name if k == args.seeds[0] else out / f"seed{k}" / name
+    def fit(k: int, name: str, disc: bool):
+        """Train (or resume, or load) one model of seed ``k`` in the folder a scoring run reads."""
+        where = out / name if k == args.seeds[0] else out / f"seed{k}" / name
+        return load_model(train(train_c, CLASSES, cfg_for(k, disc), where, progress=not args.quick))
 
     if args.train_only:
         for k in part:
             for name, disc in (("full", True), ("no_discriminators", False)):
-                cfg = cfg_for(k, disc)
-                b = load_model(train(train_c, CLASSES, cfg, folder(k, name), progress=not args.quick))
+                b = fit(k, name, disc)
                 print(f"trained_seed{k}_{name}_minutes: {b.seconds / 60:.4f}", flush=True)
         return 0
 
     models, minutes = {}, {}
     seed0, more = args.seeds[0], args.seeds[1:]
     for name, disc in (("full", True), ("no_discriminators", False)):
-        cfg = cfg_for(seed0, disc)
         t0 = time.perf_counter()
-        path = train(train_c, CLASSES, cfg, folder(seed0, name), progress=not args.quick)
-        b = load_model(path)
+        b = fit(seed0, name, disc)
         models[name] = b
         minutes[name] = b.seconds / 60.0
         print(f"# trained {name}: {b.epoch} epochs, {b.seconds / 60:.1f} min of training "
@@ -202,9 +201,7 @@ def _main(argv=None) -> int:
         sets["generated" if name == "full" else name] = (ms, ls)
     for k in more:  # further training seeds: the same protocol, scored beside the headline sets
         for name, disc in (("full", True), ("no_discriminators", False)):
-            cfg = cfg_for(k, disc)
-            b = load_model(train(train_c, CLASSES, cfg, folder(k, name), progress=not args.quick))
-            sets[f"seed{k}_{name}"] = generated_set(b, n)
+            sets[f"seed{k}_{name}"] = generated_set(fit(k, name, disc), n)
     ik, ik_note = ik_set(train_c, CLASSES, n_ik, 0)
     if ik is not None:
         sets["ik"] = ik
