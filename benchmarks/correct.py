@@ -15,6 +15,11 @@ motion against the simulated floor plane (runner.simulated_floor), over successf
 skate_contact_mm (in -> out, reduction): skating on the reference's contact labels instead of a height test
 (plausibility.contact_skating: the foot joints' horizontal displacement per frame while the reference has that
 foot in contact), so that input and output are scored on the same frames and joints.
+penetration_real_mm / floating_real_mm (in -> out, reduction): each motion against the floor it stands on: the
+input against its capture floor (``--input-floor``, default 0: the lab floor of HDM05 and CMU, which every set here
+comes from; tests/test_c3d_alignment.py checks it against the C3D markers), the output against the simulated plane
+itself (runner.simulated_plane), so a skeleton joint below either floor counts as penetration. The estimated
+floor of "in" puts the input's lowest joint on its floor by construction; these lines do not.
 
 --against JSON corrects every clip a second time with another set of overrides, back to back with the first
 (alternating which goes first), and prints per set ``against_success_rate``, ``against_mpjpe_cm``,
@@ -89,7 +94,7 @@ def _overrides(ap, text, flag):
     return d
 
 
-def _batch(name, motions, cfg, seed=0):
+def _batch(name, motions, cfg, seed=0, input_floor=None):
     """The set through ``correct_files`` (2 workers, run seed ``seed``): its manifest rows and the wall seconds."""
     import tempfile
 
@@ -103,7 +108,8 @@ def _batch(name, motions, cfg, seed=0):
             files.append(Path(tmp) / "in" / f"{name}{i:02d}.npz")
             save_motion(m.replace(meta={}), files[-1])
         t0 = time.perf_counter()
-        correct_files(files, Path(tmp) / "out", config=cfg, seed=seed, workers=2, progress=False, report=False)
+        correct_files(files, Path(tmp) / "out", config=cfg, seed=seed, workers=2, progress=False, report=False,
+                      input_floor=input_floor)
         wall = time.perf_counter() - t0
         rows = [r for r in read_manifest(Path(tmp) / "out" / "manifest.jsonl") if r.get("status") == "ok"]
     for r in rows:
@@ -133,6 +139,8 @@ def main(argv=None) -> int:
     ap.add_argument("--sets", help="comma-separated subset of kicks,walks,cartwheels,ik_kicks")
     ap.add_argument("--config", help="JSON dict of MPCConfig overrides, e.g. '{\"samples\": 16}'")
     ap.add_argument("--against", help="JSON dict of MPCConfig overrides to compare with, clip by clip, back to back")
+    ap.add_argument("--input-floor", type=float, default=0.0,
+                    help="capture floor height of the inputs (m; default 0, the lab floor of HDM05 and CMU)")
     ap.add_argument("--batch", action="store_true",
                     help="correct each set as `physaug correct` does: correct_files with 2 worker processes of one "
                          "rollout thread each; realtime_factor = seconds of motion / wall seconds of the whole set")
@@ -168,7 +176,7 @@ def main(argv=None) -> int:
         rows, mp = [], []
         dur = wall = 0.0
         if args.batch:
-            rows, wall = _batch(name, motions, cfg, args.seed)
+            rows, wall = _batch(name, motions, cfg, args.seed, args.input_floor)
             motions = []
         for r in rows:
             dur += _corrected_s(r)
@@ -178,7 +186,7 @@ def main(argv=None) -> int:
         for i, m in enumerate(motions):
             if cfg_b is not None and i % 2:  # the against-config first on odd clips: no order bias
                 rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
-            c = correct_motion(m, config=cfg, seed=args.seed * 1000 + i)
+            c = correct_motion(m, config=cfg, seed=args.seed * 1000 + i, input_floor=args.input_floor)
             if cfg_b is not None and not i % 2:
                 rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
             r = c.row
@@ -226,6 +234,14 @@ def main(argv=None) -> int:
                 continue  # skating on contacts needs the reference's contact labels (reference_feet "contact")
             b, a = avg(key, "before"), avg(key, "after")
             red = 100.0 * (b - a) / b if b > 0.1 else float("nan")  # nan: the input has (almost) none
+            print(f"{name}_{lab}_in: {b:.2f}")
+            print(f"{name}_{lab}_out: {a:.2f}")
+            print(f"{name}_{lab}_reduction_pct: {red:.1f}")
+        for key, lab in (("penetration_mm", "penetration_real_mm"), ("floating_mm", "floating_real_mm")):
+            if not all("before_real_floor" in r and "after_real_floor" in r for r in prow):
+                continue
+            b, a = avg(key, "before_real_floor"), avg(key, "after_real_floor")
+            red = 100.0 * (b - a) / b if b > 0.1 else float("nan")
             print(f"{name}_{lab}_in: {b:.2f}")
             print(f"{name}_{lab}_out: {a:.2f}")
             print(f"{name}_{lab}_reduction_pct: {red:.1f}")

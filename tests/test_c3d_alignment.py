@@ -58,3 +58,32 @@ def test_wrong_euler_order_is_caught(take):
     d_right = distances(m, pts)
     assert np.median(d_wrong) > 1.8 * np.median(d_right)
     assert d_wrong.max() > 0.35
+
+
+@pytest.mark.parametrize("take", ["HDM_bd_05-01_01_120", "HDM_dg_06-03_03_120", "HDM_mm_01-02_03_120"])
+def test_the_hdm05_lab_floor_is_y_zero(shared_data, take):
+    """`physaug correct --input-floor 0` and benchmarks/correct.py take the HDM05 lab floor to be the capture
+    volume's y = 0. The markers say so: the lowest marker of each frame (on a shoe: a marker's radius and a sole
+    above the floor) sits 1.8-2.4 cm up in the 1st percentile of the frames and 2.6-3.7 cm in the median (measured),
+    in three actors' takes. With the floor 2 cm off either way each take fails: its median leaves (1.5, 4.5) cm
+    or its 1st percentile falls below 1 cm."""
+    mk = load_c3d(shared_data / f"hdm05/c3d/{take}.c3d")
+    y = vicon_to_acclaim(mk.points)[..., 1]
+    low = np.nanmin(np.where(np.isnan(y), np.inf, y), axis=1)
+    low = low[np.isfinite(low)]
+    assert len(low) > 100
+    assert np.percentile(low, 1) > 0.01
+    assert 0.015 < np.median(low) < 0.045
+
+
+@pytest.mark.parametrize("take", ["85_02", "85_12", "135_02"])
+def test_the_cmu_lab_floor_is_z_zero(shared_data, take):
+    """The same for CMU (its C3D files are Z up): the median frame's lowest marker is 2.5-3.4 cm above z = 0
+    (measured). (Some frames of 85_12 and 135_02 have a marker a few centimetres below it, so only the median is
+    tested.)"""
+    mk = load_c3d(shared_data / f"cmu/c3d/{take}.c3d")
+    z = mk.points[..., 2]
+    low = np.nanmin(np.where(np.isnan(z), np.inf, z), axis=1)
+    low = low[np.isfinite(low)]
+    assert len(low) > 100
+    assert 0.015 < np.median(low) < 0.045

@@ -215,6 +215,60 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     assert rec["config"]["config"]["ankle_support"] is None
 
 
+def test_input_floor_scores_each_motion_on_the_floor_it_stands_on():
+    """``input_floor``: the input against the floor it was captured on, the output against the simulated plane.
+    Oracles: plausibility called directly on the input; lifting the input and its floor together changes neither
+    score; the plane lies the lowest joint's height below the raised floor the row's ``after`` uses, so the
+    output's penetration on it is no more than on that floor, and its mean signed height more by exactly that."""
+    from physaug.evaluate.plausibility import plausibility
+    from physaug.kinematics.fk import resample
+
+    m = _short()
+    a = correct_motion(m, config=FAST, seed=3, input_floor=0.0)
+    assert a.row["success"] and a.row["input_floor_m"] == 0.0
+    want = plausibility(resample(m, 30.0), 0.0)
+    for k in ("penetration_mm", "penetration_max_mm", "floating_mm"):
+        assert a.row["before_real_floor"][k] == pytest.approx(want[k], abs=1e-9)
+    # HDM05 actor bd's toe tips reach below the lab floor (the input's own floor estimate hides that)
+    assert a.row["before_real_floor"]["penetration_max_mm"] > 5.0 > a.row["before"]["penetration_max_mm"]
+    plane, raised = a.row["floor_plane_m"], a.row["floor_sim_m"]
+    assert 0.005 < raised - plane < 0.05  # the toe tip above the sole, standing
+    ar, af = a.row["after_real_floor"], a.row["after"]
+    assert ar["penetration_mm"] <= af["penetration_mm"] + 1e-12
+    # floating - penetration is the lowest joint's mean signed height: the two floors differ by exactly the raise
+    assert (ar["floating_mm"] - ar["penetration_mm"]) - (af["floating_mm"] - af["penetration_mm"]) == pytest.approx(
+        1000 * (raised - plane), abs=1e-6)
+    # the same clip 0.3 m up, on a floor 0.3 m up: the same scores, and the same physics (the reference is placed on
+    # the floor frame by frame)
+    from physaug.conventions import UP_AXIS
+
+    lift = np.zeros(3)
+    lift[UP_AXIS] = 0.3
+    b = correct_motion(m.replace(root_pos=m.root_pos + lift), config=FAST, seed=3, input_floor=0.3)
+    np.testing.assert_allclose(b.track.qpos, a.track.qpos, atol=1e-6)
+    for side in ("before_real_floor", "after_real_floor"):
+        for k in ("penetration_mm", "floating_mm"):
+            assert b.row[side][k] == pytest.approx(a.row[side][k], abs=1e-3), (side, k)
+    # without it, the rows are as before
+    assert "before_real_floor" not in correct_motion(m, config=FAST, seed=3).row
+    for bad in (float("nan"), float("inf"), "floor"):
+        with pytest.raises(ValidationError, match="input floor"):
+            correct_motion(m, config=FAST, input_floor=bad)
+
+
+def test_input_floor_reaches_the_manifest_report_and_run_record(tmp_path, clips):
+    paths, _ = clips
+    out = tmp_path / "out"
+    res = correct_files([paths[0]], out, config=FAST, progress=False, input_floor=0.0)
+    row = res["rows"][0]
+    assert row["input_floor_m"] == 0.0 and "penetration_mm" in row["after_real_floor"]
+    assert json.loads((out / "run.json").read_text())["config"]["input_floor"] == 0.0
+    assert "real floors" in (out / "report.md").read_text()
+    # its scores are part of the run's settings: another floor does not resume the folder
+    with pytest.raises(ValidationError, match=r"input_floor: 0.0 -> None"):
+        correct_files([paths[0]], out, config=FAST, progress=False)
+
+
 def test_worker_processes_match_one_process(tmp_path, clips):
     """--workers 2 (a process pool: motions and skeletons are pickled) gives the same files as one process."""
     paths, bad = clips

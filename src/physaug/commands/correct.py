@@ -48,6 +48,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE", dest="knobs",
                    help="any other MPCConfig knob (docs/correct.md, 'Knobs'), the value in JSON; repeatable, e.g. "
                         "--set prune_steps=[] (no pruning of the samples: ~1.3-1.5x slower) or --set w_body=100 --set sigma=0.12")
+    p.add_argument("--input-floor", type=float, metavar="M",
+                   help="height (m, up axis) of the floor the inputs were captured on, where it is known: 0 for "
+                        "HDM05 and CMU (checked against their C3D markers). The manifest and report then also score "
+                        "input and output against the floor each stands on (before_real_floor / after_real_floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -78,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
-                        progress=not args.no_progress, policy=args.policy)
+                        progress=not args.no_progress, policy=args.policy, input_floor=args.input_floor)
     n_ok = sum(r["success"] for r in res["rows"])
     print(f"correct: {res['written']} written ({n_ok} successes), {res['skipped']} already done, "
           f"{res['rejected']} rejected -> {args.out}/ (report.md)")

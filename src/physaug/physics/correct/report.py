@@ -66,17 +66,23 @@ def write_report(out: str | Path) -> Path:
         lines += [f"clips: {len(ok)} corrected ({len(succ)} successes, {len(ok) - len(succ)} failures), "
                   f"{len(rej)} rejected; {dur:.1f} s of motion in {wall:.1f} s of tracking "
                   f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: none", ""]
+        real = any("before_real_floor" in r for r in ok)  # --input-floor: each motion on the floor it stands on
         lines += ["| clip | success | failed at (s) | retries | reward | body err mean / max (cm) | MPJPE (cm) | "
-                  "skate mm/frame in -> out | pen. mm in -> out | float mm in -> out | wall s |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "skate mm/frame in -> out | pen. mm in -> out | float mm in -> out | "
+                  + ("pen. mm in -> out, real floors | " if real else "") + "wall s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "")]
         for r in ok:
             b, a = r["before"], r["after"]
+            rf = ""
+            if real:
+                br, ar = r.get("before_real_floor"), r.get("after_real_floor")
+                rf = f"{br['penetration_mm']:.2f} -> {ar['penetration_mm']:.2f} | " if br and ar else "- | "
             ff = "-" if r["failed_frame"] is None else f"{r['failed_frame'] / r['fps']:.2f}"
             lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no'} | {ff} | {_retries(r)} | {r['reward_mean']:.3f} | "
                          f"{100 * r['body_error_mean_m']:.1f} / {100 * r['body_error_max_m']:.1f} | "
                          f"{100 * r['mpjpe_m']:.1f} | {b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
                          f"{b['penetration_mm']:.2f} -> {a['penetration_mm']:.2f} | "
-                         f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {r['wall_s']:.1f} |")
+                         f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {rf}{r['wall_s']:.1f} |")
         lines += ["", "## Error curves", ""]
         for r in ok:
             npz = out / r["curves"]

@@ -94,8 +94,14 @@ def full_dof_skeleton(skeleton, joints: Sequence[int]):
 
 
 def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
-                   humanoid=None, policy=None) -> Correction:
-    """Correct one Motion by physics (see docs/correct.md)."""
+                   humanoid=None, policy=None, input_floor: float | None = None) -> Correction:
+    """Correct one Motion by physics (see docs/correct.md).
+
+    ``input_floor``: the height (m, physaug Y) of the floor the input was captured on, where it is known (0 for
+    HDM05 and CMU: their lab floor is the capture volume's y = 0, checked against the C3D markers). With it the row
+    also scores both motions against the floor each stands on: ``before_real_floor`` (the input against that
+    floor) and ``after_real_floor`` (the corrected motion against the simulated plane, ``floor_plane_m``), so a
+    skeleton joint below either counts as penetration. ``before`` / ``after`` stay on the estimated floors."""
     from physaug.evaluate.plausibility import estimate_floor, plausibility
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.humanoid.mapping import floor_toes
@@ -105,6 +111,13 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
 
     if method not in METHODS:
         raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
+    if input_floor is not None:
+        try:
+            input_floor = float(input_floor)
+        except (TypeError, ValueError):
+            input_floor = float("nan")
+        if not np.isfinite(input_floor):
+            raise ValidationError("correct: the input floor must be a finite height in metres")
     cfg = config or MPCConfig()
     bundle = None
     if method == "ppo":  # a trained policy (physaug train-policy): its own humanoid and rates
@@ -180,6 +193,12 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     before = plausibility(src_ctrl, floor, contact=contact)  # the input against its own estimated floor
     after = plausibility(out, floor_sim,  # the corrected motion against the floor it was simulated on
                          contact=None if contact is None else contact[:out.n_frames])
+    real = {}
+    if input_floor is not None:  # each motion against the floor it stands on: joints below it are in the floor
+        plane = simulated_plane(rt, ref)
+        real = {"input_floor_m": float(input_floor), "floor_plane_m": plane,
+                "before_real_floor": {k: float(v) for k, v in plausibility(src_ctrl, input_floor).items()},
+                "after_real_floor": {k: float(v) for k, v in plausibility(out, plane).items()}}
     succ = np.asarray(tr.body_error)
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
@@ -196,6 +215,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
         "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
         "toe_floor_frames": int(toe_frames),  # (control frame, toe) pairs whose toe was bent up onto the floor
+        **real,
     }
     # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
     if abs(out.fps - motion.fps) > 1e-9:
@@ -208,6 +228,12 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
                     "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
     return Correction(motion=out, reference=ref, track=tr, mpjpe=mpjpe, before=before, after=after, floor=floor,
                       row=row, floor_sim=floor_sim)
+
+
+def simulated_plane(rt, ref) -> float:
+    """The MuJoCo floor plane (z = 0) in the source's coordinates (m, physaug Y): the back map puts the root at
+    ``M^T (pelvis - offset) / scale``, so z = 0 is the source height ``-offset_z / scale``."""
+    return float(-ref.offset[2] / rt.scale)
 
 
 def simulated_floor(rt, ref) -> float:
@@ -223,7 +249,7 @@ def simulated_floor(rt, ref) -> float:
     rest = rt.model.rest_qpos()[None]
     m = rt.to_motion(rest, ref.fps, offset=np.zeros(3))
     lowest = float(m.positions()[0, :, UP_AXIS].min())
-    return float(-ref.offset[2] / rt.scale + lowest)
+    return simulated_plane(rt, ref) + lowest
 
 
 # ---------------------------------------------------------------------------
@@ -238,7 +264,8 @@ def _compute(task: dict) -> dict:
     try:
         cfg = MPCConfig.from_dict(task["config"])
         m = load_input(path, skeleton=task.get("skeleton"), drop_first=task.get("drop_first"))
-        c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"], policy=task.get("policy"))
+        c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"], policy=task.get("policy"),
+                           input_floor=task.get("input_floor"))
     except (PhysaugError, ValueError, OSError) as e:
         return {"status": "rejected", "error": f"{type(e).__name__}: {e}", "path": path}
     mo = c.motion
@@ -290,7 +317,7 @@ def _write(out: Path, name: str, res: dict, man) -> dict:
 
 #: the settings that decide a corrected clip: a folder's clips are only resumed with the same ones (the thread and
 #: worker counts, the file list and the cluster address do not change a clip)
-_RESUME_KEYS = ("method", "config", "seed", "format", "skeleton", "drop_first", "policy")
+_RESUME_KEYS = ("method", "config", "seed", "format", "skeleton", "drop_first", "policy", "input_floor")
 #: MPCConfig knobs added after run.json was first written, with the value a run made before them had in effect; a
 #: knob missing from an older run.json takes it (any other missing knob counts as a difference): a folder made
 #: before ``ankle_support`` existed resumes under the default, one made before the goals ramped does not
@@ -324,8 +351,10 @@ def _check_resume_settings(out: Path, info: dict) -> None:
 
 def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, seed: int = 0, method: str = "mpc",
                   fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
-                  drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None) -> dict:
-    """Correct ``files`` into ``out`` (resumable). Returns counts and the rows of this run."""
+                  drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None,
+                  input_floor: float | None = None) -> dict:
+    """Correct ``files`` into ``out`` (resumable). Returns counts and the rows of this run. ``input_floor``: see
+    :func:`correct_motion` (the same for every file)."""
     from tqdm import tqdm
 
     from physaug.io.manifest import Manifest, write_run_info
@@ -343,7 +372,8 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
             "files": [str(f) for f in files], "format": fmt, "workers": workers,
             "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
             "drop_first": drop_first, "policy": str(policy) if policy else None,
-            "residual_forces": _policy_residual(policy) if method == "ppo" else False}
+            "residual_forces": _policy_residual(policy) if method == "ppo" else False,
+            "input_floor": None if input_floor is None else float(input_floor)}
     man = Manifest(out / "manifest.jsonl", key="source")
     if man.rows:
         _check_resume_settings(out, info)
@@ -357,7 +387,8 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
             skipped += 1
             continue
         tasks.append({"path": str(f), "name": name, "config": cfg.to_dict(), "seed": seed_for(seed, Path(f).stem),
-                      "method": method, "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first})
+                      "method": method, "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first,
+                      "input_floor": info["input_floor"]})
     done_rows, rejected = [], 0
     bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
 
