@@ -362,6 +362,13 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
 
     cfg = config or MPCConfig()
     cfg.validate()
+    if input_floor is not None:
+        try:
+            input_floor = float(input_floor)
+        except (TypeError, ValueError):
+            input_floor = float("nan")
+        if not np.isfinite(input_floor):
+            raise ValidationError("correct: --input-floor must be a finite height in metres")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers < 1:
