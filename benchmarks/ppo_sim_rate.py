@@ -9,7 +9,8 @@ mean frame of the fall. Nothing is trained. Usage: python benchmarks/ppo_sim_rat
 [--ff-clips 0.5 1.0] (the feed-forward clamp, rad; names get an ``_ff<clip>`` suffix when more than one is given)
 [--kv-caps 0 1] (the environment's servo damping cap, ``kv_cap``; names get a ``_kvcap<c>`` suffix when more than
 one is given) [--ff-support off feasible] (the feed-forward carrying the body on the stance feet, contact
-references only; ``_ffsup<mode>`` suffix)
+references only; ``_ffsup<mode>`` suffix) [--ramp 0 1] (servo goals held or ramped over each control step,
+``ctrl_ramp``; ``_ramp<0|1>`` suffix when both are given)
 """
 from __future__ import annotations
 
@@ -33,6 +34,8 @@ def main(argv=None) -> int:
     ap.add_argument("--ff-support", nargs="+", default=None, choices=["off", "full", "feasible"],  # mpc.FF_SUPPORT_MODES
                     help="the feed-forward's support modes to compare (contact references only; default: the "
                          "config's; names get an _ffsup<mode> suffix when more than one is given)")
+    ap.add_argument("--ramp", type=int, nargs="+", choices=[0, 1],
+                    help="servo goals held (0) or ramped (1) over each control step (default: the config's)")
     args = ap.parse_args(argv)
 
     import ppo as B
@@ -53,15 +56,18 @@ def main(argv=None) -> int:
     ac = B.zero_action(ActorCritic(probe.obs_dim, probe.act_dim, cfg.hidden))
     probe.close()
     sups = args.ff_support or [cfg.ff_support]
+    ramps = args.ramp if args.ramp is not None else [int(cfg.ctrl_ramp)]
     for feet, held in sources.items():
-        for hz, clip, cap, sup in [(hz, clip, cap, sup) for hz in args.rates for clip in clips for cap in caps
-                                   for sup in sups]:
+        for hz, clip, cap, sup, ramp in [(hz, clip, cap, sup, ramp) for hz in args.rates for clip in clips
+                                         for cap in caps for sup in sups for ramp in ramps]:
             if sup != "off" and feet != "contact":
                 continue  # the support needs the contact reference's labels
-            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip), kv_cap=float(cap), ff_support=sup)
+            env = dict(cfg.env_dict(), sim_hz=float(hz), ff_clip=float(clip), kv_cap=float(cap), ff_support=sup,
+                       ctrl_ramp=bool(ramp))
             res = track(ac, hum, held, env)
             name = (f"zero_action_{feet}_{int(hz)}hz" + (f"_ff{clip:g}" if len(clips) > 1 else "")
-                    + (f"_kvcap{cap:g}" if len(caps) > 1 else "") + (f"_ffsup{sup}" if len(sups) > 1 else ""))
+                    + (f"_kvcap{cap:g}" if len(caps) > 1 else "") + (f"_ffsup{sup}" if len(sups) > 1 else "")
+                    + (f"_ramp{ramp}" if len(ramps) > 1 else ""))
             print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
             fell = [r.fell_at if r.fell_at is not None else r.qpos.shape[0] for r in res]
             print(f"{name}_mean_fall_frame: {np.mean(fell):.1f}")

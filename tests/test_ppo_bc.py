@@ -40,17 +40,20 @@ def kick_ref(hdm_kick):
     return hum, Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="source")
 
 
-@pytest.mark.parametrize("feedforward,kv_cap", [(True, 0.0), (False, 0.0), (True, 1.0)])
-def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, kv_cap):
+@pytest.mark.parametrize("feedforward,kv_cap,ramp", [(True, 0.0, False), (False, 0.0, False), (True, 1.0, False),
+                                                     (True, 1.0, True), (False, 0.0, True)])
+def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, kv_cap, ramp):
     """The oracle is the corrector's own simulated trajectory: the environment, given the expert
-    actions from the corrector's start state, must retrace it (also with the servos' kv capped in both)."""
+    actions from the corrector's start state, must retrace it (also with the servos' kv capped in both, and
+    with the servo goals ramped over each control step in both: the corrector's ramp and the environment's are
+    separate code, serial and mujoco.rollout backends)."""
     from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
     from physaug.physics.ppo.bc import expert_actions, mpc_config_for
     from physaug.physics.ppo.stream import StreamEnv
 
     hum, ref = kick_ref
     env_cfg = {"control_hz": 30.0, "sim_hz": 240.0, "ff_clip": 0.5, "feedforward": feedforward,
-               "reference_feet": "source", "kv_cap": kv_cap}
+               "reference_feet": "source", "kv_cap": kv_cap, "ctrl_ramp": ramp}
     tk = MPCTracker(hum, mpc_config_for(env_cfg, samples=8, horizon=4, knots=2))
     assert (tk.kd < hum.kd).any() == (kv_cap > 0)
     tr = tk.track(ref, seed=0)
@@ -59,20 +62,27 @@ def test_replayed_expert_actions_reproduce_the_corrector(kick_ref, feedforward, 
     n = len(tr.qpos) - 1
     assert n >= 10 and tr.ctrl.shape == (n, 45)
     a = expert_actions(ref.qpos, tr.ctrl, ff)
-    env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=1, random_start=False,
-                    feedforward=feedforward, fall_tol=10.0, drift_tol=10.0, kv_cap=kv_cap)
-    env.load([0], [ref])
-    env.reset_idx(np.array([0]), start=np.array([0]))
-    err = []
-    for t in range(10):
-        env.step(a[t:t + 1])
-        err.append(np.abs(env.sim.qpos[0] - tr.qpos[t + 1]).max())
-    env.close()
-    assert max(err) < 1e-6
-    # the environment holds its servo goals, so the expert's are held too, and a ramp is refused
-    assert tk.cfg.ctrl_ramp is False
+    for nthread in ((1, 2) if ramp else (1,)):
+        env = StreamEnv(hum, ref, 1, control_hz=30.0, sim_hz=240.0, nthread=nthread, random_start=False,
+                        feedforward=feedforward, fall_tol=10.0, drift_tol=10.0, kv_cap=kv_cap, ctrl_ramp=ramp)
+        assert env.sim.backend == ("serial" if nthread == 1 else "rollout")
+        env.load([0], [ref])
+        env.reset_idx(np.array([0]), start=np.array([0]))
+        err = []
+        for t in range(10):
+            env.step(a[t:t + 1])
+            err.append(np.abs(env.sim.qpos[0] - tr.qpos[t + 1]).max())
+        # a new episode starts afresh: its first goal is held, not ramped from the last episode's
+        env.reset_idx(np.array([0]), start=np.array([0]))
+        for t in range(3):
+            env.step(a[t:t + 1])
+            err.append(np.abs(env.sim.qpos[0] - tr.qpos[t + 1]).max())
+        env.close()
+        assert max(err) < 1e-6, nthread
+    # the expert's servo goals are held or ramped as the environment's, and the other way is refused
+    assert tk.cfg.ctrl_ramp is ramp
     with pytest.raises(ValidationError, match="ctrl_ramp"):
-        mpc_config_for(env_cfg, ctrl_ramp=True)
+        mpc_config_for(env_cfg, ctrl_ramp=not ramp)
     assert tk.cfg.ff_support == env_cfg.get("ff_support", "off") == "off"
     with pytest.raises(ValidationError, match="ff_support 'feasible' differs from the environment's 'off'"):
         mpc_config_for(env_cfg, ff_support="feasible")

@@ -67,7 +67,7 @@ class RolloutPoolOwner:
 
 
 class Simulator(RolloutPoolOwner):
-    """``n`` humanoids (or any MuJoCo model) stepped with held controls.
+    """``n`` humanoids (or any MuJoCo model) stepped with held controls, or ramped ones.
 
     Args:
         model: a :class:`~physaug.humanoid.mjcf.HumanoidModel` or a ``mujoco.MjModel``.
@@ -75,9 +75,13 @@ class Simulator(RolloutPoolOwner):
         nthread: threads for the ``rollout`` backend.
         backend: ``"serial"``, ``"rollout"`` or ``"auto"`` (rollout when ``nthread > 1``).
         timestep: override of the physics step (s).
+        ctrl_ramp: over the ``nsub`` physics steps of a :meth:`step` the control moves linearly from the previous
+            step's control to the new one (reaching it at the last substep), as the sampling corrector's
+            ``MPCConfig.ctrl_ramp``; the first step after :meth:`set_state` holds its control. Default: held.
     """
 
-    def __init__(self, model, n: int = 1, *, nthread: int = 1, backend: str = "auto", timestep: float | None = None):
+    def __init__(self, model, n: int = 1, *, nthread: int = 1, backend: str = "auto", timestep: float | None = None,
+                 ctrl_ramp: bool = False):
         import mujoco
 
         self._mj = mujoco
@@ -113,6 +117,9 @@ class Simulator(RolloutPoolOwner):
             self._pool = rollout.Rollout(nthread=self.nthread)
             self._out = None
         self._ctrl = np.zeros((self.n, 1, self.nu))
+        self.ctrl_ramp = bool(ctrl_ramp)
+        self._prev = np.zeros((self.n, self.nu))  # the last step's control (the ramp's start)
+        self._hold = np.ones(self.n, dtype=bool)  # no previous control since the last set_state: hold
 
     @property
     def dt(self) -> float:
@@ -135,25 +142,47 @@ class Simulator(RolloutPoolOwner):
         self.state[idx, self._v] = qvel
         if self.nstate > 1 + self.nq + self.nv:
             self.state[idx, 1 + self.nq + self.nv:] = 0.0
+        self._hold[idx] = True
+
+    def substep_controls(self, ctrl: np.ndarray, nsub: int) -> np.ndarray:
+        """The controls of the next :meth:`step`'s substeps for ``ctrl [n, nu]``: ``[n, 1, nu]`` held, or with
+        ``ctrl_ramp`` ``[n, nsub, nu]`` from the previous step's control (substep k at ``(k + 1) / nsub`` of the
+        way). Records ``ctrl`` as the next ramp's start."""
+        if not self.ctrl_ramp:
+            return ctrl[:, None]
+        start = np.where(self._hold[:, None], ctrl, self._prev)
+        w = (np.arange(1, nsub + 1) / nsub)[None, :, None]
+        out = start[:, None] + w * (ctrl - start)[:, None]
+        self._prev[:] = ctrl
+        self._hold[:] = False
+        return out
 
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
-        """Hold ``ctrl [n, nu]`` for ``nsub`` physics steps in every environment."""
+        """Hold ``ctrl [n, nu]`` (or ramp to it: ``ctrl_ramp``) for ``nsub`` physics steps in every environment."""
         mj = self._mj
         m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64)
         if ctrl.shape != (self.n, self.nu):
             raise ValidationError(f"Simulator.step: ctrl shape {ctrl.shape}, expected {(self.n, self.nu)}")
+        sub = self.substep_controls(ctrl, nsub)
         if self.backend == "serial":
             spec = self._spec
             for i, d in enumerate(self._datas):
                 mj.mj_setState(m, d, self.state[i], spec)
                 d.qacc_warmstart[:] = 0.0
-                d.ctrl[:] = ctrl[i]
-                mj.mj_step(m, d, nsub)
+                if sub.shape[1] == 1:
+                    d.ctrl[:] = sub[i, 0]
+                    mj.mj_step(m, d, nsub)
+                else:
+                    for k in range(nsub):
+                        d.ctrl[:] = sub[i, k]
+                        mj.mj_step(m, d)
                 mj.mj_getState(m, d, self.state[i], spec)
             return
-        self._ctrl[:, 0, :] = ctrl
+        if sub.shape[1] == 1:
+            self._ctrl[:, 0, :] = ctrl
+            sub = self._ctrl
         if self._out is None or self._out.shape[1] != nsub:
             self._out = np.empty((self.n, nsub, self.nstate))
-        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl, nstep=nsub, state=self._out)
+        self._pool.rollout([m] * self.n, self._datas, self.state, sub, nstep=nsub, state=self._out)
         self.state[:] = self._out[:, -1]

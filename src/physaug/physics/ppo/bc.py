@@ -68,7 +68,7 @@ def mpc_config_for(env_cfg: dict, **overrides):
     """The sampling corrector's config on the environment's physics (control and simulation rates,
     feed-forward on or off and its clip, the start state exactly the reference's, as an episode starts; the
     servos as the environment has them: its ``kv_cap``, none by default; its servo goals held over each control
-    step, so no ``ctrl_ramp``; its ``ff_support``).
+    step or ramped, as its ``ctrl_ramp``; its ``ff_support``).
 
     The feed-forward follows the environment's: a servo goal is a rotation vector, and
     ``log(q^ exp(a))`` cannot express a goal beyond pi that a feed-forward term added outside it can."""
@@ -78,14 +78,15 @@ def mpc_config_for(env_cfg: dict, **overrides):
           "feedforward": bool(env_cfg.get("feedforward", False)), "ff_clip": float(env_cfg.get("ff_clip", 0.5)),
           "reference_feet": env_cfg.get("reference_feet", "source"),
           "start_on_floor": False, "stop_on_failure": True, "kv_cap": float(env_cfg.get("kv_cap", 0.0)),
-          "ctrl_ramp": False, "ff_support": env_cfg.get("ff_support", "off")}
+          "ctrl_ramp": bool(env_cfg.get("ctrl_ramp", False)), "ff_support": env_cfg.get("ff_support", "off")}
     kw.update(overrides)
     if kw["ff_support"] != env_cfg.get("ff_support", "off"):
         raise ValidationError(f"mpc_config_for: ff_support {kw['ff_support']!r} differs from the environment's "
                               f"{env_cfg.get('ff_support', 'off')!r}: the feed-forward follows the environment's")
-    if kw["ctrl_ramp"]:
-        raise ValidationError("mpc_config_for: ctrl_ramp is not allowed: the environment holds each servo goal over "
-                              "its control step, so its actions could not retrace a ramped corrector's")
+    if bool(kw["ctrl_ramp"]) != bool(env_cfg.get("ctrl_ramp", False)):
+        raise ValidationError(f"mpc_config_for: ctrl_ramp {kw['ctrl_ramp']!r} differs from the environment's "
+                              f"{bool(env_cfg.get('ctrl_ramp', False))!r}: its actions could not retrace the "
+                              "corrector's servo goals")
     return MPCConfig.from_dict(kw)
 
 

@@ -110,7 +110,8 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
                     residual_force=env_cfg.get("residual_force", False),
                     residual_scale=env_cfg.get("residual_scale", 100.0),
                     feedforward=env_cfg.get("feedforward", False), ff_clip=env_cfg.get("ff_clip", 0.5),
-                    kv_cap=env_cfg.get("kv_cap", 0.0), ff_support=env_cfg.get("ff_support", "off"))
+                    kv_cap=env_cfg.get("kv_cap", 0.0), ff_support=env_cfg.get("ff_support", "off"),
+                    ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)))
     if ac.act_dim != env.act_dim:
         raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
                               f"(residual_force={env.residual_force})")

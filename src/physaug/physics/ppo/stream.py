@@ -58,18 +58,26 @@ class ResidualSimulator(OffsetSimulator):
         mj = self._mj
         m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
+        sub = self.substep_controls(ctrl, nsub)  # [n, 1 or nsub, nu]
         if self.backend == "serial":
             for i, d in enumerate(self._datas):
                 mj.mj_setState(m, d, self.state[i], self._spec)
                 d.qacc_warmstart[:] = 0.0
-                d.ctrl[:] = ctrl[i]
                 d.qfrc_applied[:] = 0.0
                 d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
-                mj.mj_step(m, d, nsub)
+                if sub.shape[1] == 1:
+                    d.ctrl[:] = sub[i, 0]
+                    mj.mj_step(m, d, nsub)
+                else:
+                    for k in range(nsub):
+                        d.ctrl[:] = sub[i, k]
+                        mj.mj_step(m, d)
                 mj.mj_getState(m, d, self.state[i], self._spec)
             return
-        self._ctrl2[:, 0, :self.nu] = ctrl
-        self._ctrl2[:, 0, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root
+        if self._ctrl2.shape[1] != sub.shape[1]:
+            self._ctrl2 = np.zeros((self.n, sub.shape[1], self.nu + self.nv))
+        self._ctrl2[:, :, :self.nu] = sub
+        self._ctrl2[:, :, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root[:, None]
         if self._out is None or self._out.shape[1] != nsub:
             self._out = np.empty((self.n, nsub, self.nstate))
         self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl2, control_spec=self._cspec, nstep=nsub,
@@ -96,6 +104,8 @@ class StreamEnv(_Core):
             policy's action is then a correction on top of it.
         kv_cap: cap each servo's kv at ``kv_cap x 2 I / dt``, as the sampling corrector does
             (:func:`physaug.physics.correct.mpc.cap_servo_damping`; 0, the default: the model's kv).
+        ctrl_ramp: move each servo goal linearly over the control step from the previous step's goal, as the
+            sampling corrector's ``MPCConfig.ctrl_ramp`` (its default); off (goals held) by default here.
         ff_support: with ``feedforward``, put the inverse dynamics' root residual (the floor's support) on the
             feet the reference has in contact, as the sampling corrector's ``MPCConfig.ff_support`` ("off", the
             default; "full"; "feasible"); needs references with contact labels (``feet="contact"``).
@@ -105,7 +115,7 @@ class StreamEnv(_Core):
                  sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
-                 kv_cap: float = 0.0, ff_support: str = "off"):
+                 kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
 
         if ff_support not in FF_SUPPORT_MODES:
@@ -127,6 +137,8 @@ class StreamEnv(_Core):
         self.kv_cap = float(kv_cap)
         self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
         cap_servo_damping(self.sim.mjmodel, self.kd, self.kv_cap)
+        self.ctrl_ramp = bool(ctrl_ramp)
+        self.sim.ctrl_ramp = self.ctrl_ramp  # the servo goals ramp over each control step (set_state: hold)
         L = first.n_frames
         self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
         self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)

@@ -47,6 +47,9 @@ class TrainConfig:
     feedforward: bool = False  #: add the reference's inverse-dynamics feed-forward to the PD targets
     ff_clip: float = 0.5
     kv_cap: float = 0.0  #: the servos' kv capped at kv_cap x 2 I / dt (StreamEnv; 0: the model's)
+    #: servo goals ramp linearly over each control step from the previous one (StreamEnv; the sampling corrector's
+    #: default), instead of being held
+    ctrl_ramp: bool = False
     #: with feedforward: the root residual put on the stance feet ("off", "full", "feasible"; StreamEnv; needs
     #: reference_feet "contact")
     ff_support: str = "off"
@@ -72,7 +75,8 @@ class TrainConfig:
         return {"control_hz": self.control_hz, "sim_hz": self.sim_hz, "fall_tol": self.fall_tol,
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
                 "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
-                "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support}
+                "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
+                "ctrl_ramp": self.ctrl_ramp}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -181,7 +185,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     env = StreamEnv(hum, pool.refs[0], cfg.n_envs, control_hz=cfg.control_hz, sim_hz=cfg.sim_hz,
                     nthread=cfg.nthread, fall_tol=cfg.fall_tol, drift_tol=cfg.drift_tol,
                     residual_force=cfg.residual_force, residual_scale=cfg.residual_scale,
-                    feedforward=cfg.feedforward, ff_clip=cfg.ff_clip, kv_cap=cfg.kv_cap, ff_support=cfg.ff_support)
+                    feedforward=cfg.feedforward, ff_clip=cfg.ff_clip, kv_cap=cfg.kv_cap, ff_support=cfg.ff_support,
+                    ctrl_ramp=cfg.ctrl_ramp)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
