@@ -253,6 +253,25 @@ def test_reference_feet_mode_travels_with_the_policy(setup, tmp_path, hdm_kick):
     assert not np.allclose(r.reference.qpos, plain.qpos)
 
 
+def test_ctrl_ramp_travels_with_the_policy(setup, tmp_path, hdm_kick):
+    """A policy trained with ramped servo goals records it, and correcting with it ramps them: the same weights
+    with the setting flipped track differently (the ramp itself is checked against the sampling corrector's in
+    tests/test_ppo_bc.py)."""
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, ctrl_ramp=True, sim_hz=240.0), progress=False,
+          tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    assert pol.env["ctrl_ramp"] is True
+    a = correct_with_policy(pol, hdm_kick)
+    a = a[0] if isinstance(a, list) else a
+    pol.env["ctrl_ramp"] = False
+    b = correct_with_policy(pol, hdm_kick)
+    b = b[0] if isinstance(b, list) else b
+    n = min(a.track.qpos.shape[0], b.track.qpos.shape[0])
+    np.testing.assert_array_equal(a.track.qpos[:2], b.track.qpos[:2])  # the first step holds in both
+    assert np.abs(a.track.qpos[2:n] - b.track.qpos[2:n]).max() > 1e-6
+
+
 def test_load_policy_rejects_other_files(tmp_path):
     from physaug.errors import PhysaugError
 
@@ -338,9 +357,10 @@ def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
     assert r.info["method"] == "ppo" and r.info["residual_force"] is False and r.info["feedforward"] is True
 
 
-@pytest.mark.parametrize("name", ["hdm05_kick.toml", "hdm05_kick_240hz.toml"])
+@pytest.mark.parametrize("name", ["hdm05_kick.toml", "hdm05_kick_240hz.toml", "hdm05_kick_ramp.toml"])
 def test_shipped_configs_load(name):
-    """The shipped PPO configs parse into TrainConfig, differ only where they say (the physics rate)."""
+    """The shipped PPO configs parse into TrainConfig, differ only where they say (the physics rate; the ramp
+    config also the corrector's servo settings)."""
     from pathlib import Path
 
     from physaug.physics.ppo.train import load_config
@@ -350,8 +370,12 @@ def test_shipped_configs_load(name):
     base = load_config(d / "hdm05_kick.toml")
     assert c.sim_hz / c.control_hz == round(c.sim_hz / c.control_hz)
     a, b = c.to_dict(), base.to_dict()
-    assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
-    assert c.sim_hz == (240.0 if "240" in name else 120.0)
+    ramp = {"kv_cap": 1.0, "ctrl_ramp": True, "reference_feet": "contact", "ff_support": "feasible"}
+    if "ramp" in name:
+        assert {k for k in a if a[k] != b[k]} == {"sim_hz"} | set(ramp) and all(a[k] == v for k, v in ramp.items())
+    else:
+        assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
+    assert c.sim_hz == (240.0 if ("240" in name or "ramp" in name) else 120.0)
 
 
 def test_train_rejects_a_source_of_the_other_feet_mode(setup, tmp_path, hdm_kick):
