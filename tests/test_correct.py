@@ -264,7 +264,7 @@ def test_input_floor_reaches_the_manifest_report_and_run_record(tmp_path, clips)
     assert row["input_floor_m"] == 0.0 and "penetration_mm" in row["after_real_floor"]
     assert json.loads((out / "run.json").read_text())["config"]["input_floor"] == 0.0
     assert "real floors" in (out / "report.md").read_text()
-    with pytest.raises(ValidationError, match="input-floor"):  # refused before anything is written
+    with pytest.raises(ValidationError, match="--input-floor"):  # refused before anything is written
         correct_files([paths[0]], tmp_path / "nan", config=FAST, progress=False, input_floor=float("nan"))
     assert not (tmp_path / "nan").exists()
     # its scores are part of the run's settings: another floor does not resume the folder

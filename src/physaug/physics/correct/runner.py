@@ -93,6 +93,20 @@ def full_dof_skeleton(skeleton, joints: Sequence[int]):
     return skeleton.replace(rot_orders=tuple(orders), limits=tuple(limits), meta=meta)
 
 
+def _input_floor(value) -> float | None:
+    """``value`` as a finite height in metres (None stays None), or one ValidationError."""
+    if value is None:
+        return None
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = float("nan")
+    if not np.isfinite(v):
+        raise ValidationError(f"correct: the input floor (--input-floor) must be a finite height in metres, "
+                              f"got {value!r}")
+    return v
+
+
 def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
                    humanoid=None, policy=None, input_floor: float | None = None) -> Correction:
     """Correct one Motion by physics (see docs/correct.md).
@@ -111,13 +125,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
 
     if method not in METHODS:
         raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
-    if input_floor is not None:
-        try:
-            input_floor = float(input_floor)
-        except (TypeError, ValueError):
-            input_floor = float("nan")
-        if not np.isfinite(input_floor):
-            raise ValidationError("correct: the input floor must be a finite height in metres")
+    input_floor = _input_floor(input_floor)
     cfg = config or MPCConfig()
     bundle = None
     if method == "ppo":  # a trained policy (physaug train-policy): its own humanoid and rates
@@ -362,13 +370,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
 
     cfg = config or MPCConfig()
     cfg.validate()
-    if input_floor is not None:
-        try:
-            input_floor = float(input_floor)
-        except (TypeError, ValueError):
-            input_floor = float("nan")
-        if not np.isfinite(input_floor):
-            raise ValidationError("correct: --input-floor must be a finite height in metres")
+    input_floor = _input_floor(input_floor)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if workers < 1:
