@@ -228,20 +228,17 @@ def main(argv=None) -> int:
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated
         print(f"{name}_physics_steps_per_motion_s: {_steps_per_motion_s(rows):.0f}")
-        for key, lab in (("skate_mm_per_frame", "skate_mm"), ("skate_contact_mm_per_frame", "skate_contact_mm"),
-                         ("penetration_mm", "penetration_mm"), ("floating_mm", "floating_mm")):
-            if not all(key in r["before"] and key in r["after"] for r in prow):
+        real = ("before_real_floor", "after_real_floor")  # --input-floor: each motion on the floor it stands on
+        for key, lab, sides in (("skate_mm_per_frame", "skate_mm", ("before", "after")),
+                                ("skate_contact_mm_per_frame", "skate_contact_mm", ("before", "after")),
+                                ("penetration_mm", "penetration_mm", ("before", "after")),
+                                ("floating_mm", "floating_mm", ("before", "after")),
+                                ("penetration_mm", "penetration_real_mm", real),
+                                ("floating_mm", "floating_real_mm", real)):
+            if not all(s in r and key in r[s] for r in prow for s in sides):
                 continue  # skating on contacts needs the reference's contact labels (reference_feet "contact")
-            b, a = avg(key, "before"), avg(key, "after")
+            b, a = avg(key, sides[0]), avg(key, sides[1])
             red = 100.0 * (b - a) / b if b > 0.1 else float("nan")  # nan: the input has (almost) none
-            print(f"{name}_{lab}_in: {b:.2f}")
-            print(f"{name}_{lab}_out: {a:.2f}")
-            print(f"{name}_{lab}_reduction_pct: {red:.1f}")
-        for key, lab in (("penetration_mm", "penetration_real_mm"), ("floating_mm", "floating_real_mm")):
-            if not all("before_real_floor" in r and "after_real_floor" in r for r in prow):
-                continue
-            b, a = avg(key, "before_real_floor"), avg(key, "after_real_floor")
-            red = 100.0 * (b - a) / b if b > 0.1 else float("nan")
             print(f"{name}_{lab}_in: {b:.2f}")
             print(f"{name}_{lab}_out: {a:.2f}")
             print(f"{name}_{lab}_reduction_pct: {red:.1f}")

@@ -116,7 +116,6 @@ class Simulator(RolloutPoolOwner):
             self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
             self._pool = rollout.Rollout(nthread=self.nthread)
             self._out = None
-        self._ctrl = np.zeros((self.n, 1, self.nu))
         self.ctrl_ramp = bool(ctrl_ramp)
         self._prev = np.zeros((self.n, self.nu))  # the last step's control (the ramp's start)
         self._hold = np.ones(self.n, dtype=bool)  # no previous control since the last set_state: hold
@@ -149,7 +148,7 @@ class Simulator(RolloutPoolOwner):
         ``ctrl_ramp`` ``[n, nsub, nu]`` from the previous step's control (substep k at ``(k + 1) / nsub`` of the
         way). Records ``ctrl`` as the next ramp's start."""
         if not self.ctrl_ramp:
-            return ctrl[:, None]
+            return np.ascontiguousarray(ctrl)[:, None]
         start = np.where(self._hold[:, None], ctrl, self._prev)
         w = (np.arange(1, nsub + 1) / nsub)[None, :, None]
         out = start[:, None] + w * (ctrl - start)[:, None]
@@ -157,31 +156,34 @@ class Simulator(RolloutPoolOwner):
         self._hold[:] = False
         return out
 
+    def _step_serial(self, sub: np.ndarray, nsub: int, prepare=None) -> None:
+        """The serial backend: each environment's ``nsub`` physics steps with the substep controls ``sub``
+        (:meth:`substep_controls`); ``prepare(i, d)`` sets anything else on environment ``i``'s data first."""
+        mj, m, spec = self._mj, self.mjmodel, self._spec
+        for i, d in enumerate(self._datas):
+            mj.mj_setState(m, d, self.state[i], spec)
+            d.qacc_warmstart[:] = 0.0
+            if prepare is not None:
+                prepare(i, d)
+            if sub.shape[1] == 1:
+                d.ctrl[:] = sub[i, 0]
+                mj.mj_step(m, d, nsub)
+            else:
+                for k in range(nsub):
+                    d.ctrl[:] = sub[i, k]
+                    mj.mj_step(m, d)
+            mj.mj_getState(m, d, self.state[i], spec)
+
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
         """Hold ``ctrl [n, nu]`` (or ramp to it: ``ctrl_ramp``) for ``nsub`` physics steps in every environment."""
-        mj = self._mj
         m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64)
         if ctrl.shape != (self.n, self.nu):
             raise ValidationError(f"Simulator.step: ctrl shape {ctrl.shape}, expected {(self.n, self.nu)}")
         sub = self.substep_controls(ctrl, nsub)
         if self.backend == "serial":
-            spec = self._spec
-            for i, d in enumerate(self._datas):
-                mj.mj_setState(m, d, self.state[i], spec)
-                d.qacc_warmstart[:] = 0.0
-                if sub.shape[1] == 1:
-                    d.ctrl[:] = sub[i, 0]
-                    mj.mj_step(m, d, nsub)
-                else:
-                    for k in range(nsub):
-                        d.ctrl[:] = sub[i, k]
-                        mj.mj_step(m, d)
-                mj.mj_getState(m, d, self.state[i], spec)
+            self._step_serial(sub, nsub)
             return
-        if sub.shape[1] == 1:
-            self._ctrl[:, 0, :] = ctrl
-            sub = self._ctrl
         if self._out is None or self._out.shape[1] != nsub:
             self._out = np.empty((self.n, nsub, self.nstate))
         self._pool.rollout([m] * self.n, self._datas, self.state, sub, nstep=nsub, state=self._out)

@@ -55,24 +55,15 @@ class ResidualSimulator(OffsetSimulator):
         self._ctrl2 = np.zeros((self.n, 1, self.nu + self.nv))
 
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
-        mj = self._mj
         m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
         sub = self.substep_controls(ctrl, nsub)  # [n, 1 or nsub, nu]
         if self.backend == "serial":
-            for i, d in enumerate(self._datas):
-                mj.mj_setState(m, d, self.state[i], self._spec)
-                d.qacc_warmstart[:] = 0.0
+            def root_force(i, d):
                 d.qfrc_applied[:] = 0.0
                 d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
-                if sub.shape[1] == 1:
-                    d.ctrl[:] = sub[i, 0]
-                    mj.mj_step(m, d, nsub)
-                else:
-                    for k in range(nsub):
-                        d.ctrl[:] = sub[i, k]
-                        mj.mj_step(m, d)
-                mj.mj_getState(m, d, self.state[i], self._spec)
+
+            self._step_serial(sub, nsub, root_force)
             return
         if self._ctrl2.shape[1] != sub.shape[1]:
             self._ctrl2 = np.zeros((self.n, sub.shape[1], self.nu + self.nv))
