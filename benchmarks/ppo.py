@@ -204,7 +204,7 @@ def main() -> None:
             src = CVAESource(hum, args.cvae, "kickLFront1Reps", fps=kcfg.control_hz, seed=kcfg.seed,
                              feet=kcfg.reference_feet)
         else:
-            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet)
+            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet, **kcfg.source_options())
         print(f"kick_source: {args.source}")
         train(src, run, kcfg, eval_refs=held, progress=False, describe=src.describe())
     report_run(run, lambda f: ClipSource.from_motions(hum, held_m, feet=f).refs, hum)

@@ -142,6 +142,99 @@ def test_ik_source_makes_new_motions(setup, hdm_kick):
     assert pool.ids[:2] == [4, 5] and pool.ids[2:] == first[2:]
 
 
+def _kick_spec():
+    from pathlib import Path
+
+    from physaug.augment.ik import load_spec
+
+    return load_spec(Path(__file__).resolve().parents[1] / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+
+
+def test_ik_source_speed_and_recorded_takes(setup, hdm_kick):
+    """The IK source's options: a playback speed plays the same IK motion faster (at speed 2 every reference
+    frame is the plain source's frame 2k), clip_fraction 1 gives the recorded take itself, and with the options at
+    their neutral values the stream of motions is the one it was."""
+    import zlib
+
+    from physaug.augment.ik import augment
+    from physaug.errors import ValidationError
+    from physaug.humanoid.mapping import qvel_from_qpos
+
+    hum, _ = setup
+    spec = _kick_spec()
+    two = [hdm_kick, hdm_kick.slice(0, hdm_kick.n_frames - 16).replace(source="shorter take")]  # two sources
+    same = IKSource(hum, two, spec, seed=0, batch=1, speed=(1.0, 1.0), clip_fraction=0.0).sample(8)
+    # the stream as documented: the source's rng picks the take, motion k is IK-seeded (seed, k, the take's stream)
+    rng = np.random.default_rng(0)
+    for k, b in enumerate(same):
+        m = two[int(rng.integers(0, 2))]
+        (r,) = augment(m, spec, seed=0, stream=zlib.crc32(m.source.encode()), indices=[k])
+        np.testing.assert_array_equal(Retargeter(hum, r.motion.skeleton).to_reference(r.motion, fps=30.0).qpos, b.qpos)
+    assert len({r.n_frames for r in same}) == 2
+    base = IKSource(hum, [hdm_kick], spec, seed=0, batch=2).sample(4)
+    fast = IKSource(hum, [hdm_kick], spec, seed=0, batch=2, speed=(2.0, 2.0)).sample(4)
+    for a, f in zip(base, fast):
+        assert f.n_frames == (a.n_frames - 1) // 2 + 1
+        np.testing.assert_allclose(f.qpos[:, 7:], a.qpos[::2][:f.n_frames, 7:], atol=1e-9)  # joint rotations
+        # its joint velocities are those of the plain source's every other frame, 1/30 s apart (twice as fast)
+        np.testing.assert_allclose(f.qvel[:, 6:], qvel_from_qpos(a.qpos[::2][:f.n_frames], 30.0)[:, 6:], atol=1e-6)
+        assert np.abs(f.qvel[1:-1, 6:]).mean() > 1.5 * np.abs(a.qvel[1:-1, 6:]).mean()
+    take = ClipSource.from_motions(hum, [hdm_kick]).refs[0]
+    for r in IKSource(hum, [hdm_kick], spec, seed=0, batch=2, clip_fraction=1.0).sample(3):
+        np.testing.assert_allclose(r.qpos, take.qpos, atol=1e-12)
+    assert not np.allclose(base[0].qpos[:, 7:], take.qpos[:base[0].n_frames, 7:])  # IK changed the kick
+    # random speeds and takes: the same seed gives the same motions; the source's state resumes the stream
+    opts = {"speed": (0.8, 1.25), "clip_fraction": 0.5}
+    s1 = IKSource(hum, [hdm_kick], spec, seed=3, batch=2, **opts)
+    s2 = IKSource(hum, [hdm_kick], spec, seed=3, batch=2, **opts)
+    a = s1.sample(6)
+    st = s1.state()
+    nxt = s1.sample(2)
+    b = s2.sample(6)
+    assert [r.n_frames for r in a] == [r.n_frames for r in b] and len({r.n_frames for r in a}) > 1
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.qpos, y.qpos)
+    s2.set_state(st)
+    for x, y in zip(nxt, s2.sample(2)):
+        np.testing.assert_array_equal(x.qpos, y.qpos)
+    for bad in ({"speed": (0.0, 1.0)}, {"speed": (1.2, 1.0)}, {"speed": "fast"}, {"speed": (1.0, float("nan"))},
+                {"clip_fraction": 1.5}):
+        with pytest.raises(ValidationError):
+            IKSource(hum, [hdm_kick], spec, **bad)
+
+
+def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
+    """A TOML string where a switch or a number belongs is one error naming the file and the key (a string
+    "false" would otherwise be taken as true); ints stand in for floats; the IK source's options are refused
+    with another source, before anything is written."""
+    from physaug.cli import main
+    from physaug.errors import ValidationError
+    from physaug.physics.ppo.train import load_config
+
+    def cfg(text):
+        p = tmp_path / "c.toml"
+        p.write_text(text)
+        return p
+
+    for text, key in (('ctrl_ramp = "false"', "ctrl_ramp"), ('kv_cap = "1"', "kv_cap"), ("total_steps = 1.5", "total_steps"),
+                      ("residual_force = 1", "residual_force"), ("source_speed = 1.0", "source_speed"),
+                      ('reference_feet = 1', "reference_feet"), ('[ppo]\nlr = "3e-5"', "lr"), ("[ppo]\nepochs = 2.0", "epochs")):
+        with pytest.raises(ValidationError, match=rf"c\.toml: .*{key}"):
+            load_config(cfg(text))
+    with pytest.raises(ValidationError, match=r"\[ppo\]: unknown keys \['lrr'\]"):
+        load_config(cfg("[ppo]\nlrr = 1e-4"))
+    c = load_config(cfg("kv_cap = 1\nsource_speed = [0.8, 1.25]\nsource_clips = 0.25\n[ppo]\nlr = 1"))
+    assert c.kv_cap == 1.0 and c.source_speed == (0.8, 1.25) and c.ppo.lr == 1.0
+    assert c.source_options() == {"speed": (0.8, 1.25), "clip_fraction": 0.25} and c.uses_source_options()
+    assert not TrainConfig().uses_source_options()
+    kick = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    out = tmp_path / "run"
+    assert main(["train-policy", "--source", "clips", str(kick), "--config",
+                 str(cfg(_TINY_TOML.replace("[ppo]", "source_speed = [0.8, 1.25]\n[ppo]"))), "--out", str(out),
+                 "--no-progress"]) == 1
+    assert not out.exists()
+
+
 # -- training --------------------------------------------------------------------------------------
 def _tiny(**kw):
     c = TrainConfig(n_envs=8, n_steps=16, nthread=1, hidden=(32, 32), pool_size=4, refresh=1, total_steps=3 * 128,
@@ -270,6 +363,69 @@ def test_ctrl_ramp_travels_with_the_policy(setup, tmp_path, hdm_kick):
     n = min(a.track.qpos.shape[0], b.track.qpos.shape[0])
     np.testing.assert_array_equal(a.track.qpos[:2], b.track.qpos[:2])  # the first step holds in both
     assert np.abs(a.track.qpos[2:n] - b.track.qpos[2:n]).max() > 1e-6
+
+
+def test_lookahead_observation(setup):
+    """Reference frames further ahead: each extra block is what a plain environment observes as its next frame
+    when it stands k - 1 frames later in the same state; the first 236 numbers are the plain observation's; the
+    look-ahead clamps at the clip's end; the phase is the last entry only when kept."""
+    from physaug.errors import ValidationError
+    from physaug.physics.ppo.stream import FUTURE_DIM, obs_dim
+
+    hum, ref = setup
+    T = ref.n_frames
+    look = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False, obs_future=(3, 6), obs_phase=False)
+    plain = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False)
+    assert look.obs_dim == obs_dim((3, 6), False) == 236 + 2 * FUTURE_DIM
+    frames = np.array([2, 10, T - 4])
+    look.reset_idx(np.arange(3), frames)
+    look.step(np.zeros((3, look.act_dim)))  # a state off the reference
+    qpos, qvel, at = look.sim.qpos.copy(), look.sim.qvel.copy(), look.frame.copy()
+    o = look.obs()
+    assert o.shape == (3, look.obs_dim)
+    for b, k in enumerate((3, 6)):
+        plain.reset_idx(np.arange(3), np.minimum(at + k - 1, T - 1))
+        plain.sim.set_state(qpos, qvel, np.arange(3))
+        np.testing.assert_allclose(o[:, 236 + b * FUTURE_DIM:236 + (b + 1) * FUTURE_DIM], plain.obs()[:, 116:236],
+                                   atol=1e-12)
+    plain.reset_idx(np.arange(3), at)
+    plain.sim.set_state(qpos, qvel, np.arange(3))
+    np.testing.assert_allclose(o[:, :236], plain.obs()[:, :236], atol=1e-12)
+    # frame T - 3 + 6 is past the end: the block is the last frame's (as the plain env's next frame at T - 2)
+    plain.reset_idx(np.arange(3), np.full(3, T - 2))
+    plain.sim.set_state(qpos, qvel, np.arange(3))
+    assert at[2] + 6 > T - 1
+    np.testing.assert_allclose(o[2, 236 + FUTURE_DIM:], plain.obs()[2, 116:236], atol=1e-12)
+    kept = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False, obs_future=(3,))
+    kept.reset_idx(np.arange(3), at)
+    kept.sim.set_state(qpos, qvel, np.arange(3))
+    np.testing.assert_allclose(kept.obs()[:, 236], at / (T - 1))  # the phase, before the look-ahead
+    for bad in ((1,), (3, 3), (6, 3), (2.5,), "3"):
+        with pytest.raises(ValidationError):
+            StreamEnv(hum, ref, 1, nthread=1, obs_future=bad)
+    for e in (look, plain, kept):
+        e.close()
+
+
+def test_lookahead_observation_travels_with_the_policy(setup, tmp_path, hdm_kick):
+    """A policy trained with look-ahead records it and corrects with it; behaviour cloning, whose demonstrations
+    use the plain observation, refuses it."""
+    from physaug.errors import ValidationError
+    from physaug.physics.ppo.bc import mpc_config_for
+    from physaug.physics.ppo.correct import track
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, obs_future=(3, 6), obs_phase=False), progress=False,
+          tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    assert pol.env["obs_future"] == [3, 6] and pol.env["obs_phase"] is False and pol.ac.obs_dim == 236 + 240
+    a = correct_with_policy(pol, hdm_kick)
+    a = a[0] if isinstance(a, list) else a
+    assert a.track.qpos.shape[0] >= 2
+    with pytest.raises(ValidationError, match="observes 476 numbers, the environment gives 237"):
+        track(pol.ac, hum, [ref], {**pol.env, "obs_future": [], "obs_phase": True})
+    with pytest.raises(ValidationError, match="behaviour cloning"):
+        mpc_config_for(pol.env)
 
 
 def test_load_policy_rejects_other_files(tmp_path):

@@ -78,14 +78,24 @@ def state_features(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     return np.concatenate([qpos[..., 2:3], rq, jq, lin, qvel[..., 3:]], axis=-1)
 
 
-def observation(qpos, qvel, ref_qpos, ref_qvel, phase) -> np.ndarray:
-    """``[..., 237]`` the environment's observation (see the module docstring)."""
-    yaw = _yaw(qpos[..., 3:7])
+def reference_features(qpos, ref_qpos, ref_qvel, yaw=None) -> np.ndarray:
+    """``[..., 120]`` the reference's part of the observation: its state features (116), its root position
+    relative to the humanoid's in the humanoid's heading frame (2), cos and sin of its heading offset (2).
+    ``yaw``: the humanoid's heading, if already known."""
+    if yaw is None:
+        yaw = _yaw(qpos[..., 3:7])
     d = ref_qpos[..., 0:3] - qpos[..., 0:3]
     rel = _rotz(-yaw, d)[..., :2]
     dyaw = _yaw(ref_qpos[..., 3:7]) - yaw
-    return np.concatenate([state_features(qpos, qvel), state_features(ref_qpos, ref_qvel), rel,
-                           np.cos(dyaw)[..., None], np.sin(dyaw)[..., None], np.asarray(phase)[..., None]], axis=-1)
+    return np.concatenate([state_features(ref_qpos, ref_qvel), rel, np.cos(dyaw)[..., None],
+                           np.sin(dyaw)[..., None]], axis=-1)
+
+
+def observation(qpos, qvel, ref_qpos, ref_qvel, phase) -> np.ndarray:
+    """``[..., 237]`` the environment's observation (see the module docstring)."""
+    yaw = _yaw(qpos[..., 3:7])
+    return np.concatenate([state_features(qpos, qvel), reference_features(qpos, ref_qpos, ref_qvel, yaw),
+                           np.asarray(phase)[..., None]], axis=-1)
 
 
 def pd_targets(ref_qpos: np.ndarray, action: np.ndarray) -> np.ndarray:

@@ -111,7 +111,11 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
                     residual_scale=env_cfg.get("residual_scale", 100.0),
                     feedforward=env_cfg.get("feedforward", False), ff_clip=env_cfg.get("ff_clip", 0.5),
                     kv_cap=env_cfg.get("kv_cap", 0.0), ff_support=env_cfg.get("ff_support", "off"),
-                    ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)))
+                    ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)), obs_future=tuple(env_cfg.get("obs_future", ())),
+                    obs_phase=bool(env_cfg.get("obs_phase", True)))
+    if ac.obs_dim != env.obs_dim:
+        raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim} "
+                              f"(obs_future={list(env.obs_future)}, obs_phase={env.obs_phase})")
     if ac.act_dim != env.act_dim:
         raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
                               f"(residual_force={env.residual_force})")

@@ -33,6 +33,23 @@ def _check_feet(feet: str) -> str:
     return feet
 
 
+def check_speed(speed: Sequence[float]) -> tuple[float, float]:
+    """``(lo, hi)`` playback-speed range, checked: finite, ``0 < lo <= hi``."""
+    try:
+        lo, hi = (float(v) for v in speed)
+    except (TypeError, ValueError):
+        raise ValidationError(f"motion source: speed must be a pair [lo, hi], got {speed!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= hi):
+        raise ValidationError(f"motion source: speed range must satisfy 0 < lo <= hi, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def with_speed(motion, factor: float):
+    """``motion`` played ``factor`` times as fast: the same frames, a frame rate ``factor`` times the source's
+    (the retargeting resamples it to the control rate). Its duration is divided by ``factor``."""
+    return motion if factor == 1.0 else motion.replace(fps=motion.fps * float(factor))
+
+
 def _retarget(cache: dict, humanoid, motion, fps: float, feet: str = "source") -> ReferenceTrajectory:
     """The humanoid's reference for ``motion`` (``feet``: ``Retargeter.to_reference``'s feet mode)."""
     key = id(motion.skeleton)
@@ -83,10 +100,14 @@ class IKSource:
     kind = "ik"
 
     def __init__(self, humanoid, motions, spec, fps: float = 30.0, seed: int = 0, batch: int = 8,
-                 feet: str = "source"):
+                 feet: str = "source", speed: Sequence[float] = (1.0, 1.0), clip_fraction: float = 0.0):
         if not motions:
             raise ValidationError("IKSource: no source motions")
         self.feet = _check_feet(feet)
+        self.speed = check_speed(speed)
+        self.clip_fraction = float(clip_fraction)
+        if not 0.0 <= self.clip_fraction <= 1.0:
+            raise ValidationError(f"IKSource: clip_fraction must be in [0, 1], got {clip_fraction!r}")
         self.humanoid, self.motions, self.spec = humanoid, list(motions), spec
         self.fps, self.seed, self.batch = float(fps), int(seed), max(1, int(batch))
         self.rng = np.random.default_rng(seed)
@@ -104,7 +125,14 @@ class IKSource:
             idx = list(range(self.made, self.made + k))
             self.made += k
             for r in augment(self.motions[s], self.spec, seed=self.seed, stream=self._streams[s], indices=idx):
-                out.append(_retarget(self._cache, self.humanoid, r.motion, self.fps, self.feet))
+                m = r.motion
+                # the extra draws are made only where the options are on, so that without them the stream of
+                # motions is the one it always was
+                if self.clip_fraction > 0.0 and self.rng.random() < self.clip_fraction:
+                    m = self.motions[s]  # the recorded take itself
+                if self.speed != (1.0, 1.0):
+                    m = with_speed(m, float(np.exp(self.rng.uniform(np.log(self.speed[0]), np.log(self.speed[1])))))
+                out.append(_retarget(self._cache, self.humanoid, m, self.fps, self.feet))
         return out
 
     def state(self) -> dict:
@@ -116,7 +144,7 @@ class IKSource:
 
     def describe(self) -> dict:
         return {"kind": self.kind, "spec": self.spec.to_dict(), "sources": [m.source for m in self.motions],
-                "seed": self.seed, "feet": self.feet}
+                "seed": self.seed, "feet": self.feet, "speed": list(self.speed), "clip_fraction": self.clip_fraction}
 
 
 class CVAESource:

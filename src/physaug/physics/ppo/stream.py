@@ -5,7 +5,9 @@ observation and termination code as :class:`~physaug.physics.env.BatchedImitatio
 bit for bit) with one *slot* per environment: each environment holds its own
 reference, swapped at reset without rebuilding the MuJoCo model
 (:meth:`StreamEnv.load`). The observation keeps its fixed size (237) whatever the
-clip length; the phase is ``frame / (T - 1)`` of the clip in the slot.
+clip length; the phase is ``frame / (T - 1)`` of the clip in the slot. Optionally
+(``obs_future``, ``obs_phase``) it also sees reference frames further ahead, 120
+numbers each (:func:`lookahead_observation`), and not the phase.
 
 Residual root force (MotionAug's option, off by default): with
 ``residual_force=True`` the action has 6 more components, a force (N) and torque
@@ -23,12 +25,56 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
-from physaug.physics.env import OBS_DIM, _Core
+from physaug.physics.env import OBS_DIM, _Core, observation, reference_features
 from physaug.physics.sim import Simulator
 
 _HEAD = BODY_NAMES.index("head")
 _FF_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 RESIDUAL_DIM = 6
+
+
+#: numbers per extra reference frame in the observation: the frame's heading-invariant state features (116),
+#: its root position relative to the humanoid in the heading frame (2), cos and sin of its heading offset (2)
+FUTURE_DIM = 120
+
+
+def check_obs(future: Sequence[int], phase: bool) -> tuple[tuple[int, ...], bool]:
+    """The observation options, checked: ``future`` distinct frame offsets > 1 (the next frame, offset 1, is
+    always there), in increasing order."""
+    try:
+        if isinstance(future, (str, bytes)):
+            raise TypeError
+        fut = tuple(int(k) for k in future)
+    except (TypeError, ValueError):
+        raise ValidationError(f"StreamEnv: obs_future must be a list of frame offsets, got {future!r}") from None
+    if any(isinstance(k, bool) for k in future) or any(float(k) != int(k) for k in future):
+        raise ValidationError(f"StreamEnv: obs_future must be whole frame offsets, got {future!r}")
+    if any(k <= 1 for k in fut) or list(fut) != sorted(set(fut)):
+        raise ValidationError(f"StreamEnv: obs_future must be increasing frame offsets > 1 (the next frame is "
+                              f"always observed), got {list(fut)}")
+    return fut, bool(phase)
+
+
+def obs_dim(future: Sequence[int] = (), phase: bool = True) -> int:
+    return OBS_DIM - (0 if phase else 1) + FUTURE_DIM * len(tuple(future))
+
+
+def lookahead_observation(qpos, qvel, ref_qpos, ref_qvel, frame, length, *, future: Sequence[int] = (),
+                          phase: bool = True) -> np.ndarray:
+    """``[n, obs_dim(future, phase)]`` the observation of ``n`` humanoids (``qpos [n, 67]``, ``qvel [n, 51]``)
+    at ``frame [n]`` of their references (``ref_qpos [n, T, 67]``, ``ref_qvel [n, T, 51]``, ``length [n]``
+    frames each): :func:`physaug.physics.env.observation` of the next frame (without its last entry, the phase,
+    if ``phase`` is False), then for each offset ``k`` in ``future`` the reference part of the same observation
+    for frame ``frame + k`` (clamped at the clip's last frame; :func:`physaug.physics.env.reference_features`)."""
+    frame, length = np.asarray(frame, dtype=int), np.asarray(length, dtype=int)
+    rows = np.arange(len(frame))
+    nxt = np.minimum(frame + 1, length - 1)
+    base = observation(qpos, qvel, ref_qpos[rows, nxt], ref_qvel[rows, nxt], frame / (length - 1))
+    parts = [base if phase else base[:, :-1]]
+    for k in future:
+        j = np.minimum(frame + k, length - 1)
+        parts.append(reference_features(qpos, ref_qpos[rows, j], ref_qvel[rows, j]))
+    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
 
 class OffsetSimulator(Simulator):
@@ -100,14 +146,20 @@ class StreamEnv(_Core):
         ff_support: with ``feedforward``, put the inverse dynamics' root residual (the floor's support) on the
             feet the reference has in contact, as the sampling corrector's ``MPCConfig.ff_support`` ("off", the
             default; "full"; "feasible"); needs references with contact labels (``feet="contact"``).
+        obs_future: reference frames further ahead in the observation, as offsets from the current frame (> 1;
+            e.g. ``(3, 6, 10)``); none by default (the next frame only).
+        obs_phase: keep the phase in the observation (the default).
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
                  sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
-                 kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False):
+                 kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False,
+                 obs_future: Sequence[int] = (), obs_phase: bool = True):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
+
+        self.obs_future, self.obs_phase = check_obs(obs_future, obs_phase)
 
         if ff_support not in FF_SUPPORT_MODES:
             raise ValidationError(f"StreamEnv: ff_support must be one of {FF_SUPPORT_MODES}, got {ff_support!r}")
@@ -146,7 +198,13 @@ class StreamEnv(_Core):
 
     @property
     def obs_dim(self) -> int:
-        return OBS_DIM
+        return obs_dim(self.obs_future, self.obs_phase)
+
+    def obs(self) -> np.ndarray:
+        if not self.obs_future and self.obs_phase:
+            return super().obs()  # the imitation environment's own, bit for bit
+        return lookahead_observation(self.sim.qpos, self.sim.qvel, self.ref_qpos, self.ref_qvel, self.frame,
+                                     self.lengths, future=self.obs_future, phase=self.obs_phase)
 
     def _grow(self, L: int) -> None:
         cur = self.ref_qpos.shape[1]

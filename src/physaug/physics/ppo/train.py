@@ -56,6 +56,15 @@ class TrainConfig:
     #: references the policy tracks: Retargeter.to_reference's feet mode, "source" (the round-trip map) or
     #: "contact" (flat stance feet on the floor, the sampling corrector's default)
     reference_feet: str = "source"
+    #: the IK source's playback speeds: each motion is played at a speed drawn log-uniformly in [lo, hi]
+    #: (1, 1: as captured; docs/ppo.md "Generalising to the held-out actor")
+    source_speed: tuple = (1.0, 1.0)
+    #: the IK source: this fraction of its motions is the recorded take itself instead of its IK variant
+    source_clips: float = 0.0
+    #: reference frames further ahead in the observation, as offsets (> 1) from the current frame (StreamEnv;
+    #: none: the next frame only); obs_phase False drops the phase (docs/ppo.md "Generalising to the held-out actor")
+    obs_future: tuple = ()
+    obs_phase: bool = True
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -76,30 +85,79 @@ class TrainConfig:
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
                 "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
                 "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
-                "ctrl_ramp": self.ctrl_ramp}
+                "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         return d
 
+    def source_options(self) -> dict:
+        """The IK source's keyword arguments from this config (``IKSource(..., **cfg.source_options())``)."""
+        return {"speed": tuple(self.source_speed), "clip_fraction": float(self.source_clips)}
+
+    def uses_source_options(self) -> bool:
+        return tuple(float(v) for v in self.source_speed) != (1.0, 1.0) or float(self.source_clips) != 0.0
+
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
         d = dict(d)
-        ppo = PPOConfig(**d.pop("ppo", {}))
+        ppo_d = d.pop("ppo", {})
+        if not isinstance(ppo_d, dict):
+            raise ValidationError(f"PPO config: [ppo] must be a table, got {ppo_d!r}")
+        bad = set(ppo_d) - {f.name for f in dataclasses.fields(PPOConfig)}
+        if bad:
+            raise ValidationError(f"PPO config [ppo]: unknown keys {sorted(bad)}")
+        _check_types(PPOConfig, ppo_d, "PPO config [ppo]")
+        ppo = PPOConfig(**ppo_d)
         names = {f.name for f in dataclasses.fields(cls)}
         bad = set(d) - names
         if bad:
             raise ValidationError(f"PPO config: unknown keys {sorted(bad)}")
-        if "hidden" in d:
-            d["hidden"] = tuple(d["hidden"])
+        _check_types(cls, d, "PPO config")
+        for k in ("hidden", "source_speed", "obs_future"):
+            if k in d:
+                d[k] = tuple(d[k])
         return cls(ppo=ppo, **d)
+
+
+def _check_types(cls, d: dict, where: str) -> None:
+    """Refuse, with the key's name, a value whose type is not the field's: a TOML string where a switch or a
+    number belongs (``ctrl_ramp = "false"`` would be taken as true), a float where a count belongs, a number where
+    a list belongs. Unknown keys are left to the caller."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k, v in d.items():
+        f = fields.get(k)
+        if f is None:
+            continue
+        ann = str(f.type)
+        if v is None and ann.endswith("| None"):
+            continue
+        if ann.startswith("bool"):
+            ok = isinstance(v, bool)
+        elif ann.startswith("int"):
+            ok = isinstance(v, int) and not isinstance(v, bool)
+        elif ann.startswith("float"):
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
+        elif ann.startswith("str"):
+            ok = isinstance(v, str)
+        elif ann.startswith("tuple"):
+            ok = isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                       for x in v)
+        else:
+            ok = True
+        if not ok:
+            raise ValidationError(f"{where}: {k} must be {ann.split(' ')[0]}, got {v!r} ({type(v).__name__})")
 
 
 def load_config(path) -> TrainConfig:
     from physaug.io.tomlfile import read_toml
 
-    return TrainConfig.from_dict(read_toml(path, "PPO config"))
+    d = read_toml(path, "PPO config")
+    try:
+        return TrainConfig.from_dict(d)
+    except (ValidationError, TypeError) as e:  # name the file: "PPO config: ..." alone does not say which
+        raise ValidationError(f"{path}: {e}") from None
 
 
 class _Logger:
@@ -186,7 +244,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     nthread=cfg.nthread, fall_tol=cfg.fall_tol, drift_tol=cfg.drift_tol,
                     residual_force=cfg.residual_force, residual_scale=cfg.residual_scale,
                     feedforward=cfg.feedforward, ff_clip=cfg.ff_clip, kv_cap=cfg.kv_cap, ff_support=cfg.ff_support,
-                    ctrl_ramp=cfg.ctrl_ramp)
+                    ctrl_ramp=cfg.ctrl_ramp, obs_future=cfg.obs_future, obs_phase=cfg.obs_phase)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},

@@ -1,0 +1,96 @@
+"""Where a PPO kick policy's held-out reward goes: the same policy on the motions it trained on and on others.
+
+For each checkpoint of a finished ``benchmarks/ppo.py`` run (default: ``best.pt`` and ``ckpt.pt``, the best
+held-out policy and the last one), this runs the policy from frame 0 to the end of each clip of three sets:
+
+* ``heldout``: the 5 held-out actor-tr takes (what ``benchmarks/ppo.py`` scores);
+* ``train_takes``: 2 recorded takes of each training actor (bd, bk, dg, mm: the takes the IK source starts from);
+* ``train_ik``: ``--ik`` IK kicks made by the training source from those actors' takes (the run's own spec, feet
+  mode, speeds and recorded-take fraction, with another seed than the run's, so new motions of the same kind);
+
+with the policy's deterministic (mean) action and, with ``--stochastic N``, with sampled actions for N seeds. It
+prints ``name: value`` lines: ``<ckpt>_<set>_mean_reward`` (mean per-step reward, eqs. 14-17, the steps after a
+fall count 0), ``<ckpt>_<set>_no_fall`` (fraction of clips tracked to the end), ``<ckpt>_<set>_pose_factor``,
+then the same for the zero action (``zero_<set>_...``: the policy's mean set to 0, the PD targets and
+feed-forward alone). Nothing is trained.
+
+Usage: python benchmarks/ppo_gap.py --run out/ppo/kick_ik [--ckpt best.pt ckpt.pt] [--ik 8] [--stochastic 2]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _line(name: str, res) -> None:
+    print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
+    print(f"{name}_no_fall: {np.mean([r.fell_at is None for r in res]):.3f}")
+    print(f"{name}_pose_factor: {np.mean([r.terms['pose'] for r in res]):.4f}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", type=Path, required=True, help="a train-policy run folder (run.json, best.pt, ckpt.pt)")
+    ap.add_argument("--ckpt", nargs="+", default=["best.pt", "ckpt.pt"], help="checkpoints of the run to score")
+    ap.add_argument("--ik", type=int, default=8, help="IK kicks of the training source to score")
+    ap.add_argument("--ik-seed", type=int, default=123, help="seed of those IK kicks (not the run's)")
+    ap.add_argument("--stochastic", type=int, default=0, help="also score N seeds of sampled actions")
+    args = ap.parse_args(argv)
+
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_ppo", ROOT / "benchmarks" / "ppo.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)  # benchmarks/ppo.py: the kick sets and the zero action, as it scores them
+    kick_sets, zero_action = bench.kick_sets, bench.zero_action
+
+    from physaug.augment.ik import spec_from_dict
+    from physaug.humanoid import build_humanoid
+    from physaug.physics.ppo.correct import load_policy, track
+    from physaug.physics.ppo.sources import ClipSource, IKSource
+
+    info = json.loads((args.run / "run.json").read_text())["config"]
+    src_cfg = info["source"]
+    if src_cfg.get("kind") != "ik":
+        raise SystemExit(f"{args.run}: trained on a {src_cfg.get('kind')!r} source; this script needs the IK source")
+    feet = src_cfg.get("feet", "source")
+    # the run's own class spec, as recorded (its file path is provenance, not a spec key)
+    ik_spec = spec_from_dict({k: v for k, v in src_cfg["spec"].items() if k != "path"},
+                             path=src_cfg["spec"].get("path"))
+    train_m, held_m = kick_sets()
+    hum = build_humanoid(None)
+    by_actor: dict = {}
+    for m in train_m:
+        by_actor.setdefault(str(m.source).split("HDM_")[1][:2], []).append(m)
+    takes = [v[i] for v in by_actor.values() for i in (0, 3)]
+    sets = {
+        "heldout": ClipSource.from_motions(hum, held_m, feet=feet).refs,
+        "train_takes": ClipSource.from_motions(hum, takes, feet=feet).refs,
+        "train_ik": IKSource(hum, train_m, ik_spec, seed=args.ik_seed, feet=feet,
+                             speed=tuple(src_cfg.get("speed", (1.0, 1.0))),
+                             clip_fraction=float(src_cfg.get("clip_fraction", 0.0))).sample(args.ik),
+    }
+    print(f"run: {args.run}")
+    for name, refs in sets.items():
+        print(f"{name}_clips: {len(refs)}")
+    for k, ck in enumerate(args.ckpt):
+        b = load_policy(args.run / ck)
+        tag = Path(ck).stem
+        for name, refs in sets.items():
+            _line(f"{tag}_{name}", track(b.ac, hum, refs, b.env))
+            for s in range(args.stochastic):
+                _line(f"{tag}_{name}_stochastic{s + 1}", track(b.ac, hum, refs, b.env, deterministic=False, seed=s + 1))
+        if k == 0:
+            for name, refs in sets.items():
+                _line(f"zero_{name}", track(zero_action(b.ac), hum, refs, b.env))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
