@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
 def _line(name: str, res) -> None:
@@ -43,18 +44,18 @@ def main(argv=None) -> int:
     ap.add_argument("--stochastic", type=int, default=0, help="also score N seeds of sampled actions")
     args = ap.parse_args(argv)
 
-    import importlib.util
+    import ppo as B  # benchmarks/ppo.py: the kick sets and the zero action, as it scores them
 
-    spec = importlib.util.spec_from_file_location("bench_ppo", ROOT / "benchmarks" / "ppo.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)  # benchmarks/ppo.py: the kick sets and the zero action, as it scores them
-    kick_sets, zero_action = bench.kick_sets, bench.zero_action
+    kick_sets, zero_action = B.kick_sets, B.zero_action
 
     from physaug.augment.ik import spec_from_dict
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.correct import load_policy, track
     from physaug.physics.ppo.sources import ClipSource, IKSource
 
+    if not (args.run / "run.json").is_file():
+        raise SystemExit(f"{args.run}: no run.json here; give a train-policy run folder (benchmarks/ppo.py --out DIR: "
+                         f"DIR/kick_ik)")
     info = json.loads((args.run / "run.json").read_text())["config"]
     src_cfg = info["source"]
     if src_cfg.get("kind") != "ik":

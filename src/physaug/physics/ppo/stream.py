@@ -18,14 +18,14 @@ physical; the correction's metadata records it.
 from __future__ import annotations
 
 import weakref
-from typing import Sequence
+from typing import Iterable, Sequence
 
 import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
-from physaug.physics.env import OBS_DIM, _Core, observation, reference_features
+from physaug.physics.env import OBS_DIM, _Core, _yaw, observation, reference_features
 from physaug.physics.sim import Simulator
 
 _HEAD = BODY_NAMES.index("head")
@@ -41,14 +41,11 @@ FUTURE_DIM = 120
 def check_obs(future: Sequence[int], phase: bool) -> tuple[tuple[int, ...], bool]:
     """The observation options, checked: ``future`` distinct frame offsets > 1 (the next frame, offset 1, is
     always there), in increasing order."""
-    try:
-        if isinstance(future, (str, bytes)):
-            raise TypeError
-        fut = tuple(int(k) for k in future)
-    except (TypeError, ValueError):
-        raise ValidationError(f"StreamEnv: obs_future must be a list of frame offsets, got {future!r}") from None
-    if any(isinstance(k, bool) for k in future) or any(float(k) != int(k) for k in future):
-        raise ValidationError(f"StreamEnv: obs_future must be whole frame offsets, got {future!r}")
+    whole = (int, np.integer)
+    if isinstance(future, (str, bytes)) or not isinstance(future, Iterable) or not all(
+            isinstance(k, whole) and not isinstance(k, bool) for k in future):
+        raise ValidationError(f"StreamEnv: obs_future must be a list of whole frame offsets, got {future!r}")
+    fut = tuple(int(k) for k in future)
     if any(k <= 1 for k in fut) or list(fut) != sorted(set(fut)):
         raise ValidationError(f"StreamEnv: obs_future must be increasing frame offsets > 1 (the next frame is "
                               f"always observed), got {list(fut)}")
@@ -71,9 +68,10 @@ def lookahead_observation(qpos, qvel, ref_qpos, ref_qvel, frame, length, *, futu
     nxt = np.minimum(frame + 1, length - 1)
     base = observation(qpos, qvel, ref_qpos[rows, nxt], ref_qvel[rows, nxt], frame / (length - 1))
     parts = [base if phase else base[:, :-1]]
+    yaw = _yaw(qpos[..., 3:7]) if future else None  # the humanoid's heading, once for every frame ahead
     for k in future:
         j = np.minimum(frame + k, length - 1)
-        parts.append(reference_features(qpos, ref_qpos[rows, j], ref_qvel[rows, j]))
+        parts.append(reference_features(qpos, ref_qpos[rows, j], ref_qvel[rows, j], yaw))
     return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
 
