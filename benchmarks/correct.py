@@ -5,7 +5,8 @@ BVH, T-pose frame dropped), 10 IK-augmented kicks (configs/ik/hdm05_kickLFront1R
 HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 s of each clip.
 
 Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
-body_err_cm (world frame, all clips), reward_mean, realtime_factor (seconds of motion per wall second, this
+body_err_cm (world frame, all clips), reward_mean (and reward_mean_mean_reading: the same frames with DeepMimic's
+normalised joint weights, physaug.physics.rewards "mean", the reading MotionAug's 0.7 is on), realtime_factor (seconds of motion per wall second, this
 process: mujoco.rollout on 2 threads; with --batch: the whole set through correct_files with 2 worker processes,
 as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulated second of motion, retries
 and fallback attempts included: the part of the speed that does not depend on the machine's load),
@@ -225,6 +226,8 @@ def main(argv=None) -> int:
         print(f"{name}_mpjpe_cm: {100 * np.mean(mp):.2f}" if mp else f"{name}_mpjpe_cm: nan")
         print(f"{name}_body_err_cm: {100 * np.mean([r['body_error_mean_m'] for r in rows]):.2f}")
         print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")
+        if all("reward_mean_mean_reading" in r for r in rows):  # rows written since 2026-12-20
+            print(f"{name}_reward_mean_mean_reading: {np.mean([r['reward_mean_mean_reading'] for r in rows]):.3f}")
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated
         print(f"{name}_physics_steps_per_motion_s: {_steps_per_motion_s(rows):.0f}")

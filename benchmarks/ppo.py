@@ -12,9 +12,16 @@ Prints ``name: value`` lines:
                                `pip install stable-baselines3`, not a dependency of physaug)
   hours_to_reward_0_7          from a training run (--run DIR, made by `physaug train-policy`, or
                                trained here for --minutes): wall time until the held-out mean
-                               per-step reward first reached 0.7 ("not reached" otherwise)
+                               per-step reward first reached 0.7 ("not reached" otherwise), in the
+                               run's reward_joints reading; _sum_reading / _mean_reading: the same
+                               evaluations in each reading (physaug.physics.rewards: the sum over joints
+                               as printed, or DeepMimic's normalised joint weights, the code MotionAug
+                               builds on; runs since 2026-12-20); hours_to_mean_reading_0_7_no_fall:
+                               until the mean reading reached 0.7 with every held-out clip tracked to
+                               its end (MotionAug keeps a clip only then)
   best_heldout_mean_reward     best held-out mean per-step reward of that run, and when (hours)
   heldout_success_rate         of the reached-0.7 policy (else the best one) on the held-out takes
+                               (no fall and >= 0.7; _sum_reading / _mean_reading: in each reading)
   heldout_mpjpe_mm             idem
 Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
 with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's), or kicks sampled from a CVAE
@@ -132,11 +139,33 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     from physaug.physics.ppo.correct import load_policy, track
 
     rows = list(csv.DictReader(open(run / "progress.csv")))
-    ev = [(float(r["wall_s"]), float(r["eval/mean_reward"])) for r in rows if r.get("eval/mean_reward") not in ("", "nan", None)
-          and not math.isnan(float(r["eval/mean_reward"]))]
-    hit = next((w for w, m in ev if m >= 0.7), None)
-    print(f"hours_to_reward_0_7: {hit / 3600:.3f}" if hit is not None else
-          f"hours_to_reward_0_7: not reached in {float(rows[-1]['wall_s']) / 3600:.3f} h")
+
+    def curve(col):
+        return [(float(r["wall_s"]), float(r[col])) for r in rows if r.get(col) not in ("", "nan", None)
+                and not math.isnan(float(r[col]))]
+
+    def hours_to(col, name):
+        c = curve(col)
+        if not c:
+            print(f"{name}: not logged by this run")
+            return
+        hit = next((w for w, m in c if m >= 0.7), None)
+        print(f"{name}: {hit / 3600:.3f}" if hit is not None else
+              f"{name}: not reached in {float(rows[-1]['wall_s']) / 3600:.3f} h")
+
+    ev = curve("eval/mean_reward")
+    info = json.loads((run / "run.json").read_text()).get("config", {}).get("train", {})
+    print(f"run_reward_joints: {info.get('reward_joints', 'sum')}")
+    # the run's own reading (what it trains on), then each reading of the same evaluations (runs since 2026-12-20)
+    hours_to("eval/mean_reward", "hours_to_reward_0_7")
+    hours_to("eval/mean_reward_sum", "hours_to_reward_0_7_sum_reading")
+    hours_to("eval/mean_reward_mean", "hours_to_reward_0_7_mean_reading")
+    nf = [(float(r["wall_s"]), float(r["eval/mean_reward_mean"]), float(r["eval/no_fall"])) for r in rows
+          if r.get("eval/no_fall") not in ("", "nan", None) and not math.isnan(float(r["eval/no_fall"]))]
+    hit = next((w for w, m, f in nf if m >= 0.7 and f == 1.0), None)
+    if nf:  # MotionAug keeps a clip only if it runs to the end with a mean reward over 0.7: every held-out clip
+        print(f"hours_to_mean_reading_0_7_no_fall: {hit / 3600:.3f}" if hit is not None else
+              f"hours_to_mean_reading_0_7_no_fall: not reached in {float(rows[-1]['wall_s']) / 3600:.3f} h")
     if ev:
         w, m = max(ev, key=lambda x: x[1])
         print(f"best_heldout_mean_reward: {m:.4f}")
@@ -151,6 +180,10 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     res = track(b.ac, hum, held_refs, b.env)
     print(f"heldout_policy: {pol.name}")
     print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
+    for j in ("sum", "mean"):
+        print(f"heldout_mean_reward_{j}_reading: {np.mean([r.readings[j] for r in res]):.4f}")
+        print(f"heldout_success_rate_{j}_reading: "
+              f"{np.mean([r.fell_at is None and r.readings[j] >= 0.7 for r in res]):.3f}")
     print(f"heldout_success_rate: {np.mean([r.success for r in res]):.3f}")
     print(f"heldout_mpjpe_mm: {np.mean([r.mpjpe_mm for r in res]):.1f}")
     print(f"heldout_completed_without_fall: {np.mean([r.fell_at is None for r in res]):.3f}")
@@ -159,6 +192,8 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     # the same references with zero action (the PD targets, plus the feed-forward if the policy has it)
     z = track(zero_action(b.ac), hum, held_refs, b.env)
     print(f"heldout_zero_action_mean_reward: {np.mean([r.mean_reward for r in z]):.4f}")
+    for j in ("sum", "mean"):
+        print(f"heldout_zero_action_mean_reward_{j}_reading: {np.mean([r.readings[j] for r in z]):.4f}")
     for k in ("pose", "vel", "com"):
         print(f"heldout_zero_action_{k}_factor: {np.mean([r.terms[k] for r in z]):.4f}")
 

@@ -10,9 +10,10 @@ held-out policy and the last one), this runs the policy from frame 0 to the end 
 
 with the policy's deterministic (mean) action and, with ``--stochastic N``, with sampled actions for N seeds. It
 prints ``name: value`` lines: ``<ckpt>_<set>_mean_reward`` (mean per-step reward, eqs. 14-17, the steps after a
-fall count 0), ``<ckpt>_<set>_no_fall`` (fraction of clips tracked to the end), ``<ckpt>_<set>_pose_factor``,
-then the same for the zero action (``zero_<set>_...``: the policy's mean set to 0, the PD targets and
-feed-forward alone). Nothing is trained.
+fall count 0, in the run's ``reward_joints`` reading; ``..._sum_reading`` / ``..._mean_reading``: in each),
+``<ckpt>_<set>_no_fall`` (fraction of clips tracked to the end), ``<ckpt>_<set>_pose_factor``, then the same
+for the zero action (``zero_<set>_...``: the policy's mean set to 0, the PD targets and feed-forward alone).
+Nothing is trained.
 
 Usage: python benchmarks/ppo_gap.py --run out/ppo/kick_ik [--ckpt best.pt ckpt.pt] [--ik 8] [--stochastic 2]
 """
@@ -31,6 +32,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 def _line(name: str, res) -> None:
     print(f"{name}_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
+    for j in ("sum", "mean"):  # the same runs in each joint reading of the reward (physaug.physics.rewards)
+        print(f"{name}_mean_reward_{j}_reading: {np.mean([r.readings[j] for r in res]):.4f}")
     print(f"{name}_no_fall: {np.mean([r.fell_at is None for r in res]):.3f}")
     print(f"{name}_pose_factor: {np.mean([r.terms['pose'] for r in res]):.4f}")
 

@@ -100,6 +100,23 @@ def test_short_clip_succeeds_and_is_deterministic():
     assert a.after["skate_contact_mm_per_frame"] == pytest.approx(
         contact_skating(got[:, fj], lab[:len(got)], [0, 0, 0, 1, 1, 1]))
     assert a.row["residual_forces"] is False
+    # the reward with DeepMimic's normalised joint weights: each joint's squared errors averaged over the 16
+    # joints (root and 15 ball joints), from the tracked states joint by joint
+    from physaug.physics.rewards import quat_angle_sq
+
+    from physaug.humanoid import build_humanoid
+
+    tr, ref, hum = a.track, a.reference, build_humanoid(m.skeleton)  # the humanoid the corrector builds
+    xq, xm = hum.fk_mat(tr.qpos)
+    rq, rm = hum.fk_mat(ref.qpos[:len(tr.qpos)])
+    dc = hum.com(tr.qpos, xq, xm) - hum.com(ref.qpos[:len(tr.qpos)], rq, rm)
+    want = []
+    for t in range(1, len(tr.qpos)):
+        ep = sum(quat_angle_sq(tr.qpos[t, 3 + 4 * j:7 + 4 * j], ref.qpos[t, 3 + 4 * j:7 + 4 * j]) for j in range(16))
+        ev = float(np.sum((tr.qvel[t, 3:] - ref.qvel[t, 3:]) ** 2))
+        want.append(0.6 * np.exp(-2 * ep / 16) + 0.2 * np.exp(-0.1 * ev / 16) + 0.2 * np.exp(-10 * dc[t] @ dc[t]))
+    assert a.row["reward_mean_mean_reading"] == pytest.approx(np.mean(want), rel=1e-9)
+    assert a.row["reward_mean"] < a.row["reward_mean_mean_reading"] <= 1.0
 
 
 def test_no_ground_penetration_beyond_tolerance():

@@ -218,7 +218,8 @@ def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
 
     for text, key in (('ctrl_ramp = "false"', "ctrl_ramp"), ('kv_cap = "1"', "kv_cap"), ("total_steps = 1.5", "total_steps"),
                       ("residual_force = 1", "residual_force"), ("source_speed = 1.0", "source_speed"),
-                      ('reference_feet = 1', "reference_feet"), ('[ppo]\nlr = "3e-5"', "lr"), ("[ppo]\nepochs = 2.0", "epochs")):
+                      ('reference_feet = 1', "reference_feet"), ('[ppo]\nlr = "3e-5"', "lr"), ("[ppo]\nepochs = 2.0", "epochs"),
+                      ('reward_joints = "avg"', "reward_joints"), ("reward_joints = 16", "reward_joints")):
         with pytest.raises(ValidationError, match=rf"c\.toml: .*{key}"):
             load_config(cfg(text))
     with pytest.raises(ValidationError, match=r"\[ppo\]: unknown keys \['lrr'\]"):
@@ -363,6 +364,47 @@ def test_ctrl_ramp_travels_with_the_policy(setup, tmp_path, hdm_kick):
     n = min(a.track.qpos.shape[0], b.track.qpos.shape[0])
     np.testing.assert_array_equal(a.track.qpos[:2], b.track.qpos[:2])  # the first step holds in both
     assert np.abs(a.track.qpos[2:n] - b.track.qpos[2:n]).max() > 1e-6
+
+
+def test_reward_joints_travels_with_the_policy_and_tracking_reports_both_readings(setup, tmp_path):
+    """A run trained on the joint-mean reward records it, evaluates in it and logs both readings; tracking gives
+    each reading of the same run, checked against the reward recomputed from the tracked states; the reading
+    changes the score, not the motion."""
+    import csv
+
+    from physaug.physics.ppo.correct import track
+    from physaug.physics.rewards import humanoid_reward
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, reward_joints="mean"), eval_refs=[ref],
+          progress=False, tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    assert pol.env["reward_joints"] == "mean"
+    row = list(csv.DictReader(open(tmp_path / "progress.csv")))[-1]
+    assert float(row["eval/mean_reward"]) == pytest.approx(float(row["eval/mean_reward_mean"]))
+    assert float(row["eval/mean_reward_mean"]) > float(row["eval/mean_reward_sum"])
+    assert float(row["eval/no_fall"]) in (0.0, 1.0)
+    (a,) = track(pol.ac, hum, [ref], pol.env)
+    n = a.qpos.shape[0] - 1  # steps simulated (to a fall or the end); later steps count 0
+    xpos, xmat = hum.fk_mat(a.qpos[1:])
+    for j in ("sum", "mean"):
+        want, _ = humanoid_reward(a.qpos[1:], a.qvel[1:], hum.com(a.qpos[1:], xpos, xmat), ref.qpos[1:n + 1],
+                                  ref.qvel[1:n + 1], ref.com[1:n + 1], joints=j)
+        assert a.readings[j] == pytest.approx(want.sum() / (ref.n_frames - 1), rel=1e-9, abs=1e-12), j
+    assert a.mean_reward == pytest.approx(a.readings["mean"], rel=1e-12) and a.row()["mean_reward_sum"] == round(a.readings["sum"], 6)
+    pol.env["reward_joints"] = "sum"
+    (b,) = track(pol.ac, hum, [ref], pol.env)
+    np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert b.mean_reward == pytest.approx(a.readings["sum"], rel=1e-12) and b.readings == pytest.approx(a.readings)
+    del pol.env["reward_joints"]  # a policy saved before the option: the sum reading, as then
+    (c,) = track(pol.ac, hum, [ref], pol.env)
+    assert c.mean_reward == b.mean_reward
+    # the training environment rewards in the run's reading: the first rollout (the same initial policy, seed and
+    # states in both runs) earns more per step in the mean reading
+    train(ClipSource([ref]), tmp_path / "sum", _tiny(total_steps=128), progress=False, tensorboard=False)
+    first = [list(csv.DictReader(open(d / "progress.csv")))[0] for d in (tmp_path, tmp_path / "sum")]
+    assert first[0]["episodes"] == first[1]["episodes"] and first[0]["falls"] == first[1]["falls"]
+    assert float(first[0]["reward_per_step"]) > float(first[1]["reward_per_step"])
 
 
 def test_lookahead_observation(setup):

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 
 from physaug import rotations as R
+from physaug.errors import ValidationError
 from physaug.physics.rewards import (com_error, humanoid_reward, imitation_reward, pose_error, quat_angle_sq,
-                                     velocity_error)
+                                     reward_from_errors, velocity_error)
 
 
 def test_perfect_tracking_gives_one():
@@ -65,3 +66,26 @@ def test_batched_and_state_split():
         assert total[i] == pytest.approx(0.6 * np.exp(-2 * ep) + 0.2 * np.exp(-0.1 * ev) + 0.2 * np.exp(-10 * ec))
     assert velocity_error(qvel[:, 3:].reshape(5, 16, 3), qvel[:, 3:].reshape(5, 16, 3)).max() == 0
     assert com_error(com, com).max() == 0
+
+
+def test_mean_reading_divides_the_joint_sums_by_the_joint_count():
+    # the hand-computed case of two joints read as DeepMimic's code does: errors averaged over the joints
+    ref = R.identity((2,))
+    q = np.stack([R.from_axis_angle(np.array([1.0, 0, 0]), 0.3), R.from_axis_angle(np.array([0, 0, 1.0]), 0.4)])
+    w = np.array([[1.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
+    c = np.array([0.1, 0.0, 0.2])
+    total, t = imitation_reward(q, ref, w, np.zeros((2, 3)), c, np.zeros(3), joints="mean")
+    rp, rv, rc = np.exp(-2 * 0.25 / 2), np.exp(-0.1 * 14 / 2), np.exp(-10 * 0.05)
+    assert t["pose"] == pytest.approx(rp) and t["vel"] == pytest.approx(rv) and t["com"] == pytest.approx(rc)
+    assert t["pose_err"] == pytest.approx(0.25) and t["vel_err"] == pytest.approx(14)  # the sums, in either reading
+    assert total == pytest.approx(0.6 * rp + 0.2 * rv + 0.2 * rc)
+    for j in ("sum", "mean"):
+        tot, tt = imitation_reward(q, ref, w, np.zeros((2, 3)), c, np.zeros(3), joints=j)
+        assert reward_from_errors(tt["pose_err"], tt["vel_err"], tt["com_err"], 2, joints=j) == pytest.approx(tot)
+    # the default is the formula as printed, bit for bit
+    assert imitation_reward(q, ref, w, np.zeros((2, 3)), c, np.zeros(3))[0] == \
+        imitation_reward(q, ref, w, np.zeros((2, 3)), c, np.zeros(3), joints="sum")[0]
+    with pytest.raises(ValidationError, match="reward joints must be one of"):
+        imitation_reward(q, ref, w, np.zeros((2, 3)), c, np.zeros(3), joints="avg")
+    with pytest.raises(ValidationError, match="'weighted'"):
+        reward_from_errors(0.0, 0.0, 0.0, 16, joints="weighted")

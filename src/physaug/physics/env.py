@@ -11,7 +11,9 @@
   root orientation with the heading removed, the 15 joint quaternions; velocities:
   root linear velocity in the heading frame, root and joint angular velocities.
 * **Reward**: :func:`physaug.physics.rewards.humanoid_reward` (paper eqs. 14-17)
-  against the reference frame reached; ``info`` carries each term.
+  against the reference frame reached; ``info`` carries each term. ``reward_joints``
+  picks how its pose and velocity errors run over the joints: ``"sum"`` (the
+  default, as printed) or ``"mean"`` (DeepMimic's normalised joint weights).
 * **Episodes** start from the reference state at a random frame (``random_start``),
   are *terminated* when the head height differs from the reference's by more than
   ``fall_tol`` (a fall) or the root strays more than ``drift_tol`` horizontally
@@ -112,7 +114,10 @@ class _Core:
     def __init__(self, model: HumanoidModel, references: Sequence[ReferenceTrajectory], n: int, *,
                  control_hz: float = 30.0, sim_hz: float = 240.0, nthread: int = 1, backend: str = "auto",
                  random_start: bool = True, fall_tol: float = 0.5, drift_tol: float = 0.5,
-                 max_episode_steps: int | None = None):
+                 max_episode_steps: int | None = None, reward_joints: str = "sum"):
+        from physaug.physics.rewards import check_joints
+
+        self.reward_joints = check_joints(reward_joints)
         if isinstance(references, ReferenceTrajectory):
             references = [references]
         if not references:
@@ -188,7 +193,7 @@ class _Core:
         xpos, xmat = self.model.fk_mat(qpos)
         com = self.model.com(qpos, xpos, xmat)
         reward, terms = humanoid_reward(qpos, qvel, com, self.ref_qpos[c, nxt], self.ref_qvel[c, nxt],
-                                        self.ref_com[c, nxt])
+                                        self.ref_com[c, nxt], joints=self.reward_joints)
         fell = np.abs(xpos[:, _HEAD, 2] - self.ref_head[c, nxt, 2]) > self.fall_tol
         drift = np.linalg.norm(qpos[:, :2] - self.ref_qpos[c, nxt, :2], axis=-1) > self.drift_tol
         bad = ~np.all(np.isfinite(qpos), axis=-1)

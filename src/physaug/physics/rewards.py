@@ -10,7 +10,15 @@ geodesic angle in [0, pi]. Sums run over the 15 ball joints plus the root
 orientation (as DeepMimic does). Every function broadcasts over leading axes
 (a batch of environments) and returns ``(total, terms)`` where ``terms`` holds
 each factor (``pose``, ``vel``, ``com``) and each squared error
-(``pose_err``, ``vel_err``, ``com_err``).
+(``pose_err``, ``vel_err``: the sums over joints, whichever reading; ``com_err``).
+
+Two readings of the joint sums (``joints``):
+
+* ``"sum"`` (the default): the formula as printed, a plain sum over the K = 16 joints;
+* ``"mean"``: the code the paper builds on. DeepMimic's ``cSceneImitate::CalcJointWeights`` divides its
+  per-joint weights by their sum, and ``CalcRewardImitate`` (also MotionAug's ``cSceneAug``) adds
+  ``w_j * err_j``, so its pose and velocity errors are weighted means over joints. Here the weights are equal:
+  the sums divided by K. MotionAug's 0.7 threshold is on that normalised reward.
 """
 from __future__ import annotations
 
@@ -20,6 +28,26 @@ import numpy as np
 
 WEIGHTS = (0.6, 0.2, 0.2)  #: (pose, velocity, CoM)
 SCALES = (2.0, 0.1, 10.0)  #: exponent scales (pose, velocity, CoM)
+JOINT_READINGS = ("sum", "mean")  #: how the pose and velocity errors run over the joints (module doc)
+
+
+def check_joints(joints: str) -> str:
+    """``joints`` if it names a reading of :data:`JOINT_READINGS`, else a ValidationError."""
+    if joints not in JOINT_READINGS:
+        from physaug.errors import ValidationError
+
+        raise ValidationError(f"reward joints must be one of {JOINT_READINGS}, got {joints!r}")
+    return joints
+
+
+def reward_from_errors(pose_err, vel_err, com_err, n_joints: int, *, joints: str = "sum", weights=WEIGHTS,
+                       scales=SCALES) -> np.ndarray:
+    """Eq. 14 from the joint sums of squared errors (``pose_err``, ``vel_err``, over ``n_joints`` joints) and the
+    CoM's squared error, in the ``joints`` reading."""
+    div = float(n_joints) if check_joints(joints) == "mean" else 1.0
+    return (weights[0] * np.exp(-scales[0] * np.asarray(pose_err) / div)
+            + weights[1] * np.exp(-scales[1] * np.asarray(vel_err) / div)
+            + weights[2] * np.exp(-scales[2] * np.asarray(com_err)))
 
 
 def quat_angle_sq(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
@@ -55,16 +83,21 @@ def com_error(com: np.ndarray, ref_com: np.ndarray) -> np.ndarray:
 
 
 def imitation_reward(quats, ref_quats, angvel, ref_angvel, com, ref_com, *, weights=WEIGHTS,
-                     scales=SCALES) -> tuple[np.ndarray, Mapping[str, np.ndarray]]:
-    """Eqs. 14-17 from joint quaternions ``[..., K, 4]``, angular velocities ``[..., K, 3]`` and CoMs ``[..., 3]``."""
+                     scales=SCALES, joints: str = "sum") -> tuple[np.ndarray, Mapping[str, np.ndarray]]:
+    """Eqs. 14-17 from joint quaternions ``[..., K, 4]``, angular velocities ``[..., K, 3]`` and CoMs ``[..., 3]``,
+    with the joint errors read as ``joints`` (module doc)."""
     ep = pose_error(quats, ref_quats)
     ev = velocity_error(angvel, ref_angvel)
     ec = com_error(com, ref_com)
-    rp = np.exp(-scales[0] * ep)
-    rv = np.exp(-scales[1] * ev)
+    div = float(np.shape(quats)[-2]) if check_joints(joints) == "mean" else 1.0
+    rp = np.exp(-scales[0] * ep / div)
+    rv = np.exp(-scales[1] * ev / div)
     rc = np.exp(-scales[2] * ec)
     total = weights[0] * rp + weights[1] * rv + weights[2] * rc
     return total, {"pose": rp, "vel": rv, "com": rc, "pose_err": ep, "vel_err": ev, "com_err": ec}
+
+
+HUMANOID_JOINTS = 16  #: the humanoid's joints in the reward: the root orientation and the 15 ball joints
 
 
 def split_state(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -73,8 +106,8 @@ def split_state(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray, np.ndar
     qpos = np.asarray(qpos)
     qvel = np.asarray(qvel)
     lead = qpos.shape[:-1]
-    quats = qpos[..., 3:].reshape(lead + (16, 4))
-    angvel = qvel[..., 3:].reshape(lead + (16, 3))
+    quats = qpos[..., 3:].reshape(lead + (HUMANOID_JOINTS, 4))
+    angvel = qvel[..., 3:].reshape(lead + (HUMANOID_JOINTS, 3))
     return quats, angvel
 
 

@@ -208,6 +208,14 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
                 "before_real_floor": {k: float(v) for k, v in plausibility(src_ctrl, input_floor).items()},
                 "after_real_floor": {k: float(v) for k, v in plausibility(out, plane).items()}}
     succ = np.asarray(tr.body_error)
+    # the same frames' reward with DeepMimic's normalised joint weights (physaug.physics.rewards, "mean"), the
+    # reading MotionAug's 0.7 threshold is on
+    from physaug.physics.rewards import humanoid_reward
+
+    nf = len(tr.qpos)
+    xq, xm = hum.fk_mat(tr.qpos)
+    rew_m, _ = humanoid_reward(tr.qpos, tr.qvel, hum.com(tr.qpos, xq, xm), ref.qpos[:nf], ref.qvel[:nf], ref.com[:nf],
+                               joints="mean")
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
         "failure": tr.info.get("failure"), "retries": int(tr.info.get("retries", 0)),
@@ -216,6 +224,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
         "duration_s": (ref.n_frames - 1) / ref.fps,
         "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
+        "reward_mean_mean_reading": float(np.mean(rew_m[1:])) if nf > 1 else float(rew_m[0]),
         "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
         "mpjpe_m": float(mpjpe.mean()), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
         "realtime_factor": ((len(tr.qpos) - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),

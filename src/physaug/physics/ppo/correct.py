@@ -7,7 +7,8 @@ references from their first frame to their end, all in one :class:`StreamEnv`.
 onto each motion's own skeleton.
 
 Per clip: ``mean_reward`` (the paper's per-step reward, summed over the clip and divided
-by its ``T - 1`` steps, so steps after a fall count 0), ``success`` (no fall or drift
+by its ``T - 1`` steps, so steps after a fall count 0; in the environment's ``reward_joints``
+reading, and ``readings`` holds it in each), ``success`` (no fall or drift
 before the end *and* ``mean_reward >= threshold``, 0.7 as MotionAug keeps), ``fell_at``
 (control step of the fall, or None), ``mpjpe_mm`` (mean over simulated frames and the 16
 humanoid bodies of the distance to the reference's body positions, mm, no alignment).
@@ -86,11 +87,15 @@ class TrackResult:
     fell_at: int | None
     mpjpe_mm: float
     terms: dict  #: mean pose / vel / com factors
+    #: mean per-step reward in each joint reading (physaug.physics.rewards: "sum", "mean"), from the same run;
+    #: ``mean_reward`` is the one of the environment's ``reward_joints``
+    readings: dict = field(default_factory=dict)
 
     def row(self) -> dict:
         return {"mean_reward": round(self.mean_reward, 6), "success": bool(self.success), "fell_at": self.fell_at,
                 "mpjpe_mm": round(self.mpjpe_mm, 4), "frames": int(self.qpos.shape[0]),
-                **{k: round(v, 6) for k, v in self.terms.items()}}
+                **{k: round(v, 6) for k, v in self.terms.items()},
+                **{f"mean_reward_{k}": round(v, 6) for k, v in self.readings.items()}}
 
 
 def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, threshold: float = 0.7,
@@ -99,6 +104,7 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
     import torch
 
     from physaug.physics.ppo.stream import StreamEnv
+    from physaug.physics.rewards import HUMANOID_JOINTS, JOINT_READINGS, reward_from_errors
 
     refs = list(refs)
     if not refs:
@@ -112,7 +118,8 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
                     feedforward=env_cfg.get("feedforward", False), ff_clip=env_cfg.get("ff_clip", 0.5),
                     kv_cap=env_cfg.get("kv_cap", 0.0), ff_support=env_cfg.get("ff_support", "off"),
                     ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)), obs_future=tuple(env_cfg.get("obs_future", ())),
-                    obs_phase=bool(env_cfg.get("obs_phase", True)))
+                    obs_phase=bool(env_cfg.get("obs_phase", True)),
+                    reward_joints=env_cfg.get("reward_joints", "sum"))
     if ac.obs_dim != env.obs_dim:
         raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim} "
                               f"(obs_future={list(env.obs_future)}, obs_phase={env.obs_phase})")
@@ -131,6 +138,7 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
         qvel[:, 0] = env.sim.qvel
         rew = np.zeros((n, Tm - 1))
         tsum = {"pose": np.zeros(n), "vel": np.zeros(n), "com": np.zeros(n)}
+        rsum = {j: np.zeros(n) for j in JOINT_READINGS}  # the same steps' reward in each joint reading
         alive = np.ones(n, dtype=bool)
         fell = np.full(n, -1)
         err_sum = np.zeros(n)
@@ -146,6 +154,10 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
             rew[live, t] = r[live]
             for k in tsum:
                 tsum[k][live] += info[k][live]
+            for j in rsum:
+                rj = reward_from_errors(info["pose_err"], info["vel_err"], info["com_err"], HUMANOID_JOINTS,
+                                        joints=j)
+                rsum[j][live] += np.where(np.isfinite(env.sim.qpos).all(-1), rj, 0.0)[live]
             qpos[live, t + 1] = env.sim.qpos[live]
             qvel[live, t + 1] = env.sim.qvel[live]
             xpos, _ = humanoid.fk_mat(env.sim.qpos)
@@ -170,7 +182,8 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
                                    success=bool(fell[i] < 0 and m >= threshold),
                                    fell_at=None if fell[i] < 0 else int(fell[i]),
                                    mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
-                                   terms={k: float(v[i] / steps) for k, v in tsum.items()}))
+                                   terms={k: float(v[i] / steps) for k, v in tsum.items()},
+                                   readings={j: float(v[i] / steps) for j, v in rsum.items()}))
         return out
     finally:
         env.close()

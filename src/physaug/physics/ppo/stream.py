@@ -147,6 +147,8 @@ class StreamEnv(_Core):
         obs_future: reference frames further ahead in the observation, as offsets from the current frame (> 1;
             e.g. ``(3, 6, 10)``); none by default (the next frame only).
         obs_phase: keep the phase in the observation (the default).
+        reward_joints: the reward's joint reading, "sum" (the default) or "mean"
+            (:mod:`physaug.physics.rewards`).
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
@@ -154,7 +156,7 @@ class StreamEnv(_Core):
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
                  kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False,
-                 obs_future: Sequence[int] = (), obs_phase: bool = True):
+                 obs_future: Sequence[int] = (), obs_phase: bool = True, reward_joints: str = "sum"):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
 
         self.obs_future, self.obs_phase = check_obs(obs_future, obs_phase)
@@ -165,7 +167,8 @@ class StreamEnv(_Core):
         if not (np.isfinite(kv_cap) and kv_cap >= 0):
             raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
         super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
-                         random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol)
+                         random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol,
+                         reward_joints=reward_joints)
         self.residual_force = bool(residual_force)
         self.residual_scale = float(residual_scale)
         self.feedforward, self.ff_clip = bool(feedforward), float(ff_clip)

@@ -28,6 +28,7 @@ import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.physics.ppo.ppo import PPOConfig, gae, update
+from physaug.physics.rewards import JOINT_READINGS
 
 log = logging.getLogger(__name__)
 
@@ -65,6 +66,9 @@ class TrainConfig:
     #: none: the next frame only); obs_phase False drops the phase (docs/ppo.md "Generalising to the held-out actor")
     obs_future: tuple = ()
     obs_phase: bool = True
+    #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
+    #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
+    reward_joints: str = "sum"
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -85,7 +89,8 @@ class TrainConfig:
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
                 "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
                 "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
-                "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase}
+                "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase,
+                "reward_joints": self.reward_joints}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -115,6 +120,9 @@ class TrainConfig:
         if bad:
             raise ValidationError(f"PPO config: unknown keys {sorted(bad)}")
         _check_types(cls, d, "PPO config")
+        if d.get("reward_joints", "sum") not in JOINT_READINGS:
+            raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
+                                  f"got {d['reward_joints']!r}")
         for k in ("hidden", "source_speed", "obs_future"):
             if k in d:
                 d[k] = tuple(d[k])
@@ -244,7 +252,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     nthread=cfg.nthread, fall_tol=cfg.fall_tol, drift_tol=cfg.drift_tol,
                     residual_force=cfg.residual_force, residual_scale=cfg.residual_scale,
                     feedforward=cfg.feedforward, ff_clip=cfg.ff_clip, kv_cap=cfg.kv_cap, ff_support=cfg.ff_support,
-                    ctrl_ramp=cfg.ctrl_ramp, obs_future=cfg.obs_future, obs_phase=cfg.obs_phase)
+                    ctrl_ramp=cfg.ctrl_ramp, obs_future=cfg.obs_future, obs_phase=cfg.obs_phase,
+                    reward_joints=cfg.reward_joints)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
@@ -378,13 +387,18 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                    "motions_made": pool.made, "episodes_per_motion": pool.draws / max(pool.made, 1),
                    "std": float(ac.log_std.detach().exp().mean()), **stats}
             row.update({"eval/mean_reward": float("nan"), "eval/success": float("nan"), "eval/mpjpe_mm": float("nan"),
-                        "eval_s": 0.0})
+                        "eval/no_fall": float("nan"), "eval/mean_reward_sum": float("nan"),
+                        "eval/mean_reward_mean": float("nan"), "eval_s": 0.0})
             if eval_refs and (it % cfg.eval_every == 0):
                 te = time.perf_counter()
                 res = track(ac, hum, eval_refs, env_cfg, nthread=cfg.nthread, threshold=cfg.threshold)
                 mr = float(np.mean([r.mean_reward for r in res]))
                 row.update({"eval/mean_reward": mr, "eval/success": float(np.mean([r.success for r in res])),
-                            "eval/mpjpe_mm": float(np.mean([r.mpjpe_mm for r in res])), "eval_s": time.perf_counter() - te})
+                            "eval/mpjpe_mm": float(np.mean([r.mpjpe_mm for r in res])),
+                            "eval/no_fall": float(np.mean([r.fell_at is None for r in res])),
+                            **{f"eval/mean_reward_{j}": float(np.mean([r.readings[j] for r in res]))
+                               for j in JOINT_READINGS},
+                            "eval_s": time.perf_counter() - te})
                 if mr > best:
                     best = mr
                     save_policy(out / "best.pt", ac, env_cfg, humanoid_desc,
