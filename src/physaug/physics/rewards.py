@@ -40,14 +40,19 @@ def check_joints(joints: str) -> str:
     return joints
 
 
+def _factors(pose_err, vel_err, com_err, n_joints: int, joints: str, scales):
+    """The pose, velocity and CoM factors (eqs. 15-17) from the errors, in the ``joints`` reading."""
+    div = float(n_joints) if check_joints(joints) == "mean" else 1.0
+    return (np.exp(-scales[0] * np.asarray(pose_err) / div), np.exp(-scales[1] * np.asarray(vel_err) / div),
+            np.exp(-scales[2] * np.asarray(com_err)))
+
+
 def reward_from_errors(pose_err, vel_err, com_err, n_joints: int, *, joints: str = "sum", weights=WEIGHTS,
                        scales=SCALES) -> np.ndarray:
     """Eq. 14 from the joint sums of squared errors (``pose_err``, ``vel_err``, over ``n_joints`` joints) and the
     CoM's squared error, in the ``joints`` reading."""
-    div = float(n_joints) if check_joints(joints) == "mean" else 1.0
-    return (weights[0] * np.exp(-scales[0] * np.asarray(pose_err) / div)
-            + weights[1] * np.exp(-scales[1] * np.asarray(vel_err) / div)
-            + weights[2] * np.exp(-scales[2] * np.asarray(com_err)))
+    rp, rv, rc = _factors(pose_err, vel_err, com_err, n_joints, joints, scales)
+    return weights[0] * rp + weights[1] * rv + weights[2] * rc
 
 
 def quat_angle_sq(q: np.ndarray, q_ref: np.ndarray) -> np.ndarray:
@@ -89,10 +94,7 @@ def imitation_reward(quats, ref_quats, angvel, ref_angvel, com, ref_com, *, weig
     ep = pose_error(quats, ref_quats)
     ev = velocity_error(angvel, ref_angvel)
     ec = com_error(com, ref_com)
-    div = float(np.shape(quats)[-2]) if check_joints(joints) == "mean" else 1.0
-    rp = np.exp(-scales[0] * ep / div)
-    rv = np.exp(-scales[1] * ev / div)
-    rc = np.exp(-scales[2] * ec)
+    rp, rv, rc = _factors(ep, ev, ec, np.shape(quats)[-2], joints, scales)
     total = weights[0] * rp + weights[1] * rv + weights[2] * rc
     return total, {"pose": rp, "vel": rv, "com": rc, "pose_err": ep, "vel_err": ev, "com_err": ec}
 

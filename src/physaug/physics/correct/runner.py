@@ -191,7 +191,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     if cfg.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
         out, toe_frames = floor_toes(out, floor_sim)
     # root-aligned per-body error (MPJPE): the pelvis translated onto the reference's
-    xpos, _ = hum.fk_mat(tr.qpos)
+    xpos, xmat = hum.fk_mat(tr.qpos)
     rx = ref.xpos[:len(tr.qpos)]
     mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
     floor = float(estimate_floor(motion))
@@ -213,9 +213,8 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     from physaug.physics.rewards import humanoid_reward
 
     nf = len(tr.qpos)
-    xq, xm = hum.fk_mat(tr.qpos)
-    rew_m, _ = humanoid_reward(tr.qpos, tr.qvel, hum.com(tr.qpos, xq, xm), ref.qpos[:nf], ref.qvel[:nf], ref.com[:nf],
-                               joints="mean")
+    rew_m, _ = humanoid_reward(tr.qpos, tr.qvel, hum.com(tr.qpos, xpos, xmat), ref.qpos[:nf], ref.qvel[:nf],
+                               ref.com[:nf], joints="mean")
     row = {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
         "failure": tr.info.get("failure"), "retries": int(tr.info.get("retries", 0)),

@@ -110,16 +110,7 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
     if not refs:
         return []
     n = len(refs)
-    env = StreamEnv(humanoid, refs[0], n, control_hz=env_cfg.get("control_hz", 30.0),
-                    sim_hz=env_cfg.get("sim_hz", 120.0), nthread=nthread, random_start=False,
-                    fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
-                    residual_force=env_cfg.get("residual_force", False),
-                    residual_scale=env_cfg.get("residual_scale", 100.0),
-                    feedforward=env_cfg.get("feedforward", False), ff_clip=env_cfg.get("ff_clip", 0.5),
-                    kv_cap=env_cfg.get("kv_cap", 0.0), ff_support=env_cfg.get("ff_support", "off"),
-                    ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)), obs_future=tuple(env_cfg.get("obs_future", ())),
-                    obs_phase=bool(env_cfg.get("obs_phase", True)),
-                    reward_joints=env_cfg.get("reward_joints", "sum"))
+    env = StreamEnv.from_config(humanoid, refs[0], n, env_cfg, nthread=nthread, random_start=False)
     if ac.obs_dim != env.obs_dim:
         raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim} "
                               f"(obs_future={list(env.obs_future)}, obs_phase={env.obs_phase})")

@@ -193,6 +193,19 @@ class StreamEnv(_Core):
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
 
+    @classmethod
+    def from_config(cls, model: HumanoidModel, first: ReferenceTrajectory, n: int, env_cfg: dict, **kw) -> "StreamEnv":
+        """The environment a policy's settings describe (``TrainConfig.env_dict()``, a saved policy's ``env``; keys
+        it lacks take their defaults); ``kw``: the rest (``nthread``, ``random_start``, ...)."""
+        return cls(model, first, n, control_hz=env_cfg.get("control_hz", 30.0), sim_hz=env_cfg.get("sim_hz", 120.0),
+                   fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
+                   residual_force=env_cfg.get("residual_force", False),
+                   residual_scale=env_cfg.get("residual_scale", 100.0), feedforward=env_cfg.get("feedforward", False),
+                   ff_clip=env_cfg.get("ff_clip", 0.5), kv_cap=env_cfg.get("kv_cap", 0.0),
+                   ff_support=env_cfg.get("ff_support", "off"), ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)),
+                   obs_future=tuple(env_cfg.get("obs_future", ())), obs_phase=bool(env_cfg.get("obs_phase", True)),
+                   reward_joints=env_cfg.get("reward_joints", "sum"), **kw)
+
     @property
     def act_dim(self) -> int:
         return NU + (RESIDUAL_DIM if self.residual_force else 0)

@@ -248,12 +248,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                          "resumed": ck is not None})
 
     pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
-    env = StreamEnv(hum, pool.refs[0], cfg.n_envs, control_hz=cfg.control_hz, sim_hz=cfg.sim_hz,
-                    nthread=cfg.nthread, fall_tol=cfg.fall_tol, drift_tol=cfg.drift_tol,
-                    residual_force=cfg.residual_force, residual_scale=cfg.residual_scale,
-                    feedforward=cfg.feedforward, ff_clip=cfg.ff_clip, kv_cap=cfg.kv_cap, ff_support=cfg.ff_support,
-                    ctrl_ramp=cfg.ctrl_ramp, obs_future=cfg.obs_future, obs_phase=cfg.obs_phase,
-                    reward_joints=cfg.reward_joints)
+    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
