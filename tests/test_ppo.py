@@ -203,6 +203,74 @@ def test_ik_source_speed_and_recorded_takes(setup, hdm_kick):
             IKSource(hum, [hdm_kick], spec, **bad)
 
 
+def _momentum(env):
+    """Each humanoid's linear momentum (kg m/s), from MuJoCo's subtree velocities."""
+    import mujoco
+
+    m = env.sim.mjmodel
+    d = mujoco.MjData(m)
+    out = []
+    for i in range(env.n):
+        d.qpos[:], d.qvel[:] = env.sim.qpos[i], env.sim.qvel[i]
+        mujoco.mj_forward(m, d)
+        mujoco.mj_subtreeVel(m, d)
+        out.append(m.body_subtreemass[1] * d.subtree_linvel[1])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("sim_hz", [120.0, 240.0])
+def test_random_pushes_give_their_impulse_and_leave_the_other_draws_alone(setup, sim_hz):
+    """Newton's second law as the oracle: a push of force F held for a control step changes the humanoid's
+    momentum by F dt against the same environment unpushed (the floor acts nearly the same on both within the
+    step: within 5 %).
+    Pushes have their own random stream: the random start frames are those of the environment without pushes."""
+    hum, ref = setup
+    n = 6
+    plain = StreamEnv(hum, ref, n, nthread=1, sim_hz=sim_hz)
+    push = StreamEnv(hum, ref, n, nthread=1, sim_hz=sim_hz, push_force=300.0, push_rate=30.0, push_s=0.1)
+    assert push.push_steps == 3
+    for e in (plain, push):
+        e.seed(4)
+        e.reset_idx(np.arange(n))
+    np.testing.assert_array_equal(push.frame, plain.frame)  # the start frames do not see the pushes' draws
+    np.testing.assert_array_equal(push.sim.qpos, plain.sim.qpos)
+    z = np.zeros((n, 45))
+    plain.step(z)
+    push.step(z)
+    assert push.pushes_started == n  # push_rate = control rate: every environment starts one at once
+    impulse = push.push_vec / push.control_hz
+    assert np.all(np.linalg.norm(impulse, axis=1) > 0)
+    dp = (_momentum(push) - _momentum(plain))[:, :2]
+    along = (dp * impulse).sum(1) / (impulse ** 2).sum(1)
+    across = np.abs(dp[:, 0] * impulse[:, 1] - dp[:, 1] * impulse[:, 0]) / (impulse ** 2).sum(1)
+    np.testing.assert_allclose(along, 1.0, atol=0.05)  # the floor's reaction differs a little at some frames
+    assert np.all(across < 0.05)
+    assert np.all(push.push_left == 2)  # a push lasts round(push_s * control_hz) control steps
+    for e in (plain, push):
+        e.reset_idx(np.arange(2))  # a reset ends the push
+    assert list(push.push_left) == [0, 0, 2, 2, 2, 2]
+    for e in (plain, push):  # after steps that drew pushes, the next start frames are still the plain ones
+        e.reset_idx(np.arange(n))
+    np.testing.assert_array_equal(push.frame, plain.frame)
+    vecs = []  # the pushes' law: direction uniform on the circle, magnitude uniform in [0, push_force]
+    for _ in range(500):
+        push.push_left[:] = 0
+        push.sim.qfrc_root[:] = 0.0
+        push._push()
+        vecs.append(push.push_vec.copy())
+    v = np.concatenate(vecs) / 300.0
+    mag = np.linalg.norm(v, axis=1)
+    assert mag.max() <= 1.0 and abs(mag.mean() - 0.5) < 0.03 and np.linalg.norm(v.mean(0)) < 0.05
+    assert abs(np.mean(v[:, 0] > 0) - 0.5) < 0.05 and abs(np.mean(v[:, 1] > 0) - 0.5) < 0.05
+    plain.close()
+    push.close()
+    from physaug.errors import ValidationError
+
+    for kw in ({"push_force": -1.0, "push_rate": 1.0}, {"push_force": 100.0}, {"push_force": 1.0, "push_rate": float("nan")}):
+        with pytest.raises(ValidationError, match="push_"):
+            StreamEnv(hum, ref, 1, nthread=1, **kw)
+
+
 def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
     """A TOML string where a switch or a number belongs is one error naming the file and the key (a string
     "false" would otherwise be taken as true); ints stand in for floats; the IK source's options are refused
@@ -219,7 +287,9 @@ def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
     for text, key in (('ctrl_ramp = "false"', "ctrl_ramp"), ('kv_cap = "1"', "kv_cap"), ("total_steps = 1.5", "total_steps"),
                       ("residual_force = 1", "residual_force"), ("source_speed = 1.0", "source_speed"),
                       ('reference_feet = 1', "reference_feet"), ('[ppo]\nlr = "3e-5"', "lr"), ("[ppo]\nepochs = 2.0", "epochs"),
-                      ('reward_joints = "avg"', "reward_joints"), ("reward_joints = 16", "reward_joints")):
+                      ('reward_joints = "avg"', "reward_joints"), ("reward_joints = 16", "reward_joints"),
+                      ("push_force = -5.0\npush_rate = 1.0", "push_force"), ("push_force = 100.0", "push_rate"),
+                      ('push_s = "0.1"', "push_s")):
         with pytest.raises(ValidationError, match=rf"c\.toml: .*{key}"):
             load_config(cfg(text))
     with pytest.raises(ValidationError, match=r"\[ppo\]: unknown keys \['lrr'\]"):
@@ -405,6 +475,28 @@ def test_reward_joints_travels_with_the_policy_and_tracking_reports_both_reading
     first = [list(csv.DictReader(open(d / "progress.csv")))[0] for d in (tmp_path, tmp_path / "sum")]
     assert first[0]["episodes"] == first[1]["episodes"] and first[0]["falls"] == first[1]["falls"]
     assert float(first[0]["reward_per_step"]) > float(first[1]["reward_per_step"])
+
+
+def test_training_with_random_pushes(setup, tmp_path):
+    """Pushes are a training-time option: counted per iteration, recorded in the run's config, kept out of the
+    policy's environment settings (corrections and evaluations do not push), and they change what is learnt."""
+    import csv
+    import json
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path / "push", _tiny(total_steps=2 * 128, push_force=200.0, push_rate=10.0),
+          progress=False, tensorboard=False)
+    train(ClipSource([ref]), tmp_path / "plain", _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
+    rows = {k: list(csv.DictReader(open(tmp_path / k / "progress.csv"))) for k in ("push", "plain")}
+    assert all(int(r["pushes"]) > 0 for r in rows["push"]) and all(int(r["pushes"]) == 0 for r in rows["plain"])
+    run = json.loads((tmp_path / "push" / "run.json").read_text())
+    assert run["config"]["train"]["push_force"] == 200.0 and run["config"]["train"]["push_rate"] == 10.0
+    pol = load_policy(tmp_path / "push" / "policy.pt")
+    assert not any(k.startswith("push") for k in pol.env)
+    pa, pb = _params(tmp_path / "push" / "policy.pt"), _params(tmp_path / "plain" / "policy.pt")
+    assert any(not torch.equal(pa[k], pb[k]) for k in pa if k.startswith("mu."))
+    ck = torch.load(tmp_path / "push" / "ckpt.pt", map_location="cpu", weights_only=False)
+    assert ck["push_rng"] is not None  # resumed runs go on with the same push stream
 
 
 def test_lookahead_observation(setup):

@@ -14,6 +14,12 @@ Residual root force (MotionAug's option, off by default): with
 (Nm) on the free root joint, ``scale * a``, applied through ``qfrc_applied`` in
 ``mujoco.rollout`` (control spec ``CTRL | QFRC_APPLIED``). It makes motions less
 physical; the correction's metadata records it.
+
+Random pushes (a training-only option, off by default): with ``push_force > 0`` each
+environment is pushed now and then, a horizontal force on the root (``qfrc_applied``,
+the same path as the residual force), so that the policy meets states off its
+references and learns to recover from them. Pushes are drawn from their own random
+stream (:meth:`StreamEnv.seed`), so with them off every other draw is unchanged.
 """
 from __future__ import annotations
 
@@ -149,6 +155,11 @@ class StreamEnv(_Core):
         obs_phase: keep the phase in the observation (the default).
         reward_joints: the reward's joint reading, "sum" (the default) or "mean"
             (:mod:`physaug.physics.rewards`).
+        push_force, push_rate, push_s: random pushes, for training only (0 N, the default: none). At each control
+            step an environment not already being pushed starts a push with probability ``push_rate /
+            control_hz``: a horizontal force on the root, direction uniform, magnitude uniform in
+            ``[0, push_force]`` N, held for ``round(push_s * control_hz)`` control steps (at least one). A reset
+            ends a push. Not part of a policy's environment settings: corrections never push.
     """
 
     def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
@@ -156,8 +167,17 @@ class StreamEnv(_Core):
                  fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
                  kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False,
-                 obs_future: Sequence[int] = (), obs_phase: bool = True, reward_joints: str = "sum"):
+                 obs_future: Sequence[int] = (), obs_phase: bool = True, reward_joints: str = "sum",
+                 push_force: float = 0.0, push_rate: float = 0.0, push_s: float = 0.1):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
+
+        for name, v in (("push_force", push_force), ("push_rate", push_rate), ("push_s", push_s)):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+                raise ValidationError(f"StreamEnv: {name} must be a number >= 0, got {v!r}")
+        if push_force > 0 and push_rate <= 0:
+            raise ValidationError(f"StreamEnv: push_force {push_force} N needs push_rate > 0 (pushes per second)")
+        self.push_force, self.push_rate = float(push_force), float(push_rate)
+        self.push_steps = max(1, int(round(float(push_s) * control_hz)))
 
         self.obs_future, self.obs_phase = check_obs(obs_future, obs_phase)
 
@@ -172,9 +192,9 @@ class StreamEnv(_Core):
         self.residual_force = bool(residual_force)
         self.residual_scale = float(residual_scale)
         self.feedforward, self.ff_clip = bool(feedforward), float(ff_clip)
-        if self.residual_force or self.feedforward:
+        if self.residual_force or self.feedforward or self.pushes:
             self.sim.close()
-            cls = ResidualSimulator if self.residual_force else OffsetSimulator
+            cls = ResidualSimulator if (self.residual_force or self.pushes) else OffsetSimulator
             self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
         from physaug.physics.correct.mpc import cap_servo_damping
 
@@ -192,6 +212,18 @@ class StreamEnv(_Core):
         self.lengths = np.full(n, L)
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
+        self.push_left = np.zeros(n, dtype=int)  # control steps left of each environment's push
+        self.push_vec = np.zeros((n, 2))  # its horizontal force, N
+        self.pushes_started = 0
+        self.push_rng = np.random.default_rng()
+
+    @property
+    def pushes(self) -> bool:
+        return self.push_force > 0
+
+    def seed(self, seed) -> None:
+        super().seed(seed)
+        self.push_rng = np.random.default_rng([int(seed), 0x9051])  # its own stream: pushes off leave the rest as is
 
     @classmethod
     def from_config(cls, model: HumanoidModel, first: ReferenceTrajectory, n: int, env_cfg: dict, **kw) -> "StreamEnv":
@@ -287,6 +319,7 @@ class StreamEnv(_Core):
                 start = np.zeros(k, dtype=int)
         start = np.asarray(start, dtype=int)
         self.frame[idx], self.steps[idx] = start, 0
+        self.push_left[idx] = 0
         self.sim.set_state(self.ref_qpos[idx, start], self.ref_qvel[idx, start], idx)
 
     def step(self, action: np.ndarray):
@@ -298,10 +331,29 @@ class StreamEnv(_Core):
                 raise ValidationError("StreamEnv: non-finite action")
             self.sim.qfrc_root[:] = self.residual_scale * action[:, NU:]
             action = action[:, :NU]
+        elif self.pushes:
+            self.sim.qfrc_root[:] = 0.0
+        if self.pushes:
+            self._push()
         if self.feedforward:
             nxt = np.minimum(self.frame + 1, self.lengths - 1)
             self.sim.ctrl_offset[:] = self.ref_ff[np.arange(self.n), nxt]
         return super().step(action)
+
+    def _push(self) -> None:
+        """Start new pushes and add the running ones to the root's applied force."""
+        free = self.push_left == 0
+        u = self.push_rng.random((self.n, 3))  # drawn for every environment each step: the stream's use is fixed
+        new = free & (u[:, 0] < self.push_rate / self.control_hz)
+        if np.any(new):
+            ang = 2 * np.pi * u[new, 1]
+            mag = self.push_force * u[new, 2]
+            self.push_vec[new] = mag[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+            self.push_left[new] = self.push_steps
+            self.pushes_started += int(new.sum())
+        on = self.push_left > 0
+        self.sim.qfrc_root[on, :2] += self.push_vec[on]
+        self.push_left[on] -= 1
 
     def close(self) -> None:
         self.sim.close()

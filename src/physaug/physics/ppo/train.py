@@ -69,6 +69,12 @@ class TrainConfig:
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
+    #: random pushes during training (StreamEnv: a horizontal root force of up to push_force N, push_rate pushes
+    #: per second per environment, each push_s long; 0 N: none). Training only: not in the policy's environment
+    #: settings, so evaluations and corrections never push (docs/ppo.md "Random pushes")
+    push_force: float = 0.0
+    push_rate: float = 0.0
+    push_s: float = 0.1
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -91,6 +97,10 @@ class TrainConfig:
                 "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
                 "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase,
                 "reward_joints": self.reward_joints}
+
+    def push_options(self) -> dict:
+        """The training environment's random pushes (``StreamEnv(..., **cfg.push_options())``)."""
+        return {"push_force": self.push_force, "push_rate": self.push_rate, "push_s": self.push_s}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -123,6 +133,11 @@ class TrainConfig:
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
+        for k in ("push_force", "push_rate", "push_s"):
+            if k in d and not (np.isfinite(d[k]) and d[k] >= 0):
+                raise ValidationError(f"PPO config: {k} must be >= 0, got {d[k]!r}")
+        if d.get("push_force", 0.0) > 0 and d.get("push_rate", 0.0) <= 0:
+            raise ValidationError(f"PPO config: push_force {d['push_force']} N needs push_rate > 0 (pushes per second)")
         for k in ("hidden", "source_speed", "obs_future"):
             if k in d:
                 d[k] = tuple(d[k])
@@ -248,7 +263,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                          "resumed": ck is not None})
 
     pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
-    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread)
+    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread,
+                                **cfg.push_options())
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
@@ -262,6 +278,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         opt.load_state_dict(ck["optim"])
         gen.set_state(ck["torch_gen"])
         env.rng.bit_generator.state = ck["env_rng"]
+        if ck.get("push_rng") is not None:
+            env.push_rng.bit_generator.state = ck["push_rng"]
         pool.rng.bit_generator.state = ck["pool_rng"]
         it, steps, elapsed = ck["iteration"], ck["env_steps"], ck["elapsed_s"]
         best, reached = ck.get("best", -np.inf), ck.get("reached")
@@ -313,6 +331,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
             obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_cfg,
                    "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
                    "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
+                   "push_rng": env.push_rng.bit_generator.state,
                    "pool_rng": pool.rng.bit_generator.state,
                    "source_state": source.state() if hasattr(source, "state") else None,
                    "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
@@ -324,6 +343,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
             t0 = time.perf_counter()
             warn0 = warns.count
+            push0 = env.pushes_started
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
             ep_returns, ep_lens, ep_means = [], [], []
@@ -402,6 +422,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     reached = {"iteration": it, "env_steps": steps, "wall_s": elapsed, "eval_mean_reward": mr}
                     save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, env_cfg, humanoid_desc,
                                 {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
+            row["pushes"] = env.pushes_started - push0  # random pushes started in this iteration (0: none configured)
             row["sim_warnings"] = warns.count - warn0  # MuJoCo's unstable-simulation resets in this iteration
             logger.write(row, steps)
             last_row = row
