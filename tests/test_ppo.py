@@ -541,6 +541,58 @@ def test_lookahead_observation(setup):
         e.close()
 
 
+def test_error_observation(setup):
+    """With obs_error each observed reference frame's state features are their difference from the humanoid's
+    own, checked against physaug.physics.env.state_features of the reference and simulated states; everything
+    else is the plain observation's, with and without the look-ahead and the phase."""
+    from physaug.physics.env import state_features
+    from physaug.physics.ppo.stream import error_observation
+
+    hum, ref = setup
+    start = np.array([0, 5, ref.n_frames - 2])
+    for fut, phase in (((), True), ((3, 6), False), ((4,), True)):
+        plain = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, obs_future=fut, obs_phase=phase)
+        err = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, obs_future=fut, obs_phase=phase, obs_error=True)
+        for e in (plain, err):
+            e.reset_idx(np.arange(3), start)
+            e.step(np.full((3, 45), 0.02))  # off the reference
+        o, oe = plain.obs(), err.obs()
+        own = state_features(err.sim.qpos, err.sim.qvel)
+        head = 237 if phase else 236
+        blocks = [(116, 1)] + [(head + 120 * i, k) for i, k in enumerate(fut)]
+        frame = err.frame
+        for s0, k in blocks:
+            j = np.minimum(frame + k, ref.n_frames - 1)
+            want = state_features(ref.qpos[j], ref.qvel[j]) - own
+            np.testing.assert_allclose(oe[:, s0:s0 + 116], want, atol=1e-9)
+            o[:, s0:s0 + 116] = oe[:, s0:s0 + 116]
+        np.testing.assert_array_equal(oe, o)  # the rest unchanged
+        np.testing.assert_allclose(oe[:, :116], own, atol=1e-12)
+        plain.close()
+        err.close()
+    from physaug.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="expected 357"):
+        error_observation(np.zeros((1, 237)), 1, True)
+    with pytest.raises(ValidationError, match="obs_error"):
+        StreamEnv(hum, ref, 1, nthread=1, obs_error="yes")
+
+
+def test_error_observation_travels_with_the_policy(setup, tmp_path):
+    hum, ref = setup
+    from physaug.physics.ppo.correct import track
+
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, obs_error=True), progress=False, tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    assert pol.env["obs_error"] is True
+    (a,) = track(pol.ac, hum, [ref], pol.env)
+    (b,) = track(pol.ac, hum, [ref], {**pol.env, "obs_error": False})
+    assert not np.array_equal(a.qpos, b.qpos)  # the policy's actions follow the observation it was trained on
+    del pol.env["obs_error"]  # a policy saved before the option: the plain observation
+    (c,) = track(pol.ac, hum, [ref], pol.env)
+    np.testing.assert_array_equal(c.qpos, b.qpos)
+
+
 def test_lookahead_observation_travels_with_the_policy(setup, tmp_path, hdm_kick):
     """A policy trained with look-ahead records it and corrects with it; behaviour cloning, whose demonstrations
     use the plain observation, refuses it."""

@@ -80,9 +80,9 @@ def mpc_config_for(env_cfg: dict, **overrides):
           "start_on_floor": False, "stop_on_failure": True, "kv_cap": float(env_cfg.get("kv_cap", 0.0)),
           "ctrl_ramp": bool(env_cfg.get("ctrl_ramp", False)), "ff_support": env_cfg.get("ff_support", "off")}
     kw.update(overrides)
-    if tuple(env_cfg.get("obs_future", ())) or not env_cfg.get("obs_phase", True):
+    if tuple(env_cfg.get("obs_future", ())) or not env_cfg.get("obs_phase", True) or env_cfg.get("obs_error", False):
         raise ValidationError("behaviour cloning: the demonstrations are built with the default observation (the "
-                              "next frame and the phase); use obs_future = [] and obs_phase = true")
+                              "next frame and the phase); use obs_future = [], obs_phase = true and obs_error = false")
     if kw["ff_support"] != env_cfg.get("ff_support", "off"):
         raise ValidationError(f"mpc_config_for: ff_support {kw['ff_support']!r} differs from the environment's "
                               f"{env_cfg.get('ff_support', 'off')!r}: the feed-forward follows the environment's")

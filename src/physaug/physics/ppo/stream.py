@@ -7,7 +7,9 @@ reference, swapped at reset without rebuilding the MuJoCo model
 (:meth:`StreamEnv.load`). The observation keeps its fixed size (237) whatever the
 clip length; the phase is ``frame / (T - 1)`` of the clip in the slot. Optionally
 (``obs_future``, ``obs_phase``) it also sees reference frames further ahead, 120
-numbers each (:func:`lookahead_observation`), and not the phase.
+numbers each (:func:`lookahead_observation`), and not the phase. With ``obs_error``
+each reference frame's state features are given as their difference from the
+humanoid's own (the same information, a tracking error for the network to read).
 
 Residual root force (MotionAug's option, off by default): with
 ``residual_force=True`` the action has 6 more components, a force (N) and torque
@@ -42,6 +44,7 @@ RESIDUAL_DIM = 6
 #: numbers per extra reference frame in the observation: the frame's heading-invariant state features (116),
 #: its root position relative to the humanoid in the heading frame (2), cos and sin of its heading offset (2)
 FUTURE_DIM = 120
+_SF = 116  #: state features of one humanoid or reference frame (physaug.physics.env.state_features)
 
 
 def check_obs(future: Sequence[int], phase: bool) -> tuple[tuple[int, ...], bool]:
@@ -60,6 +63,22 @@ def check_obs(future: Sequence[int], phase: bool) -> tuple[tuple[int, ...], bool
 
 def obs_dim(future: Sequence[int] = (), phase: bool = True) -> int:
     return OBS_DIM - (0 if phase else 1) + FUTURE_DIM * len(tuple(future))
+
+
+def error_observation(obs: np.ndarray, n_future: int = 0, phase: bool = True) -> np.ndarray:
+    """``obs`` (laid out as :func:`lookahead_observation`'s, ``n_future`` frames ahead, with or without the phase)
+    with each reference frame's state features (116 numbers each: the next frame's, then those further ahead)
+    replaced by their difference from the humanoid's own (the first 116)."""
+    o = np.array(obs, dtype=np.float64, copy=True)
+    if o.shape[-1] != obs_dim(range(2, 2 + n_future), phase):
+        raise ValidationError(f"error_observation: {o.shape[-1]} numbers, expected "
+                              f"{obs_dim(range(2, 2 + n_future), phase)} ({n_future} frames ahead, phase {phase})")
+    own = o[..., :_SF].copy()
+    head = OBS_DIM - (0 if phase else 1)
+    starts = [_SF] + [head + FUTURE_DIM * k for k in range(n_future)]
+    for s0 in starts:
+        o[..., s0:s0 + _SF] -= own
+    return o
 
 
 def lookahead_observation(qpos, qvel, ref_qpos, ref_qvel, frame, length, *, future: Sequence[int] = (),
@@ -153,6 +172,8 @@ class StreamEnv(_Core):
         obs_future: reference frames further ahead in the observation, as offsets from the current frame (> 1;
             e.g. ``(3, 6, 10)``); none by default (the next frame only).
         obs_phase: keep the phase in the observation (the default).
+        obs_error: give each observed reference frame's 116 state features minus the humanoid's own (the tracking
+            error) instead of the features themselves: the same numbers, a linear map of them; off by default.
         reward_joints: the reward's joint reading, "sum" (the default) or "mean"
             (:mod:`physaug.physics.rewards`).
         push_force, push_rate, push_s: random pushes, for training only (0 N, the default: none). At each control
@@ -168,7 +189,7 @@ class StreamEnv(_Core):
                  residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
                  kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False,
                  obs_future: Sequence[int] = (), obs_phase: bool = True, reward_joints: str = "sum",
-                 push_force: float = 0.0, push_rate: float = 0.0, push_s: float = 0.1):
+                 push_force: float = 0.0, push_rate: float = 0.0, push_s: float = 0.1, obs_error: bool = False):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
 
         for name, v in (("push_force", push_force), ("push_rate", push_rate), ("push_s", push_s)):
@@ -180,6 +201,9 @@ class StreamEnv(_Core):
         self.push_steps = max(1, int(round(float(push_s) * control_hz)))
 
         self.obs_future, self.obs_phase = check_obs(obs_future, obs_phase)
+        if not isinstance(obs_error, (bool, np.bool_)):
+            raise ValidationError(f"StreamEnv: obs_error must be true or false, got {obs_error!r}")
+        self.obs_error = bool(obs_error)
 
         if ff_support not in FF_SUPPORT_MODES:
             raise ValidationError(f"StreamEnv: ff_support must be one of {FF_SUPPORT_MODES}, got {ff_support!r}")
@@ -236,7 +260,8 @@ class StreamEnv(_Core):
                    ff_clip=env_cfg.get("ff_clip", 0.5), kv_cap=env_cfg.get("kv_cap", 0.0),
                    ff_support=env_cfg.get("ff_support", "off"), ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)),
                    obs_future=tuple(env_cfg.get("obs_future", ())), obs_phase=bool(env_cfg.get("obs_phase", True)),
-                   reward_joints=env_cfg.get("reward_joints", "sum"), **kw)
+                   reward_joints=env_cfg.get("reward_joints", "sum"), obs_error=bool(env_cfg.get("obs_error", False)),
+                   **kw)
 
     @property
     def act_dim(self) -> int:
@@ -248,9 +273,13 @@ class StreamEnv(_Core):
 
     def obs(self) -> np.ndarray:
         if not self.obs_future and self.obs_phase:
-            return super().obs()  # the imitation environment's own, bit for bit
-        return lookahead_observation(self.sim.qpos, self.sim.qvel, self.ref_qpos, self.ref_qvel, self.frame,
-                                     self.lengths, future=self.obs_future, phase=self.obs_phase)
+            o = super().obs()  # the imitation environment's own, bit for bit
+        else:
+            o = lookahead_observation(self.sim.qpos, self.sim.qvel, self.ref_qpos, self.ref_qvel, self.frame,
+                                      self.lengths, future=self.obs_future, phase=self.obs_phase)
+        if self.obs_error:
+            o = error_observation(o, len(self.obs_future), self.obs_phase)
+        return o
 
     def _grow(self, L: int) -> None:
         cur = self.ref_qpos.shape[1]

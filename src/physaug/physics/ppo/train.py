@@ -28,6 +28,7 @@ import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.physics.ppo.ppo import PPOConfig, gae, update
+from physaug.fields import check_field_types
 from physaug.physics.rewards import JOINT_READINGS
 
 log = logging.getLogger(__name__)
@@ -66,6 +67,8 @@ class TrainConfig:
     #: none: the next frame only); obs_phase False drops the phase (docs/ppo.md "Generalising to the held-out actor")
     obs_future: tuple = ()
     obs_phase: bool = True
+    #: each observed reference frame's state features minus the humanoid's own (StreamEnv; the tracking error)
+    obs_error: bool = False
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
