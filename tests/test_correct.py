@@ -498,7 +498,10 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
                                  "--set", "w_body=100", "--set", "noslip_iterations=2", "--set", "knots=2"])) == 0
     cfg = json.loads((out / "run.json").read_text())["config"]["config"]
     assert (cfg["w_body"], cfg["noslip_iterations"], cfg["samples"], cfg["sigma"]) == (100, 2, 4, MPCConfig().sigma)
-    for bad, msg in (("w_bdy=1", "unknown knobs"), ("cone=round", "cone")):
+    for bad, msg in (("w_bdy=1", "unknown knobs"), ("cone=round", "cone"), ("samples=abc", "samples must be int"),
+                     ("sigma=true", "sigma must be float"), ("ctrl_ramp=no", "ctrl_ramp must be bool"),
+                     ("prune_steps=[3,\"x\"]", "prune_steps must be a list of numbers or str"),
+                     ("knots=2.5", "knots must be int")):
         with pytest.raises(ValidationError, match=msg):
             cmd.run(p.parse_args([str(f), "--out", str(tmp_path / "bad"), "--set", bad]))
     assert not (tmp_path / "bad").exists()

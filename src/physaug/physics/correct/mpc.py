@@ -207,6 +207,9 @@ class MPCConfig:
         bad = [k for k in d if k not in names]
         if bad:
             raise ValidationError(f"MPCConfig: unknown knobs {bad} (known: {sorted(names)})")
+        from physaug.fields import check_field_types
+
+        check_field_types(cls, d, "MPCConfig")
         return cls(**d)
 
     def validate(self) -> None:

@@ -99,6 +99,7 @@ class TrainConfig:
                 "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
                 "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
                 "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase,
+                "obs_error": self.obs_error,
                 "reward_joints": self.reward_joints}
 
     def push_options(self) -> dict:
@@ -126,13 +127,13 @@ class TrainConfig:
         bad = set(ppo_d) - {f.name for f in dataclasses.fields(PPOConfig)}
         if bad:
             raise ValidationError(f"PPO config [ppo]: unknown keys {sorted(bad)}")
-        _check_types(PPOConfig, ppo_d, "PPO config [ppo]")
+        check_field_types(PPOConfig, ppo_d, "PPO config [ppo]")
         ppo = PPOConfig(**ppo_d)
         names = {f.name for f in dataclasses.fields(cls)}
         bad = set(d) - names
         if bad:
             raise ValidationError(f"PPO config: unknown keys {sorted(bad)}")
-        _check_types(cls, d, "PPO config")
+        check_field_types(cls, d, "PPO config")
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
@@ -145,35 +146,6 @@ class TrainConfig:
             if k in d:
                 d[k] = tuple(d[k])
         return cls(ppo=ppo, **d)
-
-
-def _check_types(cls, d: dict, where: str) -> None:
-    """Refuse, with the key's name, a value whose type is not the field's: a TOML string where a switch or a
-    number belongs (``ctrl_ramp = "false"`` would be taken as true), a float where a count belongs, a number where
-    a list belongs. Unknown keys are left to the caller."""
-    fields = {f.name: f for f in dataclasses.fields(cls)}
-    for k, v in d.items():
-        f = fields.get(k)
-        if f is None:
-            continue
-        ann = str(f.type)
-        if v is None and ann.endswith("| None"):
-            continue
-        if ann.startswith("bool"):
-            ok = isinstance(v, bool)
-        elif ann.startswith("int"):
-            ok = isinstance(v, int) and not isinstance(v, bool)
-        elif ann.startswith("float"):
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool)
-        elif ann.startswith("str"):
-            ok = isinstance(v, str)
-        elif ann.startswith("tuple"):
-            ok = isinstance(v, (list, tuple)) and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                       for x in v)
-        else:
-            ok = True
-        if not ok:
-            raise ValidationError(f"{where}: {k} must be {ann.split(' ')[0]}, got {v!r} ({type(v).__name__})")
 
 
 def load_config(path) -> TrainConfig:
