@@ -65,14 +65,24 @@ def obs_dim(future: Sequence[int] = (), phase: bool = True) -> int:
     return OBS_DIM - (0 if phase else 1) + FUTURE_DIM * len(tuple(future))
 
 
+def check_push(push_force, push_rate, push_s, where: str) -> None:
+    """Refuse random-push settings that are not numbers >= 0, or a force with no rate; errors start with ``where``."""
+    for name, v in (("push_force", push_force), ("push_rate", push_rate), ("push_s", push_s)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            raise ValidationError(f"{where}: {name} must be a number >= 0, got {v!r}")
+    if push_force > 0 and push_rate <= 0:
+        raise ValidationError(f"{where}: push_force {push_force} N needs push_rate > 0 (pushes per second)")
+
+
 def error_observation(obs: np.ndarray, n_future: int = 0, phase: bool = True) -> np.ndarray:
     """``obs`` (laid out as :func:`lookahead_observation`'s, ``n_future`` frames ahead, with or without the phase)
     with each reference frame's state features (116 numbers each: the next frame's, then those further ahead)
     replaced by their difference from the humanoid's own (the first 116)."""
     o = np.array(obs, dtype=np.float64, copy=True)
-    if o.shape[-1] != obs_dim(range(2, 2 + n_future), phase):
-        raise ValidationError(f"error_observation: {o.shape[-1]} numbers, expected "
-                              f"{obs_dim(range(2, 2 + n_future), phase)} ({n_future} frames ahead, phase {phase})")
+    want = obs_dim(range(2, 2 + n_future), phase)
+    if o.shape[-1] != want:
+        raise ValidationError(f"error_observation: {o.shape[-1]} numbers, expected {want} ({n_future} frames ahead, "
+                              f"phase {phase})")
     own = o[..., :_SF].copy()
     head = OBS_DIM - (0 if phase else 1)
     starts = [_SF] + [head + FUTURE_DIM * k for k in range(n_future)]
@@ -192,11 +202,7 @@ class StreamEnv(_Core):
                  push_force: float = 0.0, push_rate: float = 0.0, push_s: float = 0.1, obs_error: bool = False):
         from physaug.physics.correct.mpc import FF_SUPPORT_MODES
 
-        for name, v in (("push_force", push_force), ("push_rate", push_rate), ("push_s", push_s)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValidationError(f"StreamEnv: {name} must be a number >= 0, got {v!r}")
-        if push_force > 0 and push_rate <= 0:
-            raise ValidationError(f"StreamEnv: push_force {push_force} N needs push_rate > 0 (pushes per second)")
+        check_push(push_force, push_rate, push_s, "StreamEnv")
         self.push_force, self.push_rate = float(push_force), float(push_rate)
         self.push_steps = max(1, int(round(float(push_s) * control_hz)))
 

@@ -27,8 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from physaug.errors import ValidationError
-from physaug.physics.ppo.ppo import PPOConfig, gae, update
 from physaug.fields import check_field_types
+from physaug.physics.ppo.ppo import PPOConfig, gae, update
 from physaug.physics.rewards import JOINT_READINGS
 
 log = logging.getLogger(__name__)
@@ -137,11 +137,10 @@ class TrainConfig:
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
-        for k in ("push_force", "push_rate", "push_s"):
-            if k in d and not (np.isfinite(d[k]) and d[k] >= 0):
-                raise ValidationError(f"PPO config: {k} must be >= 0, got {d[k]!r}")
-        if d.get("push_force", 0.0) > 0 and d.get("push_rate", 0.0) <= 0:
-            raise ValidationError(f"PPO config: push_force {d['push_force']} N needs push_rate > 0 (pushes per second)")
+        from physaug.physics.ppo.stream import check_push
+
+        check_push(d.get("push_force", cls.push_force), d.get("push_rate", cls.push_rate), d.get("push_s", cls.push_s),
+                   "PPO config")
         for k in ("hidden", "source_speed", "obs_future"):
             if k in d:
                 d[k] = tuple(d[k])
