@@ -2,6 +2,7 @@
 the residual root force, end-to-end training, determinism, resume, correction."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ torch = pytest.importorskip("torch")
 from physaug.humanoid import Retargeter, build_humanoid
 from physaug.physics.env import BatchedImitationEnv
 from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, gae, load_policy, train
-from physaug.physics.ppo.sources import ClipSource, IKSource, MotionPool
+from physaug.physics.ppo.sources import ClipSource, IKSource, MixSource, MotionPool
 from physaug.physics.ppo.stream import StreamEnv
 
 
@@ -201,6 +202,58 @@ def test_ik_source_speed_and_recorded_takes(setup, hdm_kick):
                 {"clip_fraction": 1.5}):
         with pytest.raises(ValidationError):
             IKSource(hum, [hdm_kick], spec, **bad)
+
+
+def test_mix_source_replaces_a_fraction_and_leaves_the_primary_stream_alone(setup, hdm_kick, tmp_path):
+    """MixSource: each motion is an extra clip with probability ``fraction`` (a binomial count, checked at 4 sigma),
+    the primary's motions keep their order and values (fraction 0: exactly the primary's stream), its state
+    resumes the stream, it round-trips through a training checkpoint, and bad settings are refused."""
+    from physaug.errors import ValidationError
+
+    hum, _ = setup
+    T = hdm_kick.n_frames
+    prim_m = [hdm_kick.slice(0, T - 8 * i).replace(source=f"p{i}") for i in range(3)]
+    extra_m = [hdm_kick.slice(4 * i, T).replace(source=f"e{i}") for i in range(1, 3)]
+    extra_names = {"e1", "e2"}
+    spec = _kick_spec()
+    # fraction 0: the IK source's own stream, motion for motion
+    plain = IKSource(hum, [hdm_kick], spec, seed=0, batch=2).sample(3)
+    mixed = MixSource(IKSource(hum, [hdm_kick], spec, seed=0, batch=2), ClipSource.from_motions(hum, extra_m), 0.0)
+    for a, b in zip(plain, mixed.sample(3)):
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+    # fraction 1: extra clips only
+    assert {r.source for r in MixSource(ClipSource.from_motions(hum, prim_m), ClipSource.from_motions(hum, extra_m),
+                                        1.0).sample(20)} == extra_names
+    # fraction 0.3: the count of extra clips is binomial, and the primary's draws are its own stream in order
+    prim = ClipSource.from_motions(hum, prim_m, seed=5)
+    ref_stream = ClipSource(prim.refs, seed=5)
+    mix = MixSource(prim, ClipSource.from_motions(hum, extra_m, seed=6), 0.3, seed=1)
+    got = mix.sample(300) + mix.sample(100)
+    is_extra = [r.source in extra_names for r in got]
+    n, p = len(got), 0.3
+    assert abs(sum(is_extra) - n * p) < 4 * np.sqrt(n * p * (1 - p)) and mix.extra_made == sum(is_extra)
+    want = ref_stream.sample(n - sum(is_extra))
+    assert all(g is w for g, w in zip([r for r, e in zip(got, is_extra) if not e], want))
+    # its state resumes the stream; describe names both sources
+    st = mix.state()
+    nxt = mix.sample(10)
+    mix2 = MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m), 0.3, seed=1)
+    mix2.set_state(st)
+    assert [r.source for r in mix2.sample(10)] == [r.source for r in nxt]
+    d = mix.describe()
+    assert d["kind"] == "mix" and d["fraction"] == 0.3 and d["primary"]["kind"] == "clips" and len(d["extra"]["clips"]) == 2
+    # a training run on it checkpoints and resumes the mix's state
+    src = MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m), 0.5, seed=2)
+    train(src, tmp_path, _tiny(total_steps=128), progress=False, tensorboard=False, describe=src.describe())
+    ck = torch.load(tmp_path / "ckpt.pt", weights_only=False)
+    assert ck["source_state"]["extra_made"] == src.extra_made > 0
+    assert json.loads((tmp_path / "run.json").read_text())["config"]["source"]["kind"] == "mix"
+    for bad in (dict(fraction=1.5), dict(fraction=-0.1), dict(extra=prim_m)):
+        kw = {"primary": ClipSource(prim.refs), "extra": ClipSource.from_motions(hum, extra_m), "fraction": 0.5} | bad
+        with pytest.raises(ValidationError):
+            MixSource(**kw)
+    with pytest.raises(ValidationError, match="feet"):
+        MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m, feet="contact"), 0.5)
 
 
 def _momentum(env):

@@ -8,6 +8,8 @@ rate: ``source.sample(n) -> list[ReferenceTrajectory]``.
   every motion is new, from a random source clip and a target drawn from the
   class region; motion ``k`` of the source is seeded ``(seed, k, stream)``.
 * :class:`CVAESource`: the CVAE sampler (a trained model from ``physaug train-cvae``).
+* :class:`MixSource`: another source, with a fraction of its motions replaced by extra clips (for
+  example the training actors' takes of other classes: more varied motions to learn balance from).
 
 Retargeting costs ~20 ms per motion and IK ~4 ms (measured), so the trainer keeps a
 rolling pool of fresh motions (see :class:`MotionPool`) rather than making one per
@@ -188,6 +190,57 @@ class CVAESource:
     def describe(self) -> dict:
         return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed,
                 "feet": self.feet}
+
+
+class MixSource:
+    """``primary``'s motions, each replaced with probability ``fraction`` by a clip of ``extra`` (a :class:`ClipSource`).
+
+    The replacement draws come from their own generator (seeded ``[seed, 0x313]``), and ``primary`` is asked only for
+    the motions it supplies, so with ``fraction`` 0 the stream is ``primary``'s own, motion for motion.
+    """
+
+    kind = "mix"
+
+    def __init__(self, primary, extra: "ClipSource", fraction: float, seed: int = 0):
+        f = float(fraction)
+        if not 0.0 <= f <= 1.0:
+            raise ValidationError(f"MixSource: fraction must be in [0, 1], got {fraction!r}")
+        if not isinstance(extra, ClipSource):
+            raise ValidationError(f"MixSource: extra must be a ClipSource, got {type(extra).__name__}")
+        pf = getattr(primary, "feet", "source")
+        if extra.feet != pf:
+            raise ValidationError(f"MixSource: the extra clips have {extra.feet!r} feet, the primary source {pf!r}")
+        self.primary, self.extra, self.fraction, self.seed = primary, extra, f, int(seed)
+        self.rng = np.random.default_rng([self.seed, 0x313])
+        self.extra_made = 0
+
+    @property
+    def feet(self) -> str:
+        return getattr(self.primary, "feet", "source")
+
+    def sample(self, n: int) -> list[ReferenceTrajectory]:
+        use_extra = self.rng.random(int(n)) < self.fraction
+        k = int(use_extra.sum())
+        prim = iter(self.primary.sample(int(n) - k)) if k < n else iter(())
+        ext = iter(self.extra.sample(k)) if k else iter(())
+        self.extra_made += k
+        return [next(ext) if e else next(prim) for e in use_extra]
+
+    def state(self) -> dict:
+        return {"rng": self.rng.bit_generator.state, "extra_made": self.extra_made,
+                "primary": self.primary.state() if hasattr(self.primary, "state") else None,
+                "extra": self.extra.state()}
+
+    def set_state(self, s: dict) -> None:
+        self.rng.bit_generator.state = s["rng"]
+        self.extra_made = int(s["extra_made"])
+        if s.get("primary") is not None:
+            self.primary.set_state(s["primary"])
+        self.extra.set_state(s["extra"])
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "fraction": self.fraction, "seed": self.seed,
+                "primary": self.primary.describe(), "extra": self.extra.describe()}
 
 
 class MotionPool:
