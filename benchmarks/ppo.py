@@ -24,10 +24,12 @@ Prints ``name: value`` lines:
                                (no fall and >= 0.7; _sum_reading / _mean_reading: in each reading)
   heldout_mpjpe_mm             idem
 Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
-with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's), or kicks sampled from a CVAE
-trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ... --holdout tr``).
+with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's; ``--spec`` another spec), or kicks
+sampled from a CVAE trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ...
+--holdout tr``). ``--mix P`` replaces a fraction P of the source's motions by the same actors' takes of nine
+other HDM05 classes (``MIX_CLASSES``; physaug.physics.ppo.sources.MixSource).
 Usage: python benchmarks/ppo.py [--quick] [--sb3] [--no-throughput] [--run DIR | --minutes 60]
-                                [--source ik|cvae --cvae MODEL]
+                                [--source ik|cvae --cvae MODEL] [--spec SPEC] [--mix P]
 """
 from __future__ import annotations
 
@@ -51,6 +53,18 @@ def _load(f):
 
     a = re.search(r"HDM_(\w\w)_", str(f)).group(1)
     return load_motion(f, skeleton=DATA / "asf" / f"HDM_{a}.asf")
+
+
+#: the other HDM05 classes the training actors stand through (lieDownFloor is left out: it ends on the floor)
+MIX_CLASSES = ("depositFloorR", "elbowToKnee1RepsLelbowStart", "grabHighR", "hopBothLegs1hops",
+               "jogLeftCircle4StepsRstart", "rotateArmsBothBackward1Reps", "sneak2StepsLStart", "squat1Reps",
+               "throwBasketball")
+
+
+def other_class_takes(classes=MIX_CLASSES):
+    """The training actors' (bd, bk, dg, mm) takes of ``classes``; never the held-out actor tr's."""
+    files = sorted(f for c in classes for f in glob.glob(str(DATA / "cut" / c / "HDM_*.amc")) if "HDM_tr_" not in f)
+    return [_load(f) for f in files]
 
 
 def kick_sets():
@@ -211,20 +225,27 @@ def main() -> None:
     ap.add_argument("--source", choices=["ik", "cvae"], default="ik", help="motion source of the kick training")
     ap.add_argument("--cvae", type=Path, help="trained CVAE model.pt with class kickLFront1Reps (--source cvae)")
     ap.add_argument("--no-throughput", action="store_true", help="skip the throughput runs")
+    ap.add_argument("--mix", type=float, default=0.0, metavar="P",
+                    help="replace a fraction P of the source's motions by the training actors' takes of other HDM05 "
+                         "classes (MIX_CLASSES; default 0: off)")
+    ap.add_argument("--spec", type=Path, default=ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml",
+                    help="IK spec of the kick source (default: the paper's, configs/ik/hdm05_kickLFront1Reps.toml)")
     args = ap.parse_args()
     if args.source == "cvae" and args.run is None and args.cvae is None:
         ap.error("--source cvae needs --cvae MODEL")
+    if not 0.0 <= args.mix <= 1.0:
+        ap.error(f"--mix must be in [0, 1], got {args.mix}")
 
     from physaug.augment.ik import load_spec
     from physaug.humanoid import build_humanoid
-    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource
+    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource, MixSource
     from physaug.physics.ppo.train import load_config, train
 
     train_m, held_m = kick_sets()
     hum = build_humanoid(None)
     feet = load_config(args.config).reference_feet
     held = ClipSource.from_motions(hum, held_m, feet=feet).refs
-    spec = load_spec(ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
+    spec = load_spec(args.spec)
 
     if not args.no_throughput:
         throughput(args, hum, held, train_m, spec)
@@ -240,7 +261,14 @@ def main() -> None:
                              feet=kcfg.reference_feet)
         else:
             src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet, **kcfg.source_options())
+        if args.mix > 0.0:
+            extra = ClipSource.from_motions(hum, other_class_takes(), fps=kcfg.control_hz, seed=kcfg.seed + 7,
+                                            feet=kcfg.reference_feet)
+            src = MixSource(src, extra, args.mix, seed=kcfg.seed)
+            print(f"kick_mix: {args.mix} of the motions from {len(extra.refs)} takes of {len(MIX_CLASSES)} other classes")
         print(f"kick_source: {args.source}")
+        if args.source == "ik":
+            print(f"kick_spec: {args.spec}")
         train(src, run, kcfg, eval_refs=held, progress=False, describe=src.describe())
     report_run(run, lambda f: ClipSource.from_motions(hum, held_m, feet=f).refs, hum)
 
