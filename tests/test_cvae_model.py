@@ -236,7 +236,7 @@ def test_same_seed_trains_the_same_weights_on_an_avx2_host(sample_dir, tmp_path)
     agree.)"""
     import physaug
 
-    assert physaug.PORTABLE_NUMERICS == {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+    assert physaug.PORTABLE_NUMERICS == {"MKL_ENABLE_INSTRUCTIONS": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
     avx2_host = _train_hash(sample_dir, tmp_path / "avx2", _AVX2_HOST)  # all three libraries held to AVX2
     here = _train_hash(sample_dir, tmp_path / "here", {"PHYSAUG_PORTABLE_NUMERICS": "1"})
     assert here == avx2_host

@@ -13,9 +13,13 @@ import os as _os
 #: computes what an AVX2 host does, bit for bit, at AVX2 speed (``benchmarks/portable_numerics.py``: CVAE epochs
 #: 1.5-1.9x slower on an AVX-512 host), so they are off by default; on one host the same seed gives the same
 #: output either way. :func:`physaug.io.manifest.versions` records what was in effect.
-PORTABLE_NUMERICS = {"MKL_CBWR": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
+#: MKL is held by ``MKL_ENABLE_INSTRUCTIONS``, not by its reproducibility mode ``MKL_CBWR=AVX2``: on a non-Intel
+#: CPU MKL runs that mode on its AUTO branch (Intel's oneMKL guide says so, and on an AMD EPYC with AVX-512 it
+#: trained other weights than an AVX2 host; docs/pipeline.md). A ``MKL_CBWR`` set by the user still takes precedence
+#: in MKL, so it is recorded too.
+PORTABLE_NUMERICS = {"MKL_ENABLE_INSTRUCTIONS": "AVX2", "ONEDNN_MAX_CPU_ISA": "AVX2"}
 #: the environment variables that decide the numerics (what ``versions()`` records)
-NUMERICS_ENV = ("PHYSAUG_PORTABLE_NUMERICS", *PORTABLE_NUMERICS)
+NUMERICS_ENV = ("PHYSAUG_PORTABLE_NUMERICS", "MKL_CBWR", *PORTABLE_NUMERICS)
 if _os.environ.get("PHYSAUG_PORTABLE_NUMERICS", "").strip().lower() in ("1", "true", "yes", "on"):
     for _k, _v in PORTABLE_NUMERICS.items():
         _os.environ.setdefault(_k, _v)
