@@ -61,14 +61,17 @@ MIX_CLASSES = ("depositFloorR", "elbowToKnee1RepsLelbowStart", "grabHighR", "hop
                "throwBasketball")
 
 
+def _takes(cls: str) -> list[str]:
+    return sorted(glob.glob(str(DATA / "cut" / cls / "HDM_*.amc")))
+
+
 def other_class_takes(classes=MIX_CLASSES):
     """The training actors' (bd, bk, dg, mm) takes of ``classes``; never the held-out actor tr's."""
-    files = sorted(f for c in classes for f in glob.glob(str(DATA / "cut" / c / "HDM_*.amc")) if "HDM_tr_" not in f)
-    return [_load(f) for f in files]
+    return [_load(f) for c in classes for f in _takes(c) if "HDM_tr_" not in f]
 
 
 def kick_sets():
-    files = sorted(glob.glob(str(KICKS / "HDM_*.amc")))
+    files = _takes(KICKS.name)
     train = [_load(f) for f in files if "HDM_tr_" not in f]
     held = [_load(f) for f in files if "HDM_tr_" in f]
     return train, held
@@ -237,6 +240,12 @@ def main() -> None:
         ap.error(f"--mix must be in [0, 1], got {args.mix}")
 
     from physaug.augment.ik import load_spec
+    from physaug.errors import ValidationError
+
+    try:  # before the takes are loaded: a bad spec is one usage error
+        spec = load_spec(args.spec)
+    except ValidationError as e:
+        ap.error(str(e))
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource, MixSource
     from physaug.physics.ppo.train import load_config, train
@@ -245,7 +254,6 @@ def main() -> None:
     hum = build_humanoid(None)
     feet = load_config(args.config).reference_feet
     held = ClipSource.from_motions(hum, held_m, feet=feet).refs
-    spec = load_spec(args.spec)
 
     if not args.no_throughput:
         throughput(args, hum, held, train_m, spec)

@@ -207,21 +207,18 @@ class MixSource:
             raise ValidationError(f"MixSource: fraction must be in [0, 1], got {fraction!r}")
         if not isinstance(extra, ClipSource):
             raise ValidationError(f"MixSource: extra must be a ClipSource, got {type(extra).__name__}")
-        pf = getattr(primary, "feet", "source")
-        if extra.feet != pf:
-            raise ValidationError(f"MixSource: the extra clips have {extra.feet!r} feet, the primary source {pf!r}")
+        self.feet = getattr(primary, "feet", "source")  # the references' feet mode, as the other sources'
+        if extra.feet != self.feet:
+            raise ValidationError(f"MixSource: the extra clips have {extra.feet!r} feet, the primary source {self.feet!r}")
         self.primary, self.extra, self.fraction, self.seed = primary, extra, f, int(seed)
         self.rng = np.random.default_rng([self.seed, 0x313])
         self.extra_made = 0
 
-    @property
-    def feet(self) -> str:
-        return getattr(self.primary, "feet", "source")
-
     def sample(self, n: int) -> list[ReferenceTrajectory]:
-        use_extra = self.rng.random(int(n)) < self.fraction
+        n = int(n)
+        use_extra = self.rng.random(n) < self.fraction
         k = int(use_extra.sum())
-        prim = iter(self.primary.sample(int(n) - k)) if k < n else iter(())
+        prim = iter(self.primary.sample(n - k)) if k < n else iter(())
         ext = iter(self.extra.sample(k)) if k else iter(())
         self.extra_made += k
         return [next(ext) if e else next(prim) for e in use_extra]
