@@ -10,6 +10,8 @@ normalised joint weights, physaug.physics.rewards "mean", the reading MotionAug'
 process: mujoco.rollout on 2 threads; with --batch: the whole set through correct_files with 2 worker processes,
 as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulated second of motion, retries
 and fallback attempts included: the part of the speed that does not depend on the machine's load),
+physics_steps_per_s and physics_steps_per_s_clip_range (the physics steps per wall second the machine ran them at,
+over the set and the lowest and highest clip; realtime_factor is about physics_steps_per_s / physics_steps_per_motion_s),
 fallback_clips (clips that failed and were corrected once more with MPCConfig.fallback), and skate/penetration/floating in -> out and their reduction (%):
 "in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
 motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
@@ -231,6 +233,12 @@ def main(argv=None) -> int:
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated
         print(f"{name}_physics_steps_per_motion_s: {_steps_per_motion_s(rows):.0f}")
+        # ... and the machine's part: the physics steps per wall second it ran at over the set, and clip by clip
+        # (their spread is the host's drift: the same clip's steps are the same on every host)
+        rate = [r["physics_steps"] / r["wall_s"] for r in rows if r.get("wall_s")]
+        print(f"{name}_physics_steps_per_s: {sum(r['physics_steps'] for r in rows) / max(wall, 1e-9):.0f}")
+        if rate:
+            print(f"{name}_physics_steps_per_s_clip_range: {min(rate):.0f}-{max(rate):.0f}")
         real = ("before_real_floor", "after_real_floor")  # --input-floor: each motion on the floor it stands on
         for key, lab, sides in (("skate_mm_per_frame", "skate_mm", ("before", "after")),
                                 ("skate_contact_mm_per_frame", "skate_contact_mm", ("before", "after")),
