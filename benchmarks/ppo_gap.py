@@ -49,8 +49,18 @@ def gap_takes(train_m) -> list:
     """The training actors' recorded takes scored as ``train_takes``: the first and fourth of each actor's."""
     by_actor: dict = {}
     for m in train_m:
-        by_actor.setdefault(str(m.source).split("HDM_")[1][:2], []).append(m)
+        by_actor.setdefault(m.actor, []).append(m)
     return [v[i] for v in by_actor.values() for i in (0, 3)]
+
+
+def ik_source_config(src_cfg: dict) -> dict:
+    """The IK source's settings of a run's recorded source (run.json's ``config.source``): the source itself, or the
+    primary of a mix (benchmarks/ppo.py --mix, sources.MixSource); any other kind is a ValueError."""
+    if src_cfg.get("kind") == "mix":
+        src_cfg = src_cfg["primary"]
+    if src_cfg.get("kind") != "ik":
+        raise ValueError(f"trained on a {src_cfg.get('kind')!r} source; the gap needs the IK source")
+    return src_cfg
 
 
 def gap_sets(hum, train_m, held_m, src_cfg: dict, ik_per_take: int = 1, ik_seed: int = 123) -> dict:
@@ -59,8 +69,7 @@ def gap_sets(hum, train_m, held_m, src_cfg: dict, ik_per_take: int = 1, ik_seed:
     from physaug.augment.ik import spec_from_dict
     from physaug.physics.ppo.sources import ClipSource, IKSource
 
-    if src_cfg.get("kind") != "ik":
-        raise ValueError(f"trained on a {src_cfg.get('kind')!r} source; the gap needs the IK source")
+    src_cfg = ik_source_config(src_cfg)
     feet = src_cfg.get("feet", "source")
     # the run's own class spec, as recorded (its file path is provenance, not a spec key)
     ik_spec = spec_from_dict({k: v for k, v in src_cfg["spec"].items() if k != "path"},
@@ -97,10 +106,10 @@ def main(argv=None) -> int:
     if args.ik < 1:
         ap.error("--ik must be at least 1")
     src_cfg = json.loads((args.run / "run.json").read_text())["config"]["source"]
-    if src_cfg.get("kind") == "mix":  # sources.MixSource (benchmarks/ppo.py --mix): the IK kicks are its primary's
-        src_cfg = src_cfg["primary"]
-    if src_cfg.get("kind") != "ik":
-        raise SystemExit(f"{args.run}: trained on a {src_cfg.get('kind')!r} source; this script needs the IK source")
+    try:  # before the takes are loaded: a run of another source is one line naming the folder
+        ik_source_config(src_cfg)
+    except ValueError as e:
+        raise SystemExit(f"{args.run}: {e}")
     train_m, held_m = kick_sets()
     hum = build_humanoid(None)
     sets = gap_sets(hum, train_m, held_m, src_cfg, ik_per_take=args.ik, ik_seed=args.ik_seed)
