@@ -43,7 +43,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
-DATA = Path(os.environ.get("PHYSAUG_SHARED", "/work/shared/data"))
+from physaug.io.datasets import shared_data_dir  # noqa: E402
+
+DATA = shared_data_dir()  # $PHYSAUG_SHARED, else ../shared/data beside the repository
 WALKS = ["07_01", "07_02", "07_03", "07_06", "07_07", "08_01", "08_02", "08_03", "02_01", "06_01"]
 
 

@@ -39,6 +39,8 @@ import sys
 import time
 from pathlib import Path
 
+from physaug.io.datasets import shared_data_dir
+
 ROOT = Path(__file__).resolve().parents[1]
 CLASSES = ["kickLFront1Reps", "jogLeftCircle4StepsRstart", "sneak2StepsLStart", "grabHighR", "depositFloorR",
            "throwBasketball"]
@@ -113,7 +115,7 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
+    ap.add_argument("--data", default=str(shared_data_dir() / "hdm05" / "cut"))
     ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_proj"))
     ap.add_argument("--preset", default=None)
     ap.add_argument("--epochs", type=int)

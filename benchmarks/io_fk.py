@@ -24,13 +24,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from physaug.io import load_motion  # noqa: E402
+from physaug.io.datasets import shared_data_dir  # noqa: E402
 from physaug.kinematics import fk  # noqa: E402
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one class only for loading, fewer FK repeats")
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--data", default=str(shared_data_dir()))
     a = ap.parse_args()
     data = Path(a.data)
     cut = data / "hdm05" / "cut"

@@ -19,6 +19,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
+from physaug.io.datasets import shared_data_dir  # noqa: E402
+
 
 def steps_per_second(kind: str, seconds: float = 3.0) -> float:
     import torch
@@ -46,7 +48,7 @@ def steps_per_second(kind: str, seconds: float = 3.0) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
+    ap.add_argument("--data", default=str(shared_data_dir() / "hdm05" / "cut"))
     ap.add_argument("--out", help="output folder (default: a temporary folder)")
     ap.add_argument("--sets", default="real,noise")
     ap.add_argument("--predictors", default="gru,mlp")

@@ -30,6 +30,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 from physaug.humanoid import Retargeter, build_humanoid  # noqa: E402
 from physaug.io import load_motion  # noqa: E402
+from physaug.io.datasets import shared_data_dir  # noqa: E402
 
 
 def clip_sets(data: Path, quick: bool) -> dict[str, list[tuple[Path, Path | None]]]:
@@ -62,7 +63,7 @@ def clip_sets(data: Path, quick: bool) -> dict[str, list[tuple[Path, Path | None
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="4 clips per set")
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data"))
+    ap.add_argument("--data", default=str(shared_data_dir()))
     a = ap.parse_args()
     t0 = time.perf_counter()
     for name, clips in clip_sets(Path(a.data), a.quick).items():

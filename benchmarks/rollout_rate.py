@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import glob
-import os
 import sys
 import time
 from pathlib import Path
@@ -29,7 +28,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
-DATA = Path(os.environ.get("PHYSAUG_SHARED", "/work/shared/data"))
+from physaug.io.datasets import shared_data_dir  # noqa: E402
+
+DATA = shared_data_dir()  # $PHYSAUG_SHARED, else ../shared/data beside the repository
 SAMPLE = ROOT / "data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc"
 
 

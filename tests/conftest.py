@@ -1,23 +1,20 @@
-"""Shared fixtures. ``shared_data`` is ../shared/data beside the project (tests skip without it)."""
+"""Shared fixtures. ``shared_data`` is :func:`physaug.io.datasets.shared_data_dir` (``$PHYSAUG_SHARED``, else
+../shared/data beside the project); tests that need it skip without it."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
+
+from physaug.io.datasets import shared_data_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data" / "sample"
 
 
 def _shared() -> Path | None:
-    env = os.environ.get("PHYSAUG_SHARED_DATA")
-    cands = [Path(env)] if env else []
-    cands += [ROOT.parent / "shared" / "data"]
-    for c in cands:
-        if (c / "INDEX.tsv").is_file():
-            return c
-    return None
+    c = shared_data_dir()
+    return c if (c / "INDEX.tsv").is_file() else None
 
 
 @pytest.fixture(scope="session")

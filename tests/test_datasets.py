@@ -47,3 +47,15 @@ def test_scan_cmu_with_index(shared_data):
     clips = scan(shared_data / "cmu/amc", cmu_index=shared_data / "cmu/cmu_motion_index.csv")
     lab = {c.path.split("/")[-1]: c.label for c in clips}
     assert lab["11_01.amc"].startswith("soccer") and lab["07_05-walk.amc"] == "walk"
+
+
+def test_shared_data_dir_env_and_default(monkeypatch, tmp_path):
+    from pathlib import Path
+
+    from physaug.io.datasets import SHARED_ENV, shared_data_dir
+
+    monkeypatch.setenv(SHARED_ENV, str(tmp_path))
+    assert shared_data_dir() == tmp_path
+    monkeypatch.delenv(SHARED_ENV)
+    repo = Path(__file__).resolve().parents[1]
+    assert shared_data_dir() == repo.parent / "shared" / "data"

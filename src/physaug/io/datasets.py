@@ -7,10 +7,14 @@ File names tell class and actor:
 * HDM05 uncut: ``HDM_<actor>_<take>_<fps>.amc`` (no class);
 * CMU: ``<subject>_<trial>[-<description>].amc|bvh`` (``07_05-walk.amc``); the
   class comes from the description, or from a CMU index CSV when given.
+
+The shared data folder (HDM05, CMU) is :func:`shared_data_dir`: the environment variable ``PHYSAUG_SHARED``,
+else ``shared/data`` beside the repository (``<repository>/../shared/data``).
 """
 from __future__ import annotations
 
 import csv
+import os
 import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,6 +28,18 @@ _HDM_TAKE = re.compile(r"^HDM_(?P<actor>[a-z]{2})_(?P<take>\d{2}-\d{2}_\d{2})_(?
 _CMU = re.compile(r"^(?P<subject>\d+)_(?P<trial>\d+)(?:-(?P<desc>[A-Za-z][\w]*))?$")
 
 MOTION_SUFFIXES = (".amc", ".bvh", ".npz")
+
+#: the environment variable that names the shared data folder
+SHARED_ENV = "PHYSAUG_SHARED"
+
+
+def shared_data_dir() -> Path:
+    """The shared mocap data folder: ``$PHYSAUG_SHARED`` when set, else ``../shared/data`` beside the
+    repository (the folder holding ``src/``). The folder may be missing; callers check what they need in it."""
+    env = os.environ.get(SHARED_ENV, "").strip()
+    if env:
+        return Path(env).expanduser()
+    return Path(__file__).resolve().parents[4] / "shared" / "data"
 
 
 def parse_name(path: str | Path) -> dict[str, object]:
