@@ -6,6 +6,7 @@ from pathlib import Path
 from physaug.errors import FormatError
 from physaug.io.asfamc import find_asf, load_amc, load_asf, save_amc, save_asf
 from physaug.io.bvh import load_bvh, save_bvh
+from physaug.io.names import parse_name
 from physaug.io.npz import load_npz, save_npz
 from physaug.types import Motion
 
@@ -24,8 +25,6 @@ def load_motion(path: str | Path, *, skeleton: str | Path | None = None, fps: fl
     p = Path(path)
     suf = p.suffix.lower()
     if suf == ".amc":
-        from physaug.io.datasets import parse_name
-
         rate = fps or parse_name(p).get("fps") or 120.0
         return load_amc(p, skeleton, fps=float(rate))
     if suf == ".bvh":

@@ -29,6 +29,8 @@ from physaug import rotations as R
 from physaug.conventions import INCH
 from physaug.errors import FormatError, ValidationError
 from physaug.io._text import read_text, to_float
+from physaug.io.atomic import atomic_write_text
+from physaug.io.names import parse_name
 from physaug.types import Motion, Skeleton
 
 _DOF_AXES = {"rx": "x", "ry": "y", "rz": "z"}
@@ -334,7 +336,7 @@ def load_amc(path: str | Path, skeleton: Skeleton | str | Path | None = None, *,
         skeleton: a Skeleton from :func:`load_asf`, or the ASF path; default:
             found by :func:`find_asf`.
         label, actor: override what the file name tells (see
-            :func:`physaug.io.datasets.parse_name`).
+            :func:`physaug.io.names.parse_name`).
         fps: AMC files do not store their rate; HDM05 and CMU are 120 Hz.
     """
     path = Path(path)
@@ -443,8 +445,6 @@ def load_amc(path: str | Path, skeleton: Skeleton | str | Path | None = None, *,
         c0 = col[n]
         a = vals[:, c0:c0 + len(o)][:, ::-1] * to_rad
         rot[:, j] = _conjugate_by(sk.axes[j], R.from_euler(a, o))
-    from physaug.io.datasets import parse_name
-
     info = parse_name(path)
     try:
         return Motion(sk, fps, root_pos, rot, label=label or info.get("label"), actor=actor or info.get("actor"),
@@ -592,7 +592,7 @@ def save_asf(skeleton: Skeleton, path: str | Path) -> None:
         if parent in children:
             lines.append(f"    {parent} " + " ".join(children[parent]))
     lines += ["  end", ""]
-    _atomic_write(path, "\n".join(lines))
+    atomic_write_text(path, "\n".join(lines))
 
 
 def save_amc(motion: Motion, path: str | Path, *, asf_path: str | Path | None = None) -> Path:
@@ -627,14 +627,8 @@ def save_amc(motion: Motion, path: str | Path, *, asf_path: str | Path | None = 
         for n, v in per_joint:
             out.append(n + " " + " ".join(f"{x:.10g}" for x in v[t]))
     out.append("")
-    _atomic_write(path, "\n".join(out))
+    atomic_write_text(path, "\n".join(out))
     return asf
-
-
-def _atomic_write(path: str | Path, text: str) -> None:
-    from physaug.io.atomic import atomic_write_text
-
-    atomic_write_text(path, text)
 
 
 # ---------------------------------------------------------------------------

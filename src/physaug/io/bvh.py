@@ -24,6 +24,7 @@ from physaug import rotations as R
 from physaug.conventions import INCH
 from physaug.errors import FormatError, ValidationError
 from physaug.io._text import read_text, to_float
+from physaug.io.names import parse_name
 from physaug.types import Motion, Skeleton
 
 UNIT_CANDIDATES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": INCH, "cmu": INCH / 0.45}
@@ -243,8 +244,6 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
     s = _choose_scale(sk0, scale, path)
     meta = {"format": "bvh", "bvh_scale": s, "bvh_channels": [list(c) for c in channels], "source": str(path)}
     sk = Skeleton(sk0.joint_names, sk0.parents, off * s, sk0.rot_orders, name=path.stem, meta=meta)
-    from physaug.io.datasets import parse_name
-
     info = parse_name(path)
     try:
         return Motion(sk, _snap_fps(1.0 / dt), root_pos * s, rot, label=label or info.get("label"),

@@ -1,12 +1,7 @@
 """Folders of mocap files as tables of clips, and leave-one-actor-out splits.
 
-File names tell class and actor:
-
-* HDM05 cut: ``HDM_<actor>_<class>_<NNN>_<fps>.amc`` (``HDM_bd_kickLFront1Reps_001_120.amc``),
-  optionally followed by tags of generated motions (``..._120_ik003.amc``);
-* HDM05 uncut: ``HDM_<actor>_<take>_<fps>.amc`` (no class);
-* CMU: ``<subject>_<trial>[-<description>].amc|bvh`` (``07_05-walk.amc``); the
-  class comes from the description, or from a CMU index CSV when given.
+File names tell class and actor (:func:`physaug.io.names.parse_name`); a CMU file whose name carries no
+description takes its class from a CMU index CSV when one is given.
 
 The shared data folder (HDM05, CMU) is :func:`shared_data_dir`: the environment variable ``PHYSAUG_SHARED``,
 else ``shared/data`` beside the repository (``<repository>/../shared/data``).
@@ -15,17 +10,14 @@ from __future__ import annotations
 
 import csv
 import os
-import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
 from physaug.errors import FormatError
-
-_HDM_CUT = re.compile(r"^HDM_(?P<actor>[a-z]{2})_(?P<label>[A-Za-z][A-Za-z0-9]*)_(?P<num>\d{3})_(?P<fps>\d+)"
-                      r"(?P<tag>(?:_[A-Za-z0-9]+)*)$")
-_HDM_TAKE = re.compile(r"^HDM_(?P<actor>[a-z]{2})_(?P<take>\d{2}-\d{2}_\d{2})_(?P<fps>\d+)$")
-_CMU = re.compile(r"^(?P<subject>\d+)_(?P<trial>\d+)(?:-(?P<desc>[A-Za-z][\w]*))?$")
+from physaug.io.asfamc import find_asf
+from physaug.io.atomic import atomic_write_text
+from physaug.io.names import parse_name
 
 MOTION_SUFFIXES = (".amc", ".bvh", ".npz")
 
@@ -40,24 +32,6 @@ def shared_data_dir() -> Path:
     if env:
         return Path(env).expanduser()
     return Path(__file__).resolve().parents[4] / "shared" / "data"
-
-
-def parse_name(path: str | Path) -> dict[str, object]:
-    """``{"dataset", "actor", "label", "fps"?, "take"?}`` from a file name (values may be None)."""
-    stem = Path(path).stem
-    m = _HDM_CUT.match(stem)
-    if m:
-        out = {"dataset": "hdm05", "actor": m["actor"], "label": m["label"], "fps": float(m["fps"]), "take": m["num"]}
-        if m["tag"]:
-            out["tag"] = m["tag"][1:]  # e.g. "ik003" or "cvae007_mpc": a generated motion of that class
-        return out
-    m = _HDM_TAKE.match(stem)
-    if m:
-        return {"dataset": "hdm05", "actor": m["actor"], "label": None, "fps": float(m["fps"]), "take": m["take"]}
-    m = _CMU.match(stem)
-    if m:
-        return {"dataset": "cmu", "actor": m["subject"].zfill(2), "label": m["desc"], "take": m["trial"]}
-    return {"dataset": None, "actor": None, "label": None}
 
 
 @dataclass(frozen=True)
@@ -130,8 +104,6 @@ def scan(folder: str | Path, *, classes: Sequence[str] | None = None, cmu_index:
         classes: keep only these labels.
         cmu_index: a CMU index CSV to label CMU files whose names carry no description.
     """
-    from physaug.io.asfamc import find_asf
-
     folder = Path(folder)
     if not folder.is_dir():
         raise FormatError(folder, "not a folder")
@@ -174,8 +146,6 @@ def actor_folds(clips: Sequence[Clip]) -> list[tuple[str, list[Clip], list[Clip]
 
 def write_table(clips: Sequence[Clip], path: str | Path) -> None:
     """Write the clip table as TSV (atomically)."""
-    from physaug.io.atomic import atomic_write_text
-
     cols = ["path", "skeleton_file", "label", "actor", "frames", "fps", "format"]
     rows = ["\t".join(cols)] + ["\t".join("" if getattr(c, k) is None else str(getattr(c, k)) for k in cols)
                                 for c in clips]
