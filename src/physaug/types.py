@@ -15,6 +15,7 @@ import numpy as np
 
 from physaug import rotations as R
 from physaug.errors import ValidationError
+from physaug.tree_fk import tree_fk
 
 _EMPTY: Mapping[str, Any] = MappingProxyType({})
 
@@ -36,8 +37,6 @@ def _rebuild(cls, kwargs: dict[str, Any]):
 def _reduce(obj):
     """Pickle support for the frozen types (their read-only ``meta`` mapping cannot be pickled):
     rebuild through the constructor, so an unpickled object is validated and frozen again."""
-    import dataclasses
-
     kw = {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
     kw["meta"] = dict(obj.meta)
     return _rebuild, (type(obj), kw)
@@ -172,9 +171,7 @@ class Skeleton:
 
     def rest_height(self) -> float:
         """Vertical extent (m) of the rest pose."""
-        from physaug.kinematics.fk import rest_positions
-
-        p = rest_positions(self)
+        p = tree_fk(self.parents, self.offsets, R.identity((self.n_joints,)))[0]
         return float(p[:, 1].max() - p[:, 1].min())
 
     def replace(self, **changes: Any) -> "Skeleton":
@@ -271,9 +268,7 @@ class Motion:
 
     def positions(self) -> np.ndarray:
         """``[T, J, 3]`` global joint positions (metres)."""
-        from physaug.kinematics.fk import fk
-
-        return fk(self.skeleton, self.rotations, self.root_pos)[0]
+        return tree_fk(self.skeleton.parents, self.skeleton.offsets, self.rotations, self.root_pos)[0]
 
     def allclose(self, other: "Motion", atol: float = 1e-9) -> bool:
         """Same skeleton and frames; rotations compared up to quaternion sign."""

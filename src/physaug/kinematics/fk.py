@@ -9,27 +9,13 @@ import numpy as np
 
 from physaug import rotations as R
 from physaug.conventions import UP_AXIS
+from physaug.tree_fk import _CHUNK, tree_fk
 from physaug.types import Motion, Skeleton
-
-_CHUNK = 4096  # frames per block: keeps every temporary in cache
-
-
-def _kernel():
-    """The compiled kernel, or None (numba missing, or PHYSAUG_NO_NUMBA=1)."""
-    import os
-
-    if os.environ.get("PHYSAUG_NO_NUMBA"):
-        return None
-    try:
-        from physaug.kinematics._fk_kernel import fk_kernel
-    except ImportError:  # pragma: no cover - numba is a dependency
-        return None
-    return fk_kernel
 
 
 def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = None,
        *, chunk: int = _CHUNK, backend: str = "auto") -> tuple[np.ndarray, np.ndarray]:
-    """Global joint positions and rotations.
+    """Global joint positions and rotations (:func:`physaug.tree_fk.tree_fk` on the skeleton's tree).
 
     Args:
         skeleton: the skeleton (``J`` joints).
@@ -42,69 +28,7 @@ def fk(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray | None = 
     Returns:
         ``(positions [..., J, 3], global_rotations [..., J, 4])``.
     """
-    rotations = np.asarray(rotations, dtype=np.float64)
-    J = skeleton.n_joints
-    if rotations.shape[-2:] != (J, 4):
-        raise ValueError(f"fk: rotations shape {rotations.shape} does not end in ({J}, 4)")
-    lead = rotations.shape[:-2]
-    if root_pos is None:
-        root_pos = np.broadcast_to(skeleton.offsets[0], lead + (3,))
-    root_pos = np.asarray(root_pos, dtype=np.float64)
-    if root_pos.shape != lead + (3,):
-        raise ValueError(f"fk: root_pos shape {root_pos.shape}, expected {lead + (3,)}")
-    q = np.ascontiguousarray(rotations.reshape(-1, J, 4))
-    rp = np.ascontiguousarray(root_pos.reshape(-1, 3))
-    N = q.shape[0]
-    kern = _kernel() if backend in ("auto", "numba") else None
-    if backend == "numba" and kern is None:
-        raise RuntimeError("fk: backend='numba' but numba is not available")
-    if kern is not None:
-        moving = np.ones(J, dtype=bool)  # every joint's rotation is applied, fixed joints too
-        nonzero = np.linalg.norm(skeleton.offsets, axis=-1) > 0
-        pos_n = np.empty((N, J, 3))
-        glob_n = np.empty((N, J, 4))
-        kern(q, rp, np.asarray(skeleton.parents, dtype=np.int64), np.ascontiguousarray(skeleton.offsets),
-             moving, nonzero, pos_n, glob_n)
-        return pos_n.reshape(lead + (J, 3)), glob_n.reshape(lead + (J, 4))
-    pos = np.empty((J, 3, N))
-    glob = np.empty((J, 4, N))
-    parents = skeleton.parents
-    off2 = 2.0 * skeleton.offsets
-    off = skeleton.offsets
-    moving = [True] * J  # apply every rotation (a fixed joint's is the identity when read from a file)
-    nonzero = np.linalg.norm(off, axis=-1) > 0
-    for s in range(0, N, chunk):
-        e = min(N, s + chunk)
-        Q = np.ascontiguousarray(q[s:e].transpose(1, 2, 0))  # [J, 4, n]
-        G = glob[:, :, s:e]
-        P = pos[:, :, s:e]
-        G[0] = Q[0]
-        P[0] = rp[s:e].T
-        for j in range(1, J):
-            p = parents[j]
-            w, x, y, z = G[p]
-            if nonzero[j]:
-                ox, oy, oz = off2[j]
-                tx = y * oz - z * oy
-                ty = z * ox - x * oz
-                tz = x * oy - y * ox
-                px, py, pz = P[p]
-                P[j, 0] = px + off[j, 0] + w * tx + (y * tz - z * ty)
-                P[j, 1] = py + off[j, 1] + w * ty + (z * tx - x * tz)
-                P[j, 2] = pz + off[j, 2] + w * tz + (x * ty - y * tx)
-            else:
-                P[j] = P[p]
-            if moving[j]:
-                bw, bx, by, bz = Q[j]
-                G[j, 0] = w * bw - x * bx - y * by - z * bz
-                G[j, 1] = w * bx + x * bw + y * bz - z * by
-                G[j, 2] = w * by - x * bz + y * bw + z * bx
-                G[j, 3] = w * bz + x * by - y * bx + z * bw
-            else:
-                G[j] = G[p]
-    positions = pos.transpose(2, 0, 1).reshape(lead + (J, 3))
-    grot = glob.transpose(2, 0, 1).reshape(lead + (J, 4))
-    return positions, grot
+    return tree_fk(skeleton.parents, skeleton.offsets, rotations, root_pos, chunk=chunk, backend=backend)
 
 
 def fk_reference(skeleton: Skeleton, rotations: np.ndarray, root_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,4 +1,4 @@
-"""Compiled FK kernel (numba). Imported lazily by :func:`physaug.kinematics.fk.fk`.
+"""Compiled FK kernel (numba). Imported lazily by :func:`physaug.tree_fk.tree_fk`.
 
 The loop over frames runs in machine code; it computes exactly what the numpy
 path computes (tested against the slow 4x4-matrix reference)."""
