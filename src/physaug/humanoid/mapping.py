@@ -1,8 +1,9 @@
 """Retargeting both ways between a source skeleton and the humanoid.
 
-* :func:`detect_convention` / :data:`CONVENTIONS`: the name tables (ASF of HDM05
-  and CMU; the cgspeed BVH conversion of CMU). A skeleton that fits none raises
-  :class:`~physaug.errors.PhysaugError` naming the joints it lacks.
+* :func:`~physaug.humanoid.keypoints.detect_convention` /
+  :data:`~physaug.humanoid.keypoints.CONVENTIONS` (in :mod:`physaug.humanoid.keypoints`,
+  imported here too): the name tables (ASF of HDM05 and CMU; the cgspeed BVH conversion
+  of CMU). A skeleton that fits none raises :class:`MappingError` naming the joints it lacks.
 * :class:`Retargeter` binds a humanoid to a source skeleton.
   :meth:`Retargeter.to_reference` maps a :class:`~physaug.types.Motion` to a
   :class:`ReferenceTrajectory` (qpos/qvel per frame, feet on the floor);
@@ -33,43 +34,13 @@ import numpy as np
 
 from physaug import rotations as R
 from physaug.errors import PhysaugError, ValidationError
+from physaug.humanoid.keypoints import (ASF, CGSPEED, CONVENTIONS, Convention, MappingError,  # noqa: F401 (API)
+                                       detect_convention, skeleton_keypoints)
 from physaug.humanoid.mjcf import (BODIES, BODY_NAMES, BODY_PARENTS, KEYPOINTS, NQ, NV, HumanoidModel, from_mj_quat,
                                    from_mj_vec, to_mj_quat, to_mj_vec)
 from physaug.kinematics.fk import fk, rest_positions
 from physaug.types import Motion, Skeleton
 
-
-class MappingError(PhysaugError, ValueError):
-    """A skeleton cannot be mapped onto the humanoid."""
-
-
-@dataclass(frozen=True)
-class Convention:
-    name: str
-    keypoints: Mapping[str, str]  #: humanoid keypoint -> source joint name
-
-
-def _sided(table_l: dict[str, str], left: str, right: str) -> dict[str, str]:
-    out = {}
-    for k, v in table_l.items():
-        out[f"{k}_l"] = v.format(s=left)
-        out[f"{k}_r"] = v.format(s=right)
-    return out
-
-
-ASF = Convention("asf", {
-    "pelvis": "root", "abdomen": "lowerback", "chest": "thorax", "neck": "lowerneck", "head_top": "head_end",
-    **_sided({"hip": "{s}femur", "knee": "{s}tibia", "ankle": "{s}foot", "toe": "{s}toes", "toe_end": "{s}toes_end",
-              "shoulder": "{s}humerus", "elbow": "{s}radius", "wrist": "{s}hand", "hand_end": "{s}fingers_end"},
-             "l", "r"),
-})
-CGSPEED = Convention("cgspeed_bvh", {
-    "pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine1", "neck": "Neck", "head_top": "Head_end",
-    **_sided({"hip": "{s}UpLeg", "knee": "{s}Leg", "ankle": "{s}Foot", "toe": "{s}ToeBase",
-              "toe_end": "{s}ToeBase_end", "shoulder": "{s}Arm", "elbow": "{s}ForeArm", "wrist": "{s}Hand",
-              "hand_end": "{s}HandIndex1_end"}, "Left", "Right"),
-})
-CONVENTIONS: tuple[Convention, ...] = (ASF, CGSPEED)
 
 #: source keypoints whose positions the humanoid reproduces (the "mapped joints" of the round trip)
 MAPPED_KEYPOINTS = ("pelvis", "abdomen", "chest", "neck", "hip_l", "knee_l", "ankle_l", "toe_l", "hip_r", "knee_r",
@@ -83,28 +54,6 @@ _FRAME_WEIGHT = 0.05
 #: horizontal lengths of the unit ankle -> toe vector between which a reference foot's heading passes from the
 #: pelvis's (below) to the source toe's own (above): ``to_reference(feet="contact")``
 H_TRUST = (0.3, 0.7)
-
-
-def detect_convention(skeleton: Skeleton) -> Convention:
-    """The naming convention a skeleton follows; raises :class:`MappingError` naming missing joints."""
-    names = set(skeleton.joint_names)
-    best, best_missing = None, None
-    for c in CONVENTIONS:
-        missing = [v for v in c.keypoints.values() if v not in names]
-        if not missing:
-            return c
-        if best_missing is None or len(missing) < len(best_missing):
-            best, best_missing = c, missing
-    raise MappingError(
-        f"skeleton {skeleton.name!r} cannot be mapped onto the humanoid: closest convention {best.name!r} "
-        f"lacks joints {best_missing} (supported: " + ", ".join(c.name for c in CONVENTIONS) + ")")
-
-
-def skeleton_keypoints(skeleton: Skeleton) -> dict[str, np.ndarray]:
-    """Rest keypoints (physaug frame) of a mappable skeleton."""
-    c = detect_convention(skeleton)
-    p = rest_positions(skeleton)
-    return {k: p[skeleton.index(v)].copy() for k, v in c.keypoints.items()}
 
 
 def _lateral_axes(level: np.ndarray, body: np.ndarray, trust: np.ndarray) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The MuJoCo humanoid: 16 bodies, 15 ball joints + a free root (nv = 51), built from a skeleton.
 
 :func:`build_humanoid` turns rest keypoints (from a :class:`~physaug.types.Skeleton`
-through :mod:`physaug.humanoid.mapping`, or the de Leva default body) into a
+through :mod:`physaug.humanoid.keypoints`, or the de Leva default body) into a
 :class:`HumanoidModel`: the MJCF text plus everything the retargeting and the
 environment need (body tree, CoM offsets, masses, foot boxes, PD gains) so that
 kinematics can be computed in batched numpy without MuJoCo.
@@ -31,6 +31,7 @@ import numpy as np
 from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.anthropometry import BODY_SEGMENT, DE_LEVA_MALE, DE_LEVA_STATURE, default_keypoints, mass_fractions
+from physaug.humanoid.keypoints import detect_convention, skeleton_keypoints
 
 #: physaug (Y up) -> MuJoCo (Z up) rotation: (x, y, z) -> (z, x, y)
 M_TO_MJ = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -285,7 +286,7 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
 
     Args:
         skeleton: a :class:`~physaug.types.Skeleton` whose proportions the body takes
-            (mapped with :func:`physaug.humanoid.mapping.skeleton_keypoints`);
+            (mapped with :func:`physaug.humanoid.keypoints.skeleton_keypoints`);
             ``None`` for the de Leva default body.
         height: standing height in metres (default 1.70, the paper's agent); ``None``
             keeps the skeleton's own size.
@@ -306,8 +307,6 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         if skeleton is None:
             kp0 = default_keypoints()
         else:
-            from physaug.humanoid.mapping import skeleton_keypoints, detect_convention
-
             convention = detect_convention(skeleton).name
             kp0 = skeleton_keypoints(skeleton)
             source = skeleton.name
