@@ -19,7 +19,9 @@ Mapping to :class:`~physaug.types.Skeleton`:
 """
 from __future__ import annotations
 
+import dataclasses
 import re
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,18 +48,66 @@ def _euler_static(values_deg: list[float], order: str, to_rad: float) -> np.ndar
     return R.from_euler(vals, order[::-1])
 
 
+@dataclass
+class _AsfSections:
+    """What the lines of an ASF file say, section by section, before the tree is checked.
+
+    ``root`` maps a root keyword to ``(tokens, line)``; a bone is a dict of its block's fields plus its
+    ``"line"``; ``hier_line`` is the line of each parent's last :hierarchy entry."""
+
+    name: str
+    units: dict[str, str] = field(default_factory=dict)
+    root: dict[str, tuple[list[str], int]] = field(default_factory=dict)
+    bones: dict[str, dict[str, Any]] = field(default_factory=dict)
+    bone_order: list[str] = field(default_factory=list)
+    hierarchy: dict[str, list[str]] = field(default_factory=dict)
+    hier_line: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class _AsfJoint:
+    """One joint of the Skeleton being built (offset in metres, axis a quaternion, limits in radians)."""
+
+    name: str
+    parent: int
+    offset: np.ndarray
+    rot_order: str
+    axis: np.ndarray
+    limits: np.ndarray | None
+
+
 def load_asf(path: str | Path) -> Skeleton:
     """Read an ASF skeleton file. Raises :class:`FormatError` on bad input."""
     path = Path(path)
-    text = read_text(path)
-    lines = text.splitlines()
-    units: dict[str, str] = {}
-    root: dict[str, Any] = {}
-    bones: dict[str, dict[str, Any]] = {}
-    bone_order: list[str] = []
-    hierarchy: dict[str, list[str]] = {}
-    hier_line: dict[str, int] = {}
-    name = path.stem
+    asf = _read_asf_sections(path, read_text(path).splitlines())
+    length_unit, angle_unit, to_rad = _asf_units(path, asf.units)
+    scale = INCH / length_unit
+    order_toks, root_axis = _asf_root_order_axis(path, asf.root)
+    root_position = np.array(_asf_root_vec(path, asf.root, "position")) * scale
+    root_orient = _euler_static(_asf_root_vec(path, asf.root, "orientation"), root_axis, to_rad)
+    parent_of = _asf_parents(path, asf)
+    _check_reachable(path, asf, parent_of)
+    order = _depth_first(asf.hierarchy)
+    root = _AsfJoint("root", -1, root_position, "".join(_DOF_AXES[t] for t in order_toks if t.startswith("r"))[::-1],
+                     root_orient, None)
+    joints, tips = _asf_bone_joints(path, asf, order, parent_of, root, scale, to_rad)
+    leaves = {b for b in order if b != "root" and not asf.hierarchy.get(b)}
+    joints = _with_end_sites(joints, tips, leaves)
+    meta = {"format": "asf", "asf_length": length_unit, "asf_angle": angle_unit,
+            "asf_root_order": [t.upper() for t in order_toks], "asf_root_axis": root_axis.upper(), "source": str(path)}
+    try:
+        return Skeleton(
+            tuple(j.name for j in joints), tuple(j.parent for j in joints), np.array([j.offset for j in joints]),
+            tuple(j.rot_order for j in joints), axes=np.array([j.axis for j in joints]),
+            limits=tuple(j.limits for j in joints), name=asf.name, meta=meta,
+        )
+    except ValidationError as e:
+        raise FormatError(path, str(e)) from None
+
+
+def _read_asf_sections(path: Path, lines: list[str]) -> _AsfSections:
+    """Sort the file's lines into its sections (:units, :root, :bonedata, :hierarchy); checks each line."""
+    asf = _AsfSections(name=path.stem)
     section = None
     cur: dict[str, Any] | None = None
     i = 0
@@ -72,96 +122,136 @@ def load_asf(path: str | Path) -> Skeleton:
         toks = s.split()
         if s.startswith(":"):
             seen_keyword = True
-            key = toks[0][1:].lower()
-            section = key
-            if key == "name" and len(toks) > 1:
-                name = toks[1]
-            elif key == "units" or key == "root" or key == "bonedata" or key == "hierarchy":
-                pass
+            section = toks[0][1:].lower()
+            if section == "name" and len(toks) > 1:
+                asf.name = toks[1]
             continue
         if not seen_keyword:
             raise FormatError(path, f"not an ASF file (expected ':version', ':units', ... got {s[:40]!r})", ln)
         if section == "units":
             if len(toks) >= 2:
-                units[toks[0].lower()] = toks[1]
+                asf.units[toks[0].lower()] = toks[1]
         elif section == "root":
-            root[toks[0].lower()] = (toks[1:], ln)
+            asf.root[toks[0].lower()] = (toks[1:], ln)
         elif section == "bonedata":
-            if toks[0] == "begin":
-                cur = {"line": ln}
-                continue
-            if toks[0] == "end":
-                if cur is None:
-                    raise FormatError(path, "'end' without 'begin' in :bonedata", ln)
-                for req in ("name", "direction", "length"):
-                    if req not in cur:
-                        raise FormatError(path, f"bone block missing '{req}'", cur["line"])
-                if cur["name"] in bones or cur["name"] == "root":
-                    raise FormatError(path, f"bone {cur['name']!r} defined twice", cur["line"])
-                bones[cur["name"]] = cur
-                bone_order.append(cur["name"])
-                cur = None
-                continue
-            if cur is None:
-                raise FormatError(path, f"bone data outside a begin/end block: {s[:40]!r}", ln)
-            key = toks[0].lower()
-            if key == "name":
-                if len(toks) < 2:
-                    raise FormatError(path, "bone 'name' without a value", ln)
-                cur["name"] = toks[1]
-            elif key == "direction":
-                if len(toks) != 4:
-                    raise FormatError(path, f"'direction' needs 3 numbers, got {len(toks) - 1}", ln)
-                cur["direction"] = [to_float(t, path, ln, "direction") for t in toks[1:]]
-            elif key == "length":
-                if len(toks) != 2:
-                    raise FormatError(path, "'length' needs one number", ln)
-                cur["length"] = to_float(toks[1], path, ln, "length")
-                if cur["length"] < 0:
-                    raise FormatError(path, f"negative bone length {cur['length']}", ln)
-            elif key == "axis":
-                if len(toks) != 5 or not re.fullmatch(r"[XYZxyz]{3}", toks[4]):
-                    raise FormatError(path, "'axis' needs 3 angles and an order such as XYZ", ln)
-                cur["axis"] = ([to_float(t, path, ln, "axis") for t in toks[1:4]], toks[4])
-            elif key == "dof":
-                dofs = [t.lower() for t in toks[1:]]
-                for d in dofs:
-                    if d not in _DOF_AXES:
-                        raise FormatError(path, f"unsupported dof {d!r} (only rx ry rz are supported)", ln)
-                if len(set(dofs)) != len(dofs):
-                    raise FormatError(path, f"repeated dof in {dofs}", ln)
-                cur["dof"] = dofs
-            elif key == "limits":
-                lim_lines = [s[len(toks[0]):]]
-                n = len(cur.get("dof", []))
-                while len(lim_lines) < n and i < len(lines):
-                    lim_lines.append(lines[i])
-                    i += 1
-                lims = []
-                for k, lt in enumerate(lim_lines):
-                    nums = re.findall(r"[-+]?(?:inf|[0-9.]+(?:e[-+]?[0-9]+)?)", lt, flags=re.I)
-                    if len(nums) != 2:
-                        raise FormatError(path, f"limits entry {lt.strip()!r} is not '(min max)'", ln + k)
-                    lims.append([float(nums[0]), float(nums[1])])
-                cur["limits"] = lims
-            # bodymass, cofmass, id: ignored
+            cur, i = _bonedata_line(path, asf, cur, s, toks, ln, lines, i)
         elif section == "hierarchy":
-            if toks[0] in ("begin", "end"):
-                continue
-            parent = toks[0]
-            if parent in hierarchy:
-                hierarchy[parent].extend(toks[1:])
-            else:
-                hierarchy[parent] = list(toks[1:])
-            hier_line[parent] = ln
+            _hierarchy_line(asf, toks, ln)
         # documentation, version: ignored
     if cur is not None:
         raise FormatError(path, "bone block not closed by 'end' (truncated file?)", cur["line"])
-    if not bones:
+    if not asf.bones:
         raise FormatError(path, "no :bonedata bones")
-    if not hierarchy:
+    if not asf.hierarchy:
         raise FormatError(path, "no :hierarchy section")
-    # --- units
+    return asf
+
+
+def _bonedata_line(path: Path, asf: _AsfSections, cur: dict[str, Any] | None, s: str, toks: list[str], ln: int,
+                   lines: list[str], i: int) -> tuple[dict[str, Any] | None, int]:
+    """One line of :bonedata: opens, fills or closes a bone block. Returns the open block (or None) and the
+    index of the next line to read (a ``limits`` entry reads on over one line per dof)."""
+    if toks[0] == "begin":
+        return {"line": ln}, i
+    if toks[0] == "end":
+        _close_bone(path, asf, cur, ln)
+        return None, i
+    if cur is None:
+        raise FormatError(path, f"bone data outside a begin/end block: {s[:40]!r}", ln)
+    key = toks[0].lower()
+    if key == "limits":
+        lim_lines = [s[len(toks[0]):]]
+        n = len(cur.get("dof", []))
+        while len(lim_lines) < n and i < len(lines):
+            lim_lines.append(lines[i])
+            i += 1
+        cur["limits"] = _limits(path, lim_lines, ln)
+    elif key in _BONE_FIELDS:
+        cur[key] = _BONE_FIELDS[key](path, toks, ln)
+    # bodymass, cofmass, id: ignored
+    return cur, i
+
+
+def _close_bone(path: Path, asf: _AsfSections, cur: dict[str, Any] | None, ln: int) -> None:
+    """Check a finished bone block and add it to ``asf``."""
+    if cur is None:
+        raise FormatError(path, "'end' without 'begin' in :bonedata", ln)
+    for req in ("name", "direction", "length"):
+        if req not in cur:
+            raise FormatError(path, f"bone block missing '{req}'", cur["line"])
+    if cur["name"] in asf.bones or cur["name"] == "root":
+        raise FormatError(path, f"bone {cur['name']!r} defined twice", cur["line"])
+    asf.bones[cur["name"]] = cur
+    asf.bone_order.append(cur["name"])
+
+
+def _bone_name(path: Path, toks: list[str], ln: int) -> str:
+    if len(toks) < 2:
+        raise FormatError(path, "bone 'name' without a value", ln)
+    return toks[1]
+
+
+def _bone_direction(path: Path, toks: list[str], ln: int) -> list[float]:
+    if len(toks) != 4:
+        raise FormatError(path, f"'direction' needs 3 numbers, got {len(toks) - 1}", ln)
+    return [to_float(t, path, ln, "direction") for t in toks[1:]]
+
+
+def _bone_length(path: Path, toks: list[str], ln: int) -> float:
+    if len(toks) != 2:
+        raise FormatError(path, "'length' needs one number", ln)
+    length = to_float(toks[1], path, ln, "length")
+    if length < 0:
+        raise FormatError(path, f"negative bone length {length}", ln)
+    return length
+
+
+def _bone_axis(path: Path, toks: list[str], ln: int) -> tuple[list[float], str]:
+    if len(toks) != 5 or not re.fullmatch(r"[XYZxyz]{3}", toks[4]):
+        raise FormatError(path, "'axis' needs 3 angles and an order such as XYZ", ln)
+    return [to_float(t, path, ln, "axis") for t in toks[1:4]], toks[4]
+
+
+def _bone_dof(path: Path, toks: list[str], ln: int) -> list[str]:
+    dofs = [t.lower() for t in toks[1:]]
+    for d in dofs:
+        if d not in _DOF_AXES:
+            raise FormatError(path, f"unsupported dof {d!r} (only rx ry rz are supported)", ln)
+    if len(set(dofs)) != len(dofs):
+        raise FormatError(path, f"repeated dof in {dofs}", ln)
+    return dofs
+
+
+#: the parser of each bone-block field but ``limits`` (which spans lines)
+_BONE_FIELDS = {"name": _bone_name, "direction": _bone_direction, "length": _bone_length, "axis": _bone_axis,
+                "dof": _bone_dof}
+
+
+def _limits(path: Path, lim_lines: list[str], ln: int) -> list[list[float]]:
+    """``[[min, max], ...]`` from a ``limits`` entry's lines (file units, file dof order)."""
+    lims = []
+    for k, lt in enumerate(lim_lines):
+        nums = re.findall(r"[-+]?(?:inf|[0-9.]+(?:e[-+]?[0-9]+)?)", lt, flags=re.I)
+        if len(nums) != 2:
+            raise FormatError(path, f"limits entry {lt.strip()!r} is not '(min max)'", ln + k)
+        lims.append([float(nums[0]), float(nums[1])])
+    return lims
+
+
+def _hierarchy_line(asf: _AsfSections, toks: list[str], ln: int) -> None:
+    """One line of :hierarchy: ``parent child child ...`` (``begin``/``end`` skipped)."""
+    if toks[0] in ("begin", "end"):
+        return
+    parent = toks[0]
+    if parent in asf.hierarchy:
+        asf.hierarchy[parent].extend(toks[1:])
+    else:
+        asf.hierarchy[parent] = list(toks[1:])
+    asf.hier_line[parent] = ln
+
+
+def _asf_units(path: Path, units: dict[str, str]) -> tuple[float, str, float]:
+    """``(length unit L, "deg" | "rad", radians per file angle unit)`` from :units."""
     try:
         length_unit = float(units.get("length", "1.0"))
     except ValueError:
@@ -171,9 +261,11 @@ def load_asf(path: str | Path) -> Skeleton:
     angle_unit = units.get("angle", "deg").lower()
     if angle_unit not in ("deg", "rad"):
         raise FormatError(path, f"':units angle' must be deg or rad, got {angle_unit!r}")
-    to_rad = np.pi / 180 if angle_unit == "deg" else 1.0
-    scale = INCH / length_unit
-    # --- root
+    return length_unit, angle_unit, (np.pi / 180 if angle_unit == "deg" else 1.0)
+
+
+def _asf_root_order_axis(path: Path, root: dict[str, tuple[list[str], int]]) -> tuple[list[str], str]:
+    """The root's channel ``order`` (lower case, file order) and its ``axis`` order (``"XYZ"``)."""
     order_toks = [t.lower() for t in root.get("order", (["tx", "ty", "tz", "rx", "ry", "rz"], 0))[0]]
     if sorted(order_toks) != ["rx", "ry", "rz", "tx", "ty", "tz"]:
         raise FormatError(path, f"root 'order' must list TX TY TZ RX RY RZ in some order, got {order_toks}",
@@ -181,26 +273,36 @@ def load_asf(path: str | Path) -> Skeleton:
     root_axis = root.get("axis", (["XYZ"], 0))[0][0]
     if not re.fullmatch(r"[XYZxyz]{3}", root_axis):
         raise FormatError(path, f"root 'axis' {root_axis!r} is not an order like XYZ", root.get("axis", (0, None))[1])
+    return order_toks, root_axis
 
-    def _vec(key: str) -> list[float]:
-        toks, ln = root.get(key, (["0", "0", "0"], None))
-        if len(toks) != 3:
-            raise FormatError(path, f"root '{key}' needs 3 numbers", ln)
-        return [to_float(t, path, ln or 0, f"root {key}") for t in toks]
 
-    root_position = np.array(_vec("position")) * scale
-    root_orient = _euler_static(_vec("orientation"), root_axis, to_rad)
-    # --- tree
+def _asf_root_vec(path: Path, root: dict[str, tuple[list[str], int]], key: str) -> list[float]:
+    """The root's ``position`` or ``orientation``: 3 numbers in file units (default zeros)."""
+    toks, ln = root.get(key, (["0", "0", "0"], None))
+    if len(toks) != 3:
+        raise FormatError(path, f"root '{key}' needs 3 numbers", ln)
+    return [to_float(t, path, ln or 0, f"root {key}") for t in toks]
+
+
+def _asf_parents(path: Path, asf: _AsfSections) -> dict[str, str]:
+    """``{bone: parent}`` from :hierarchy; every name must be a bone (or ``root``), every bone one parent."""
     parent_of: dict[str, str] = {}
-    for parent, kids in hierarchy.items():
-        if parent != "root" and parent not in bones:
-            raise FormatError(path, f"hierarchy names unknown parent {parent!r}", hier_line[parent])
+    for parent, kids in asf.hierarchy.items():
+        if parent != "root" and parent not in asf.bones:
+            raise FormatError(path, f"hierarchy names unknown parent {parent!r}", asf.hier_line[parent])
         for k in kids:
-            if k not in bones:
-                raise FormatError(path, f"hierarchy names unknown bone {k!r}", hier_line[parent])
+            if k not in asf.bones:
+                raise FormatError(path, f"hierarchy names unknown bone {k!r}", asf.hier_line[parent])
             if k in parent_of:
-                raise FormatError(path, f"bone {k!r} has two parents ({parent_of[k]!r}, {parent!r})", hier_line[parent])
+                raise FormatError(path, f"bone {k!r} has two parents ({parent_of[k]!r}, {parent!r})",
+                                  asf.hier_line[parent])
             parent_of[k] = parent
+    return parent_of
+
+
+def _check_reachable(path: Path, asf: _AsfSections, parent_of: dict[str, str]) -> None:
+    """Every bone hangs below ``root``, reached once (the tree has no cycle)."""
+    hierarchy, hier_line = asf.hierarchy, asf.hier_line
     stack = ["root"]
     visited = {"root"}
     while stack:
@@ -210,12 +312,15 @@ def load_asf(path: str | Path) -> Skeleton:
                 raise FormatError(path, f"hierarchy has a cycle through bone {k!r}", hier_line.get(b))
             visited.add(k)
             stack.append(k)
-    missing = [b for b in bone_order if b not in visited]
+    missing = [b for b in asf.bone_order if b not in visited]
     if missing:
         cyc = [b for b in missing if b in parent_of]
         why = "a cycle (not reachable from root)" if cyc else "no parent in :hierarchy"
         raise FormatError(path, f"bones {missing[:5]} have {why}", hier_line.get(parent_of.get(missing[0], ""), None))
-    # the walk above proved the tree acyclic; list the joints depth first (parents first)
+
+
+def _depth_first(hierarchy: dict[str, list[str]]) -> list[str]:
+    """``root`` and the bones depth first, parents before children (the tree is known to be acyclic)."""
     order: list[str] = []
 
     def dfs(b: str) -> None:
@@ -224,80 +329,47 @@ def load_asf(path: str | Path) -> Skeleton:
             dfs(k)
 
     dfs("root")
-    names: list[str] = []
-    parents: list[int] = []
-    offsets: list[np.ndarray] = []
-    rot_orders: list[str] = []
-    axes: list[np.ndarray] = []
-    limits: list[np.ndarray | None] = []
-    index: dict[str, int] = {}
+    return order
+
+
+def _asf_bone_joints(path: Path, asf: _AsfSections, order: list[str], parent_of: dict[str, str], root: _AsfJoint,
+                     scale: float, to_rad: float) -> tuple[list[_AsfJoint], dict[str, np.ndarray]]:
+    """The root and one joint per bone, in ``order``; each bone's joint sits at its parent's tip.
+
+    Returns the joints and each bone's tip offset ``[3]`` (metres, in the bone's own joint frame)."""
+    joints = [root]
+    index = {"root": 0}
     tip: dict[str, np.ndarray] = {"root": np.zeros(3)}
-    bone_meta: dict[str, dict[str, Any]] = {}
-    for b in order:
-        if b == "root":
-            index["root"] = 0
-            names.append("root")
-            parents.append(-1)
-            offsets.append(root_position)
-            rot_orders.append("".join(_DOF_AXES[t] for t in order_toks if t.startswith("r"))[::-1])
-            axes.append(root_orient)
-            limits.append(None)
-            continue
-        d = bones[b]
+    for b in order[1:]:
+        d = asf.bones[b]
         direction = np.array(d["direction"], dtype=float)
         nd = np.linalg.norm(direction)
         if nd < 1e-12 and d["length"] > 0:
             raise FormatError(path, f"bone {b!r} has a zero direction", d["line"])
         direction = direction / nd if nd > 1e-12 else np.array([0.0, 1.0, 0.0])
         p = parent_of[b]
-        index[b] = len(names)
-        names.append(b)
-        parents.append(index[p])
-        offsets.append(tip[p])
+        index[b] = len(joints)
         dofs = d.get("dof", [])
-        rot_orders.append("".join(_DOF_AXES[x] for x in dofs)[::-1])
-        if "axis" in d:
-            axes.append(_euler_static(d["axis"][0], d["axis"][1], to_rad))
-        else:
-            axes.append(R.identity())
+        axis = _euler_static(d["axis"][0], d["axis"][1], to_rad) if "axis" in d else R.identity()
         lim = d.get("limits")
-        if lim is not None:
-            if len(lim) != len(dofs):
-                raise FormatError(path, f"bone {b!r}: {len(lim)} limits for {len(dofs)} dofs", d["line"])
-            limits.append(np.array(lim[::-1], dtype=float) * to_rad)
-        else:
-            limits.append(None)
+        if lim is not None and len(lim) != len(dofs):
+            raise FormatError(path, f"bone {b!r}: {len(lim)} limits for {len(dofs)} dofs", d["line"])
+        limits = None if lim is None else np.array(lim[::-1], dtype=float) * to_rad
+        joints.append(_AsfJoint(b, index[p], tip[p], "".join(_DOF_AXES[x] for x in dofs)[::-1], axis, limits))
         tip[b] = direction * d["length"] * scale
-        bone_meta[b] = {"id": d.get("id")}
-    # end sites for leaf bones
-    leaves = [b for b in order if b != "root" and not hierarchy.get(b)]
-    final_names, final_par, final_off, final_ord, final_axes, final_lim = [], [], [], [], [], []
+    return joints, tip
+
+
+def _with_end_sites(joints: list[_AsfJoint], tips: dict[str, np.ndarray], leaves: set[str]) -> list[_AsfJoint]:
+    """The joints with an end site ``<bone>_end`` (no dofs) after each leaf bone, at its tip; parents re-indexed."""
+    out: list[_AsfJoint] = []
     remap: dict[int, int] = {}
-    for j, b in enumerate(names):
-        remap[j] = len(final_names)
-        final_names.append(b)
-        final_par.append(-1 if parents[j] < 0 else remap[parents[j]])
-        final_off.append(offsets[j])
-        final_ord.append(rot_orders[j])
-        final_axes.append(axes[j])
-        final_lim.append(limits[j])
-        if b in leaves:
-            final_names.append(f"{b}_end")
-            final_par.append(remap[j])
-            final_off.append(tip[b])
-            final_ord.append("")
-            final_axes.append(R.identity())
-            final_lim.append(None)
-    try:
-        return Skeleton(
-            tuple(final_names), tuple(final_par), np.array(final_off), tuple(final_ord),
-            axes=np.array(final_axes), limits=tuple(final_lim), name=name,
-            meta={"format": "asf", "asf_length": length_unit, "asf_angle": angle_unit,
-                  "asf_root_order": [t.upper() for t in order_toks], "asf_root_axis": root_axis.upper(),
-                  "source": str(path)},
-        )
-    except ValidationError as e:
-        raise FormatError(path, str(e)) from None
+    for j, jt in enumerate(joints):
+        remap[j] = len(out)
+        out.append(dataclasses.replace(jt, parent=-1 if jt.parent < 0 else remap[jt.parent]))
+        if jt.name in leaves:
+            out.append(_AsfJoint(f"{jt.name}_end", remap[j], tips[jt.name], "", R.identity(), None))
+    return out
 
 
 # ---------------------------------------------------------------------------
