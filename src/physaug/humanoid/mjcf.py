@@ -279,6 +279,44 @@ def _fmt(v) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.atleast_1d(v))
 
 
+@dataclass(frozen=True)
+class _BodyShape:
+    """The scaled rest keypoints and the sizes derived from them (physaug frame, metres)."""
+
+    kp: Mapping[str, np.ndarray]  #: rest keypoints after scaling
+    scale: float  #: factor applied to the source keypoints
+    u: float  #: unit length (stature / 1.7 for a body of the default proportions)
+    stature: float  #: standing height
+    sole: Mapping[str, float]  #: per side "l"/"r": ankle height above the sole
+
+
+@dataclass(frozen=True)
+class _MassProperties:
+    """Per body (``[16]``, in BODIES order): mass, CoM relative to the body's joint keypoint (physaug frame),
+    principal inertia frame and moments; and the foot boxes ``(centre, half sizes, forward direction)``."""
+
+    body_mass: np.ndarray  #: [16] kg
+    ipos_rest: np.ndarray  #: [16, 3] m
+    inertia: tuple[tuple[np.ndarray, np.ndarray], ...]  #: per body (quat [4] physaug frame, diag [3])
+    foot_boxes_rest: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class _Gains:
+    """PD servo gains and limits of the 15 ball joints (``[15]`` each), and the joints' armature."""
+
+    kp: np.ndarray  #: Nm/rad
+    kd: np.ndarray  #: Nm s/rad
+    torque: np.ndarray  #: Nm per axis
+    range: np.ndarray  #: rad, cone angle
+    armature: float
+
+
+def _soles(kp: Mapping[str, np.ndarray], u: float) -> dict[str, float]:
+    """Per side, the ankle's height above the sole: 2 cm (x ``u``) below the lower of the toe keypoints."""
+    return {s: kp[f"ankle_{s}"][1] - (min(kp[f"toe_{s}"][1], kp[f"toe_end_{s}"][1]) - 0.02 * u) for s in "lr"}
+
+
 def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: float = REF_MASS,
                    timestep: float = 1.0 / 240.0, friction: float = 1.0,
                    keypoints: Mapping[str, np.ndarray] | None = None) -> HumanoidModel:
@@ -295,12 +333,36 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         friction: sliding friction of the floor and the feet.
         keypoints: rest keypoints (physaug frame), instead of a skeleton.
     """
+    _check_build_args(height, mass, timestep)
+    kp0, source, convention = _source_keypoints(skeleton, keypoints)
+    shape = _scaled_shape(kp0, height)
+    props = _mass_properties(shape, mass)
+    gains = _joint_gains(shape, mass)
+    body_pos = _body_positions(shape.kp)
+    ipos = to_mj_vec(props.ipos_rest)
+    foot_boxes = _mj_foot_boxes(props.foot_boxes_rest)
+    xml = _mjcf(shape, props, gains, body_pos, ipos, foot_boxes, mass=mass, timestep=timestep, friction=friction,
+                source=source)
+    return HumanoidModel(
+        xml=xml, keypoints={k: v.copy() for k, v in shape.kp.items()}, scale=shape.scale, mass=float(mass),
+        height=shape.stature, body_pos=body_pos, body_mass=props.body_mass, body_ipos=ipos, foot_boxes=foot_boxes,
+        kp=gains.kp, kd=gains.kd, torque_limit=gains.torque, joint_range=gains.range, timestep=float(timestep),
+        source=source, convention=convention, meta={"unit": shape.u},
+    )
+
+
+def _check_build_args(height: float | None, mass: float, timestep: float) -> None:
     if mass <= 0 or not np.isfinite(mass):
         raise ValidationError(f"build_humanoid: mass must be positive, got {mass}")
     if height is not None and not (0.3 < height < 3.0):
         raise ValidationError(f"build_humanoid: height {height} m is outside 0.3..3 m")
     if timestep <= 0 or timestep > 0.02:
         raise ValidationError(f"build_humanoid: timestep {timestep} s is outside (0, 0.02]")
+
+
+def _source_keypoints(skeleton, keypoints: Mapping[str, np.ndarray] | None
+                      ) -> tuple[dict[str, np.ndarray], str, str | None]:
+    """``(rest keypoints with the pelvis over the origin, source name, convention name or None)``."""
     convention = None
     source = "default"
     if keypoints is None:
@@ -315,115 +377,151 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         missing = [k for k in KEYPOINTS if k not in kp0]
         if missing:
             raise ValidationError(f"build_humanoid: keypoints missing {missing}")
-    # shift so that the pelvis is over the origin
     kp0 = {k: v - kp0["pelvis"] * np.array([1.0, 0.0, 1.0]) for k, v in kp0.items()}
+    return kp0, source, convention
 
-    def soles(kp, u):
-        return {s: kp[f"ankle_{s}"][1] - (min(kp[f"toe_{s}"][1], kp[f"toe_end_{s}"][1]) - 0.02 * u) for s in "lr"}
 
+def _scaled_shape(kp0: Mapping[str, np.ndarray], height: float | None) -> _BodyShape:
+    """The keypoints scaled to standing ``height`` (``None``: as they are)."""
     u0 = (kp0["head_top"][1] - min(kp0["toe_l"][1], kp0["toe_r"][1])) / REF_HEIGHT
-    h0 = _scaled_standing_height(kp0, soles(kp0, u0))
+    h0 = _scaled_standing_height(kp0, _soles(kp0, u0))
     scale = 1.0 if height is None else float(height) / h0
     kp = {k: v * scale for k, v in kp0.items()}
     u = u0 * scale
-    stature = h0 * scale
-    sole = soles(kp, u)
+    return _BodyShape(kp=kp, scale=scale, u=u, stature=h0 * scale, sole=_soles(kp, u))
 
-    # ---- masses, CoM and inertia (physaug frame, relative to the body's joint keypoint) ----
+
+def _mass_properties(shape: _BodyShape, mass: float) -> _MassProperties:
+    """Masses by de Leva's fractions; per body its CoM, longitudinal axis and length, and the inertia
+    ``m (L r)^2`` with de Leva's radii of gyration (sagittal, longitudinal, transverse)."""
     frac = mass_fractions()
-    sH = stature / DE_LEVA_STATURE
+    sH = shape.stature / DE_LEVA_STATURE
     body_mass = np.array([mass * frac[b] for b in BODY_NAMES])
     ipos_rest = np.zeros((16, 3))
-    inert = []  # (quat [4] in physaug frame, diag [3])
+    inert = []
     foot_boxes_rest = {}
     for i, (b, par, k, dist) in enumerate(BODIES):
         seg = DE_LEVA_MALE[BODY_SEGMENT[b]]
-        o = kp[k]
-        if b == "pelvis":
-            mid = 0.5 * (kp["hip_l"] + kp["hip_r"])
-            c = 0.5 * (mid - o)
-            axis = np.array([0.0, 1.0, 0.0])
-            L = seg.length * sH
-        elif b == "abdomen":
-            c = 0.55 * (kp["chest"] - o)
-            axis, L = kp["chest"] - o, np.linalg.norm(kp["chest"] - o)
-        elif b == "chest":
-            c = 0.70 * (kp["neck"] - o)
-            axis, L = kp["neck"] - o, np.linalg.norm(kp["neck"] - o)
-            if L < 1e-3:  # chest joint at the neck base (cgspeed BVH): de Leva's length, mass below the joint
-                L = seg.length * sH
-                axis, c = np.array([0.0, 1.0, 0.0]), np.array([0.0, -0.35 * L, 0.0])
-        elif b == "head":
-            c = (1.0 - seg.com) * (kp["head_top"] - o)
-            axis, L = kp["head_top"] - o, np.linalg.norm(kp["head_top"] - o)
-        elif b.endswith("_hand"):
-            v = kp[dist] - o
-            L = seg.length * sH
-            c = seg.com * L * v / np.linalg.norm(v)
-            axis = v
-        elif b.endswith("_foot"):
-            s = b[0]
-            toe_end = kp[f"toe_end_{s}"]
-            fwd = (toe_end - o) * np.array([1.0, 0.0, 1.0])
-            flen = np.linalg.norm(fwd)
-            fdir = fwd / flen
-            back = -0.28 * flen
-            front = flen + 0.015 * u
-            bottom = o[1] - sole[s]
-            top = o[1] - 0.01 * u
-            width = 0.095 * u
-            centre_h = fdir * (0.5 * (back + front))
-            centre = np.array([centre_h[0], 0.5 * (bottom + top) - o[1], centre_h[2]])
-            half = np.array([0.5 * (front - back), 0.5 * width, 0.5 * (top - bottom)])  # along (fwd, lateral, up)
-            foot_boxes_rest[b] = (centre, half, fdir)
+        if b.endswith("_foot"):
+            foot_boxes_rest[b], L = _foot_box(shape, b, k)
+            centre, _, axis = foot_boxes_rest[b]
             c = centre.copy()
-            axis, L = fdir, front - back
         else:
-            v = kp[dist] - o
-            c = seg.com * v
-            axis, L = v, np.linalg.norm(v)
+            c, axis, L = _segment_frame(shape, b, k, dist, seg, sH)
         ipos_rest[i] = c
         qz = R.between_vectors(np.array([0.0, 1.0, 0.0]), axis)  # longitudinal axis = physaug Y in inertia frame
-        m = body_mass[i]
         # inertia frame axes (physaug): x = sagittal-ish, y = longitudinal, z = transverse
-        diag = m * (L * np.array([seg.r_sag, seg.r_long, seg.r_trans])) ** 2
+        diag = body_mass[i] * (L * np.array([seg.r_sag, seg.r_long, seg.r_trans])) ** 2
         inert.append((qz, diag))
+    return _MassProperties(body_mass=body_mass, ipos_rest=ipos_rest, inertia=tuple(inert),
+                           foot_boxes_rest=foot_boxes_rest)
 
-    # ---- gains: DeepMimic's table for the 70 kg, 1.70 m default body, scaled per segment by
-    # (mass / 70 kg) * (limb segment length / the default body's), torso joints by stature ----
+
+def _segment_frame(shape: _BodyShape, b: str, k: str, dist: str | None, seg, sH: float
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(CoM [3] relative to the joint keypoint, longitudinal axis [3], length)`` of a body other than a foot."""
+    kp = shape.kp
+    o = kp[k]
+    if b == "pelvis":
+        mid = 0.5 * (kp["hip_l"] + kp["hip_r"])
+        return 0.5 * (mid - o), np.array([0.0, 1.0, 0.0]), seg.length * sH
+    if b == "abdomen":
+        return 0.55 * (kp["chest"] - o), kp["chest"] - o, np.linalg.norm(kp["chest"] - o)
+    if b == "chest":
+        c = 0.70 * (kp["neck"] - o)
+        axis, L = kp["neck"] - o, np.linalg.norm(kp["neck"] - o)
+        if L < 1e-3:  # chest joint at the neck base (cgspeed BVH): de Leva's length, mass below the joint
+            L = seg.length * sH
+            axis, c = np.array([0.0, 1.0, 0.0]), np.array([0.0, -0.35 * L, 0.0])
+        return c, axis, L
+    if b == "head":
+        return (1.0 - seg.com) * (kp["head_top"] - o), kp["head_top"] - o, np.linalg.norm(kp["head_top"] - o)
+    v = kp[dist] - o
+    if b.endswith("_hand"):
+        L = seg.length * sH
+        return seg.com * L * v / np.linalg.norm(v), v, L
+    return seg.com * v, v, np.linalg.norm(v)
+
+
+def _foot_box(shape: _BodyShape, b: str, k: str) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], float]:
+    """A foot's box ``(centre [3] relative to the ankle, half sizes [3] along (forward, lateral, up), forward
+    direction [3])`` and its length heel to toe: from 0.28 of the ankle-to-toe-tip length behind the ankle to
+    1.5 cm (x ``u``) beyond the toe tip, from the sole to 1 cm (x ``u``) below the ankle, 9.5 cm (x ``u``) wide."""
+    kp, u = shape.kp, shape.u
+    s = b[0]
+    o = kp[k]
+    fwd = (kp[f"toe_end_{s}"] - o) * np.array([1.0, 0.0, 1.0])
+    flen = np.linalg.norm(fwd)
+    fdir = fwd / flen
+    back = -0.28 * flen
+    front = flen + 0.015 * u
+    bottom = o[1] - shape.sole[s]
+    top = o[1] - 0.01 * u
+    width = 0.095 * u
+    centre_h = fdir * (0.5 * (back + front))
+    centre = np.array([centre_h[0], 0.5 * (bottom + top) - o[1], centre_h[2]])
+    half = np.array([0.5 * (front - back), 0.5 * width, 0.5 * (top - bottom)])
+    return (centre, half, fdir), front - back
+
+
+def _joint_gains(shape: _BodyShape, mass: float) -> _Gains:
+    """DeepMimic's gain table for the 70 kg, 1.70 m default body, scaled per segment by
+    (mass / 70 kg) * (limb segment length / the default body's), torso joints by stature."""
     kpg, trq, rng = [], [], []
     ref_len = _reference_lengths()
-    seg_len = _segment_lengths(kp)
-    children = {i: [j for j in range(16) if BODY_PARENTS[j] == i] for i in range(16)}
+    seg_len = _segment_lengths(shape.kp)
     for i, (b, par, k, dist) in enumerate(BODIES):
         if i == 0:
             continue
         base_kp, base_t, r = JOINT_CLASS[_jclass(b)]
         # the torso is segmented differently by every skeleton: its joints scale with stature
-        size = stature / REF_HEIGHT if b in ("abdomen", "chest", "head") else seg_len[b] / ref_len[b]
+        size = shape.stature / REF_HEIGHT if b in ("abdomen", "chest", "head") else seg_len[b] / ref_len[b]
         g = (mass / REF_MASS) * size
         kpg.append(base_kp * g)
         trq.append(base_t * g)
         rng.append(np.deg2rad(r))
-    gscale = (mass / REF_MASS) * (stature / REF_HEIGHT) ** 2  # armature scales like an inertia
+    gscale = (mass / REF_MASS) * (shape.stature / REF_HEIGHT) ** 2  # armature scales like an inertia
     kpg, trq, rng = np.array(kpg), np.array(trq), np.array(rng)
-    kdg = KD_RATIO * kpg
+    return _Gains(kp=kpg, kd=KD_RATIO * kpg, torque=trq, range=rng, armature=0.01 * gscale)
 
-    # ---- MuJoCo-frame arrays ----
+
+def _body_positions(kp: Mapping[str, np.ndarray]) -> np.ndarray:
+    """``[16, 3]`` each body's origin (its joint keypoint) in its parent's frame, MuJoCo frame."""
     body_pos = np.zeros((16, 3))
     for i, (b, par, k, dist) in enumerate(BODIES):
         body_pos[i] = to_mj_vec(kp[k] - (kp[BODIES[BODY_PARENTS[i]][2]] if i else np.zeros(3)))
-    ipos = to_mj_vec(ipos_rest)
+    return body_pos
+
+
+def _mj_foot_boxes(foot_boxes_rest: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]
+                   ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The foot boxes in the MuJoCo frame: ``(centre, half sizes, quat yawing the box to the foot)``."""
     foot_boxes = {}
     for b, (centre, half, fdir) in foot_boxes_rest.items():
         f_mj = to_mj_vec(fdir)
         yaw = np.arctan2(f_mj[1], f_mj[0])
         qb = np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
         foot_boxes[b] = (to_mj_vec(centre), half.copy(), qb)
+    return foot_boxes
 
-    # ---- MJCF ----
-    arm = 0.01 * gscale
-    lines = [
+
+def _mjcf(shape: _BodyShape, props: _MassProperties, gains: _Gains, body_pos: np.ndarray, ipos: np.ndarray,
+          foot_boxes: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]], *, mass: float, timestep: float,
+          friction: float, source: str) -> str:
+    """The MJCF text: header, the body tree, the actuators."""
+    lines = _mjcf_header(mass=mass, stature=shape.stature, source=source, timestep=timestep, friction=friction,
+                         armature=gains.armature)
+    _emit_body(lines, 0, 2, shape, props, gains, body_pos, ipos, foot_boxes)
+    lines.append('  </worldbody>')
+    lines += _mjcf_actuators(gains)
+    lines.append('</mujoco>')
+    return "\n".join(lines) + "\n"
+
+
+def _mjcf_header(*, mass: float, stature: float, source: str, timestep: float, friction: float,
+                 armature: float) -> list[str]:
+    """The MJCF up to the floor: options, defaults, assets, light and floor."""
+    return [
         f'<mujoco model="physaug_humanoid">',
         f'  <!-- physaug humanoid: 16 bodies, 15 ball joints + free root (nv=51); mass {mass:g} kg, '
         f'height {stature:.4f} m, source {source} -->',
@@ -432,7 +530,7 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         '  <size memory="8M"/>',
         '  <visual><global offwidth="1280" offheight="720"/></visual>',
         '  <default>',
-        f'    <joint type="ball" armature="{arm:.4g}" damping="0"/>',
+        f'    <joint type="ball" armature="{armature:.4g}" damping="0"/>',
         '    <geom contype="2" conaffinity="1" condim="3" friction="%g 0.005 0.0001" rgba="0.8 0.6 0.45 1"/>' % friction,
         '  </default>',
         '  <asset>',
@@ -445,78 +543,76 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         f'friction="{friction:g} 0.005 0.0001"/>',
     ]
 
-    def inertial_xml(i):
-        qz, diag = inert[i]
-        return (f'<inertial pos="{_fmt(ipos[i])}" quat="{_fmt(to_mj_quat(qz))}" mass="{body_mass[i]:.6g}" '
-                f'diaginertia="{_fmt(diag)}"/>')
 
-    def geoms_xml(i, b, k, dist):
-        o = kp[k]
-        out = []
-        if b == "pelvis":
-            a, c = to_mj_vec(kp["hip_l"] - o), to_mj_vec(kp["hip_r"] - o)
-            out.append(f'<geom name="pelvis" type="capsule" fromto="{_fmt(a)} {_fmt(c)}" size="{0.09 * u:.5g}"/>')
-        elif b in ("abdomen", "chest"):
-            v = to_mj_vec(kp[dist] - o)
-            r = (0.10 if b == "abdomen" else 0.11) * u
-            if np.linalg.norm(v) > 1e-3:
-                out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(v)}" size="{r:.5g}"/>')
-            else:  # the segment has no length (cgspeed BVH: Spine1 and Neck coincide): a ball at the joint
-                out.append(f'<geom name="{b}" type="sphere" size="{r:.5g}"/>')
-            if b == "chest":
-                a = to_mj_vec(kp["shoulder_l"] - o)
-                c = to_mj_vec(kp["shoulder_r"] - o)
-                out.append(f'<geom name="shoulders" type="capsule" fromto="{_fmt(a)} {_fmt(c)}" size="{0.06 * u:.5g}"/>')
-        elif b == "head":
-            v = kp["head_top"] - o
-            out.append(f'<geom name="neck" type="capsule" fromto="0 0 0 {_fmt(to_mj_vec(0.3 * v))}" size="{0.045 * u:.5g}"/>')
-            out.append(f'<geom name="head" type="sphere" pos="{_fmt(to_mj_vec(0.6 * v))}" '
-                       f'size="{0.4 * np.linalg.norm(v):.5g}"/>')
-        elif b.endswith("_foot"):
-            c, h, qb = foot_boxes[b]
-            out.append(f'<geom name="{b}" type="box" pos="{_fmt(c)}" quat="{_fmt(qb)}" size="{_fmt(h)}" '
-                       f'rgba="0.3 0.3 0.35 1"/>')
-        else:
-            r = _RADIUS[_jclass(b)] * u
-            v = kp[dist] - o
-            n = np.linalg.norm(v)
-            # hands and shins end a radius short of the distal joint: a shin capsule to the ankle would reach
-            # below the ankle by its radius, to within millimetres of the floor under a flat foot (CMU skeletons),
-            # and land on it before the foot box does
-            end = v * max(n - r, 0.5 * n) / n if b.endswith(("_hand", "_shin")) else v
-            out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(to_mj_vec(end))}" size="{r:.5g}"/>')
-        return out
+def _emit_body(lines: list[str], i: int, depth: int, shape: _BodyShape, props: _MassProperties, gains: _Gains,
+               body_pos: np.ndarray, ipos: np.ndarray,
+               foot_boxes: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+    """Append body ``i`` (its joint, inertial and geoms) and, nested in it, its children."""
+    b, par, k, dist = BODIES[i]
+    ind = "  " * depth
+    lines.append(f'{ind}<body name="{b}" pos="{_fmt(body_pos[i])}">')
+    if i == 0:
+        lines.append(f'{ind}  <freejoint name="root"/>')
+    else:
+        lines.append(f'{ind}  <joint name="{b}" range="0 {gains.range[i - 1]:.5g}"/>')
+    qz, diag = props.inertia[i]
+    lines.append(f'{ind}  <inertial pos="{_fmt(ipos[i])}" quat="{_fmt(to_mj_quat(qz))}" '
+                 f'mass="{props.body_mass[i]:.6g}" diaginertia="{_fmt(diag)}"/>')
+    for g in _geoms_xml(shape, b, k, dist, foot_boxes):
+        lines.append(f'{ind}  {g}')
+    for c in range(16):
+        if BODY_PARENTS[c] == i:
+            _emit_body(lines, c, depth + 1, shape, props, gains, body_pos, ipos, foot_boxes)
+    lines.append(f'{ind}</body>')
 
-    def emit(i, depth):
-        b, par, k, dist = BODIES[i]
-        ind = "  " * depth
-        lines.append(f'{ind}<body name="{b}" pos="{_fmt(body_pos[i])}">')
-        if i == 0:
-            lines.append(f'{ind}  <freejoint name="root"/>')
-        else:
-            j = i - 1
-            lines.append(f'{ind}  <joint name="{b}" range="0 {rng[j]:.5g}"/>')
-        lines.append(f'{ind}  {inertial_xml(i)}')
-        for g in geoms_xml(i, b, k, dist):
-            lines.append(f'{ind}  {g}')
-        for c in children[i]:
-            emit(c, depth + 1)
-        lines.append(f'{ind}</body>')
 
-    emit(0, 2)
-    lines.append('  </worldbody>')
-    lines.append('  <actuator>')
+def _geoms_xml(shape: _BodyShape, b: str, k: str, dist: str | None,
+               foot_boxes: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> list[str]:
+    """The collision geoms of body ``b`` (MuJoCo frame, relative to the body's origin)."""
+    kp, u = shape.kp, shape.u
+    o = kp[k]
+    out = []
+    if b == "pelvis":
+        a, c = to_mj_vec(kp["hip_l"] - o), to_mj_vec(kp["hip_r"] - o)
+        out.append(f'<geom name="pelvis" type="capsule" fromto="{_fmt(a)} {_fmt(c)}" size="{0.09 * u:.5g}"/>')
+    elif b in ("abdomen", "chest"):
+        v = to_mj_vec(kp[dist] - o)
+        r = (0.10 if b == "abdomen" else 0.11) * u
+        if np.linalg.norm(v) > 1e-3:
+            out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(v)}" size="{r:.5g}"/>')
+        else:  # the segment has no length (cgspeed BVH: Spine1 and Neck coincide): a ball at the joint
+            out.append(f'<geom name="{b}" type="sphere" size="{r:.5g}"/>')
+        if b == "chest":
+            a = to_mj_vec(kp["shoulder_l"] - o)
+            c = to_mj_vec(kp["shoulder_r"] - o)
+            out.append(f'<geom name="shoulders" type="capsule" fromto="{_fmt(a)} {_fmt(c)}" size="{0.06 * u:.5g}"/>')
+    elif b == "head":
+        v = kp["head_top"] - o
+        out.append(f'<geom name="neck" type="capsule" fromto="0 0 0 {_fmt(to_mj_vec(0.3 * v))}" size="{0.045 * u:.5g}"/>')
+        out.append(f'<geom name="head" type="sphere" pos="{_fmt(to_mj_vec(0.6 * v))}" '
+                   f'size="{0.4 * np.linalg.norm(v):.5g}"/>')
+    elif b.endswith("_foot"):
+        c, h, qb = foot_boxes[b]
+        out.append(f'<geom name="{b}" type="box" pos="{_fmt(c)}" quat="{_fmt(qb)}" size="{_fmt(h)}" '
+                   f'rgba="0.3 0.3 0.35 1"/>')
+    else:
+        r = _RADIUS[_jclass(b)] * u
+        v = kp[dist] - o
+        n = np.linalg.norm(v)
+        # hands and shins end a radius short of the distal joint: a shin capsule to the ankle would reach
+        # below the ankle by its radius, to within millimetres of the floor under a flat foot (CMU skeletons),
+        # and land on it before the foot box does
+        end = v * max(n - r, 0.5 * n) / n if b.endswith(("_hand", "_shin")) else v
+        out.append(f'<geom name="{b}" type="capsule" fromto="0 0 0 {_fmt(to_mj_vec(end))}" size="{r:.5g}"/>')
+    return out
+
+
+def _mjcf_actuators(gains: _Gains) -> list[str]:
+    """Three position servos per ball joint (gears x, y, z), with their gains and torque range."""
+    lines = ['  <actuator>']
     for j, b in enumerate(JOINT_BODIES):
         for a, g in zip("xyz", ("1 0 0", "0 1 0", "0 0 1")):
-            lines.append(f'    <position name="{b}_{a}" joint="{b}" gear="{g}" kp="{kpg[j]:.6g}" kv="{kdg[j]:.6g}" '
-                         f'forcerange="{-trq[j]:.6g} {trq[j]:.6g}"/>')
+            lines.append(f'    <position name="{b}_{a}" joint="{b}" gear="{g}" kp="{gains.kp[j]:.6g}" '
+                         f'kv="{gains.kd[j]:.6g}" forcerange="{-gains.torque[j]:.6g} {gains.torque[j]:.6g}"/>')
     lines.append('  </actuator>')
-    lines.append('</mujoco>')
-    xml = "\n".join(lines) + "\n"
-
-    return HumanoidModel(
-        xml=xml, keypoints={k: v.copy() for k, v in kp.items()}, scale=scale, mass=float(mass), height=stature,
-        body_pos=body_pos, body_mass=body_mass, body_ipos=ipos, foot_boxes=foot_boxes, kp=kpg, kd=kdg,
-        torque_limit=trq, joint_range=rng, timestep=float(timestep), source=source, convention=convention,
-        meta={"unit": u},
-    )
+    return lines
