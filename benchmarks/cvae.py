@@ -75,14 +75,13 @@ def ik_set(train_clips, classes, n_per_class, seed):
     return ((ms, ls) if ms else None), note
 
 
-def generated_set(bundle, n_per_class: int, sample_offset: int = 0):
-    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``
-    (``k + 1000 * sample_offset`` for another draw of the same model)."""
+def generated_set(bundle, n_per_class: int):
+    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``."""
     from physaug.augment.cvae.sample import generate
 
     ms, ls = [], []
     for k, c in enumerate(CLASSES):
-        g = generate(bundle, c, n_per_class, seed=k + 1000 * sample_offset)
+        g = generate(bundle, c, n_per_class, seed=k)
         ms += g
         ls += [c] * len(g)
     return ms, ls
