@@ -60,12 +60,11 @@ def _lateral_axes(level: np.ndarray, body: np.ndarray, trust: np.ndarray) -> np.
     """``[T, 3]`` a swing foot's lateral (hinge) axis, before it is made perpendicular to the sole: the blend
     ``trust * level + (1 - trust) * body`` of the foot's own level axis ``level [T, 3]`` (known up to its
     sign) and the pelvis's ``body [T, 3]``. Each frame takes the sign of ``level`` nearer the previous frame's
-    axis (the first frame's: nearer ``body``), so the axis never flips between frames. Choosing the sign
-    nearer the pelvis's axis instead flipped the foot by up to 172 degrees in a frame where the toe turned
-    past 90 degrees from the pelvis's heading (a foot swinging back with its toe down and behind:
-    CMU 11_01's right foot). (Also tried, eleventh session: the sign that turns the foot's upper side towards
-    the shin, and the sign nearer the sum of the previous axis and the pelvis's; each flipped more feet in the
-    kicks and cartwheels, `benchmarks/reference_foot_turn.py`.)"""
+    axis (the first frame's: nearer ``body``), so the axis never flips between frames. The sign nearer the
+    pelvis's axis would flip the foot by up to 172 degrees in a frame where the toe turns past 90 degrees
+    from the pelvis's heading (a foot swinging back with its toe down and behind: CMU 11_01's right foot);
+    the sign that turns the foot's upper side towards the shin, and the sign nearer the sum of the previous
+    axis and the pelvis's, flip more feet in the kicks and cartwheels (``benchmarks/reference_foot_turn.py``)."""
     lt = np.empty_like(level)
     prev = body[0]
     for t in range(len(level)):
@@ -318,7 +317,7 @@ class Retargeter:
         # horizontal length h of the unit ankle -> toe vector (1 above H_TRUST[1], 0 below H_TRUST[0]). Where the
         # toe points steeply up or down, the pelvis's heading (turned as the rest foot is) stands in for it.
         # Below h ~0.3 the toe's heading swings by 100+ degrees a frame when the toe moves by a few centimetres
-        # (a kick's chamber, a walk's toe-off), and the foot turned with it (docs/correct.md, eleventh session)
+        # (a kick's chamber, a walk's toe-off), and a foot following it would turn with it
         trust = []
         for k, s in enumerate("lr"):
             v, u = toe_vec[s]
@@ -348,9 +347,9 @@ class Retargeter:
         # axis is level: perpendicular to u's heading while u is near horizontal (the heading-and-pitch
         # foot), turning to the pelvis's level lateral axis as u steepens. The heading of u alone is
         # ill-defined when the foot points up or down (a kick's pointed toe: elevation ~90 degrees, a
-        # 5 mm horizontal length), where heading * pitch flipped the foot by up to 180 degrees between
+        # 5 mm horizontal length), where heading * pitch would flip the foot by up to 180 degrees between
         # frames. (The fitted shin's lateral axis is no better a reference: its twist comes from the
-        # source's hip and was 100 degrees off at a CMU walk's toe-off.)
+        # source's hip and is 100 degrees off at a CMU walk's toe-off.)
         hips = (hum["hip_l"] - hum["hip_r"]) * [1, 0, 1]
         hips /= np.linalg.norm(hips)
         swing = []
