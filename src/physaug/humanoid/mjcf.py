@@ -263,8 +263,7 @@ def _reference_lengths() -> dict[str, float]:
     """Segment lengths of the default (de Leva) body at 1.70 m: the gain table's reference."""
     kp0 = default_keypoints()
     u0 = (kp0["head_top"][1] - min(kp0["toe_l"][1], kp0["toe_r"][1])) / REF_HEIGHT
-    soles = {s: kp0[f"ankle_{s}"][1] - (min(kp0[f"toe_{s}"][1], kp0[f"toe_end_{s}"][1]) - 0.02 * u0) for s in "lr"}
-    s = REF_HEIGHT / _scaled_standing_height(kp0, soles)
+    s = REF_HEIGHT / _scaled_standing_height(kp0, _soles(kp0, u0))
     return {b: v * s for b, v in _segment_lengths(kp0).items()}
 
 
