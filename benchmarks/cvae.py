@@ -39,6 +39,8 @@ import sys
 import time
 from pathlib import Path
 
+from physaug.io.datasets import shared_data_dir
+
 ROOT = Path(__file__).resolve().parents[1]
 CLASSES = ["kickLFront1Reps", "jogLeftCircle4StepsRstart", "sneak2StepsLStart", "grabHighR", "depositFloorR",
            "throwBasketball"]
@@ -73,14 +75,13 @@ def ik_set(train_clips, classes, n_per_class, seed):
     return ((ms, ls) if ms else None), note
 
 
-def generated_set(bundle, n_per_class: int, sample_offset: int = 0):
-    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``
-    (``k + 1000 * sample_offset`` for another draw of the same model)."""
+def generated_set(bundle, n_per_class: int):
+    """``(motions, labels)``: ``n_per_class`` samples of every class, class ``k`` with sampling seed ``k``."""
     from physaug.augment.cvae.sample import generate
 
     ms, ls = [], []
     for k, c in enumerate(CLASSES):
-        g = generate(bundle, c, n_per_class, seed=k + 1000 * sample_offset)
+        g = generate(bundle, c, n_per_class, seed=k)
         ms += g
         ls += [c] * len(g)
     return ms, ls
@@ -113,7 +114,7 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "hdm05" / "cut"))
+    ap.add_argument("--data", default=str(shared_data_dir() / "hdm05" / "cut"))
     ap.add_argument("--out", default=str(ROOT / "out" / "bench_cvae_proj"))
     ap.add_argument("--preset", default=None)
     ap.add_argument("--epochs", type=int)

@@ -1,8 +1,9 @@
 """Retargeting both ways between a source skeleton and the humanoid.
 
-* :func:`detect_convention` / :data:`CONVENTIONS`: the name tables (ASF of HDM05
-  and CMU; the cgspeed BVH conversion of CMU). A skeleton that fits none raises
-  :class:`~physaug.errors.PhysaugError` naming the joints it lacks.
+* :func:`~physaug.humanoid.keypoints.detect_convention` /
+  :data:`~physaug.humanoid.keypoints.CONVENTIONS` (in :mod:`physaug.humanoid.keypoints`,
+  imported here too): the name tables (ASF of HDM05 and CMU; the cgspeed BVH conversion
+  of CMU). A skeleton that fits none raises :class:`MappingError` naming the joints it lacks.
 * :class:`Retargeter` binds a humanoid to a source skeleton.
   :meth:`Retargeter.to_reference` maps a :class:`~physaug.types.Motion` to a
   :class:`ReferenceTrajectory` (qpos/qvel per frame, feet on the floor);
@@ -33,43 +34,13 @@ import numpy as np
 
 from physaug import rotations as R
 from physaug.errors import PhysaugError, ValidationError
+from physaug.humanoid.keypoints import (ASF, CGSPEED, CONVENTIONS, Convention, MappingError,  # noqa: F401 (API)
+                                       detect_convention, skeleton_keypoints)
 from physaug.humanoid.mjcf import (BODIES, BODY_NAMES, BODY_PARENTS, KEYPOINTS, NQ, NV, HumanoidModel, from_mj_quat,
                                    from_mj_vec, to_mj_quat, to_mj_vec)
 from physaug.kinematics.fk import fk, rest_positions
 from physaug.types import Motion, Skeleton
 
-
-class MappingError(PhysaugError, ValueError):
-    """A skeleton cannot be mapped onto the humanoid."""
-
-
-@dataclass(frozen=True)
-class Convention:
-    name: str
-    keypoints: Mapping[str, str]  #: humanoid keypoint -> source joint name
-
-
-def _sided(table_l: dict[str, str], left: str, right: str) -> dict[str, str]:
-    out = {}
-    for k, v in table_l.items():
-        out[f"{k}_l"] = v.format(s=left)
-        out[f"{k}_r"] = v.format(s=right)
-    return out
-
-
-ASF = Convention("asf", {
-    "pelvis": "root", "abdomen": "lowerback", "chest": "thorax", "neck": "lowerneck", "head_top": "head_end",
-    **_sided({"hip": "{s}femur", "knee": "{s}tibia", "ankle": "{s}foot", "toe": "{s}toes", "toe_end": "{s}toes_end",
-              "shoulder": "{s}humerus", "elbow": "{s}radius", "wrist": "{s}hand", "hand_end": "{s}fingers_end"},
-             "l", "r"),
-})
-CGSPEED = Convention("cgspeed_bvh", {
-    "pelvis": "Hips", "abdomen": "LowerBack", "chest": "Spine1", "neck": "Neck", "head_top": "Head_end",
-    **_sided({"hip": "{s}UpLeg", "knee": "{s}Leg", "ankle": "{s}Foot", "toe": "{s}ToeBase",
-              "toe_end": "{s}ToeBase_end", "shoulder": "{s}Arm", "elbow": "{s}ForeArm", "wrist": "{s}Hand",
-              "hand_end": "{s}HandIndex1_end"}, "Left", "Right"),
-})
-CONVENTIONS: tuple[Convention, ...] = (ASF, CGSPEED)
 
 #: source keypoints whose positions the humanoid reproduces (the "mapped joints" of the round trip)
 MAPPED_KEYPOINTS = ("pelvis", "abdomen", "chest", "neck", "hip_l", "knee_l", "ankle_l", "toe_l", "hip_r", "knee_r",
@@ -85,38 +56,15 @@ _FRAME_WEIGHT = 0.05
 H_TRUST = (0.3, 0.7)
 
 
-def detect_convention(skeleton: Skeleton) -> Convention:
-    """The naming convention a skeleton follows; raises :class:`MappingError` naming missing joints."""
-    names = set(skeleton.joint_names)
-    best, best_missing = None, None
-    for c in CONVENTIONS:
-        missing = [v for v in c.keypoints.values() if v not in names]
-        if not missing:
-            return c
-        if best_missing is None or len(missing) < len(best_missing):
-            best, best_missing = c, missing
-    raise MappingError(
-        f"skeleton {skeleton.name!r} cannot be mapped onto the humanoid: closest convention {best.name!r} "
-        f"lacks joints {best_missing} (supported: " + ", ".join(c.name for c in CONVENTIONS) + ")")
-
-
-def skeleton_keypoints(skeleton: Skeleton) -> dict[str, np.ndarray]:
-    """Rest keypoints (physaug frame) of a mappable skeleton."""
-    c = detect_convention(skeleton)
-    p = rest_positions(skeleton)
-    return {k: p[skeleton.index(v)].copy() for k, v in c.keypoints.items()}
-
-
 def _lateral_axes(level: np.ndarray, body: np.ndarray, trust: np.ndarray) -> np.ndarray:
     """``[T, 3]`` a swing foot's lateral (hinge) axis, before it is made perpendicular to the sole: the blend
     ``trust * level + (1 - trust) * body`` of the foot's own level axis ``level [T, 3]`` (known up to its
     sign) and the pelvis's ``body [T, 3]``. Each frame takes the sign of ``level`` nearer the previous frame's
-    axis (the first frame's: nearer ``body``), so the axis never flips between frames. Choosing the sign
-    nearer the pelvis's axis instead flipped the foot by up to 172 degrees in a frame where the toe turned
-    past 90 degrees from the pelvis's heading (a foot swinging back with its toe down and behind:
-    CMU 11_01's right foot). (Also tried, eleventh session: the sign that turns the foot's upper side towards
-    the shin, and the sign nearer the sum of the previous axis and the pelvis's; each flipped more feet in the
-    kicks and cartwheels, `benchmarks/reference_foot_turn.py`.)"""
+    axis (the first frame's: nearer ``body``), so the axis never flips between frames. The sign nearer the
+    pelvis's axis would flip the foot by up to 172 degrees in a frame where the toe turns past 90 degrees
+    from the pelvis's heading (a foot swinging back with its toe down and behind: CMU 11_01's right foot);
+    the sign that turns the foot's upper side towards the shin, and the sign nearer the sum of the previous
+    axis and the pelvis's, flip more feet in the kicks and cartwheels (``benchmarks/reference_foot_turn.py``)."""
     lt = np.empty_like(level)
     prev = body[0]
     for t in range(len(level)):
@@ -369,7 +317,7 @@ class Retargeter:
         # horizontal length h of the unit ankle -> toe vector (1 above H_TRUST[1], 0 below H_TRUST[0]). Where the
         # toe points steeply up or down, the pelvis's heading (turned as the rest foot is) stands in for it.
         # Below h ~0.3 the toe's heading swings by 100+ degrees a frame when the toe moves by a few centimetres
-        # (a kick's chamber, a walk's toe-off), and the foot turned with it (docs/correct.md, eleventh session)
+        # (a kick's chamber, a walk's toe-off), and a foot following it would turn with it
         trust = []
         for k, s in enumerate("lr"):
             v, u = toe_vec[s]
@@ -399,9 +347,9 @@ class Retargeter:
         # axis is level: perpendicular to u's heading while u is near horizontal (the heading-and-pitch
         # foot), turning to the pelvis's level lateral axis as u steepens. The heading of u alone is
         # ill-defined when the foot points up or down (a kick's pointed toe: elevation ~90 degrees, a
-        # 5 mm horizontal length), where heading * pitch flipped the foot by up to 180 degrees between
+        # 5 mm horizontal length), where heading * pitch would flip the foot by up to 180 degrees between
         # frames. (The fitted shin's lateral axis is no better a reference: its twist comes from the
-        # source's hip and was 100 degrees off at a CMU walk's toe-off.)
+        # source's hip and is 100 degrees off at a CMU walk's toe-off.)
         hips = (hum["hip_l"] - hum["hip_r"]) * [1, 0, 1]
         hips /= np.linalg.norm(hips)
         swing = []
