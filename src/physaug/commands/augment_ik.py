@@ -1,14 +1,19 @@
 """``physaug augment-ik --spec SPEC FILES... --n N --seed S --out DIR``: IK augmentation.
 
-Writes ``N`` new motions per source, named ``<source stem>_ik<k>.<ext>`` in the
-source's format (or ``--format``), a manifest row per motion
-(``DIR/manifest.jsonl``: source, spec, p_key, keyframe, seed, clamped, errors)
+Writes ``N`` new motions per source, named ``<source path>_ik<k>.<ext>`` (the path
+relative to the sources' common folder) in the source's format (or ``--format``),
+a manifest row per motion (``DIR/manifest.jsonl``: source, spec, p_key, keyframe,
+seed, clamped, errors; a source that cannot be read: a rejected row saying why)
 and the resolved spec + versions (``DIR/run.json``). A rerun skips motions the
-manifest already lists whose file exists. See docs/ik.md.
+manifest lists for the same source content, ASF and settings whose file exists.
+One run per folder at a time. Exit status: 0 all written, 1 none, 3 some. See
+docs/ik.md.
 """
 from __future__ import annotations
 
 import argparse
+
+from physaug.commands import add_batch_arguments
 
 NAME = "augment-ik"
 HELP = "IK augmentation: new motions whose effector reaches a target drawn from the class's region"
@@ -31,13 +36,44 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--skeleton", help="ASF file for AMC sources (default: found beside each AMC)")
     p.add_argument("--no-verify", action="store_true", help="do not read each written file back to measure "
                                                              "its keyframe error")
+    add_batch_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _stream(stem: str) -> int:
-    import zlib
+def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None, keep_dofs: bool = False,
+            row_of=None) -> list:
+    """One :class:`physaug.io.batch.Job` per ``(source path, n)``: ``n`` IK motions, item ``k`` named
+    ``names(src, k)``; the context of each is ``(IKResult, effector index)``.
 
-    return zlib.crc32(stem.encode("utf-8"))
+    ``spec_of(src)``: its IKSpec; ``options``: what else changes the output (``n`` does not: motion ``k`` is the
+    same however many are made); ``row_of(src)``: extra manifest fields. The command and the pipeline share it."""
+    from pathlib import Path
+
+    from physaug.augment.ik import augment, project_to_dofs
+    from physaug.io import load_motion
+    from physaug.io.batch import Item, Job, content_key, skeleton_file, stream_of
+
+    jobs = []
+    for src, n in sources:
+        spec = spec_of(src)
+        stream = stream_of(Path(src).stem)
+        sdict = {k: v for k, v in spec.to_dict().items() if k != "path"}
+        inputs = {"input": src, "asf": skeleton_file(src, skeleton)}
+        items = tuple(Item(name=names(src, k), source=str(src),
+                           key=content_key(inputs, {**options, "spec": sdict, "seed": seed, "stream": stream, "k": k}))
+                      for k in range(n))
+        extra = dict(row_of(src)) if row_of else {}
+
+        def make(todo, src=src, spec=spec, stream=stream, extra=extra):
+            m = load_motion(src, skeleton=skeleton)
+            eff = m.skeleton.index(spec.effector)
+            for r in augment(m, spec, seed=seed, stream=stream, indices=todo):
+                mo = project_to_dofs(r.motion, m.skeleton) if keep_dofs else r.motion
+                yield r.index, mo, {"source": str(src), **extra, "spec": spec.name, "seed": seed, "stream": stream,
+                                    **r.row()}, (r, eff)
+
+        jobs.append(Job(items=items, make=make))
+    return jobs
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,64 +81,48 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     import numpy as np
-    from tqdm import tqdm
 
-    from physaug.augment.ik import augment, load_spec, project_to_dofs
-    from physaug.errors import PhysaugError, ValidationError
-    from physaug.io import load_motion, save_motion
-    from physaug.io.manifest import Manifest, write_run_info
+    from physaug.augment.ik import load_spec
+    from physaug.errors import ValidationError
+    from physaug.io import load_motion
+    from physaug.io.batch import open_batch, output_names, run_jobs
+    from physaug.io.manifest import write_run_info
 
     log = logging.getLogger("physaug.augment_ik")
     if args.n < 1:
         raise ValidationError(f"--n must be at least 1, got {args.n}")
     spec = load_spec(args.spec)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    write_run_info(out, {"command": NAME, "spec": spec.to_dict(), "files": list(args.files), "n": args.n,
-                         "seed": args.seed, "format": args.format, "keep_dofs": args.keep_dofs,
-                         "skeleton": args.skeleton})
-    man = Manifest(out / "manifest.jsonl", key="output")
-    written = skipped = failed = 0
-    worst = 0.0
-    clamped = 0
-    bar = tqdm(total=len(args.files) * args.n, desc="augment-ik", unit="motion", disable=args.no_progress)
-    for f in args.files:
-        src = Path(f)
-        suffix = src.suffix.lower() if args.format == "same" else "." + args.format
-        names = {k: f"{src.stem}_ik{k:03d}{suffix}" for k in range(args.n)}
-        todo = [k for k, nm in names.items() if not (nm in man and (out / nm).exists())]
-        skipped += args.n - len(todo)
-        bar.update(args.n - len(todo))
-        if not todo:
-            continue
-        try:
-            m = load_motion(src, skeleton=args.skeleton)
-            results = augment(m, spec, seed=args.seed, stream=_stream(src.stem), indices=todo)
-        except PhysaugError as e:
-            log.error("%s", e)
-            failed += len(todo)
-            bar.update(len(todo))
-            continue
-        eff = m.skeleton.index(spec.effector)
-        for r in results:
-            mo = project_to_dofs(r.motion, m.skeleton) if args.keep_dofs else r.motion
-            path = out / names[r.index]
-            save_motion(mo, path)
-            row = {"output": path.name, "source": str(src), "spec": spec.name, "spec_path": spec.path,
-                   "seed": args.seed, "stream": _stream(src.stem), "format": suffix[1:],
-                   "keep_dofs": bool(args.keep_dofs), "frames": mo.n_frames, **r.row()}
-            if not args.no_verify:
-                back = load_motion(path) if suffix != ".amc" else load_motion(path, skeleton=path.with_suffix(".asf"))
-                e = float(np.linalg.norm(back.positions()[r.keyframe, eff] - r.p_key))
-                row["key_error_written_mm"] = round(e * 1e3, 6)
-                worst = max(worst, e)
-            else:
-                worst = max(worst, r.key_error_m)
-            clamped += int(r.clamped)
-            man.append(row)
-            written += 1
-            bar.update(1)
-    bar.close()
-    print(f"augment-ik: {written} written, {skipped} already done, {failed} failed -> {out}/ "
-          f"(keyframe error max {worst * 1e3:.4f} mm, {clamped} targets clamped to reach)")
-    return 1 if failed else 0
+    base = output_names(args.files, "same" if args.format == "same" else "." + args.format)
+
+    def name(src, k):
+        b = Path(base[str(src)])
+        return b.with_name(f"{b.stem}_ik{k:03d}{b.suffix}").as_posix()
+
+    worst, clamped = [0.0], [0]
+
+    def check(item, path, mo, ctx):  # the keyframe error of the file as written, read back
+        r, eff = ctx
+        row = {"spec_path": spec.path, "format": path.suffix[1:], "keep_dofs": bool(args.keep_dofs),
+               "frames": mo.n_frames}
+        clamped[0] += int(r.clamped)
+        if args.no_verify:
+            worst[0] = max(worst[0], r.key_error_m)
+            return row
+        back = load_motion(path) if path.suffix != ".amc" else load_motion(path, skeleton=path.with_suffix(".asf"))
+        e = float(np.linalg.norm(back.positions()[r.keyframe, eff] - r.p_key))
+        worst[0] = max(worst[0], e)
+        return {**row, "key_error_written_mm": round(e * 1e3, 6)}
+
+    jobs = ik_jobs([(f, args.n) for f in dict.fromkeys(map(str, args.files))], lambda src: spec, name,
+                   seed=args.seed, options={"format": args.format, "keep_dofs": bool(args.keep_dofs)},
+                   skeleton=args.skeleton, keep_dofs=args.keep_dofs)
+    with open_batch(out, wait=args.wait) as batch:
+        write_run_info(out, {"command": NAME, "spec": spec.to_dict(), "files": list(args.files), "n": args.n,
+                             "seed": args.seed, "format": args.format, "keep_dofs": args.keep_dofs,
+                             "skeleton": args.skeleton})
+        tally, written = run_jobs(batch, jobs, progress=not args.no_progress, desc="augment-ik", check=check, log=log)
+    print(f"augment-ik: {written} written, {tally.skipped} already done, {tally.rejected + tally.failed} failed "
+          f"-> {out}/ (keyframe error max {worst[0] * 1e3:.4f} mm, {clamped[0]} targets clamped to reach)")
+    print(tally.line("augment-ik", out))
+    return tally.exit_code()

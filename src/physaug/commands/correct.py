@@ -1,13 +1,19 @@
 """``physaug correct FILES... --out DIR``: correct motions by physics (sampling-based tracking MPC, no training).
 
-Writes one corrected file per clip (the source's format by default), its per-frame
-curves (``DIR/curves/<stem>.npz``: reward, body-position error, MPJPE, qpos), a
-manifest row (``DIR/manifest.jsonl``: success, errors, plausibility before/after),
-``DIR/run.json`` and ``DIR/report.md`` with error-curve PNGs. Resumable; see docs/correct.md.
+Writes one corrected file per clip (the source's format by default), named by its
+path relative to the inputs' common folder (a clip that is not a success as
+``NAME.failed.EXT``, or not at all with ``--drop-failed``), its per-frame curves
+(``DIR/curves/<name>.npz``: reward, body-position error, MPJPE, qpos), a manifest
+row (``DIR/manifest.jsonl``: success, why not, errors, plausibility before/after),
+``DIR/run.json`` and ``DIR/report.md`` with error-curve PNGs. Resumable; one run
+per folder at a time. Exit status: 0 every clip succeeded, 1 none did, 3 some did.
+See docs/correct.md.
 """
 from __future__ import annotations
 
 import argparse
+
+from physaug.commands import add_batch_arguments
 
 NAME = "correct"
 HELP = "correct motions by physics: a simulated humanoid tracks them with a sampling-based MPC (no training)"
@@ -52,6 +58,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="height (m, up axis) of the floor the inputs were captured on, where it is known: 0 for "
                         "HDM05 and CMU (checked against their C3D markers). The manifest and report then also score "
                         "input and output against the floor each stands on (before_real_floor / after_real_floor)")
+    p.add_argument("--drop-failed", action="store_true",
+                   help="write no file for a clip that is not a success (default: NAME.failed.EXT)")
+    add_batch_arguments(p, limits=True)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -64,6 +73,7 @@ def parse_knobs(items) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from physaug.commands import input_limits
     from physaug.physics.correct.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
@@ -82,8 +92,9 @@ def run(args: argparse.Namespace) -> int:
     drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
-                        progress=not args.no_progress, policy=args.policy, input_floor=args.input_floor)
-    n_ok = sum(r["success"] for r in res["rows"])
-    print(f"correct: {res['written']} written ({n_ok} successes), {res['skipped']} already done, "
-          f"{res['rejected']} rejected -> {args.out}/ (report.md)")
-    return 1 if res["rejected"] else 0
+                        progress=not args.no_progress, policy=args.policy, input_floor=args.input_floor,
+                        limits=input_limits(args), drop_failed=args.drop_failed, wait=args.wait)
+    tally = res["tally"]
+    print(f"correct: {res['written']} corrected here, {res['rejected']} rejected here (report.md)")
+    print(tally.line("correct", args.out))
+    return tally.exit_code()

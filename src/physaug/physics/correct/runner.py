@@ -6,7 +6,9 @@
 writes every output atomically and appends its manifest row, so a cluster needs
 no shared file system, a rerun skips the clips the manifest lists whose files
 exist, and a killed run never leaves a partial file. A file that cannot be read
-or mapped gets a ``status: "rejected"`` row and the batch carries on.
+or mapped, or that no body can follow (:func:`physaug.io.batch.input_fault`), gets a
+``status: "rejected"`` row saying why, and the batch carries on. Names, manifest
+keys, the folder lock and the exit codes are those of :mod:`physaug.io.batch`.
 
 Seeds: clip ``f`` is corrected with ``seed_for(seed, stem)`` (crc32 of the stem
 mixed with the run seed), so its result does not depend on the order, the
@@ -18,7 +20,6 @@ import dataclasses
 import logging
 import os
 import time
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -26,6 +27,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from physaug.errors import PhysaugError, ValidationError
+from physaug.io.batch import seed_for  # noqa: F401 - the clip seed, part of this module's interface
 
 log = logging.getLogger("physaug.correct")
 
@@ -45,10 +47,6 @@ class Correction:
     floor: float  #: the input's estimated floor (source units, physaug Y): ``before`` is scored on it
     row: dict = field(default_factory=dict)
     floor_sim: float = float("nan")  #: the simulated floor plane in source units: ``after`` is scored on it
-
-
-def seed_for(seed: int, stem: str) -> int:
-    return (int(seed) * 1_000_003 + zlib.crc32(stem.encode("utf-8"))) % (2 ** 32)
 
 
 def load_input(path: str | Path, *, skeleton: str | Path | None = None, drop_first: bool | None = None):
@@ -271,8 +269,13 @@ def simulated_floor(rt, ref) -> float:
 # ---------------------------------------------------------------------------
 # batch
 # ---------------------------------------------------------------------------
+def _rejected(path: str, why: str, error: str | None = None) -> dict:
+    return {"status": "rejected", "path": path, "why": why, "error": error or why}
+
+
 def _compute(task: dict) -> dict:
     """Worker: correct one file; returns arrays + row (the driver writes). Never raises for bad input."""
+    from physaug.io.batch import InputLimits, input_fault
     from physaug.physics.correct.mpc import MPCConfig
 
     path = task["path"]
@@ -280,10 +283,17 @@ def _compute(task: dict) -> dict:
     try:
         cfg = MPCConfig.from_dict(task["config"])
         m = load_input(path, skeleton=task.get("skeleton"), drop_first=task.get("drop_first"))
+        fault = input_fault(m, InputLimits(**task["limits"]))
+        if fault is not None:
+            return _rejected(path, fault)
         c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"], policy=task.get("policy"),
                            input_floor=task.get("input_floor"))
     except (PhysaugError, ValueError, OSError) as e:
-        return {"status": "rejected", "error": f"{type(e).__name__}: {e}", "path": path}
+        msg = f"{type(e).__name__}: {e}"
+        return _rejected(path, "non-finite input" if "non-finite" in str(e) else f"unreadable input: {e}", msg)
+    except MemoryError:
+        return _rejected(path, "unreadable input: its header asks for more memory than there is",
+                         f"MemoryError: {path}: its header asks for more memory than there is")
     mo = c.motion
     return {"status": "ok", "path": path, "row": c.row, "wall_total_s": time.perf_counter() - t0,
             "motion": {"skeleton": mo.skeleton, "fps": mo.fps, "root_pos": mo.root_pos, "rotations": mo.rotations,
@@ -305,30 +315,42 @@ def _policy_residual(policy) -> bool:
 
 
 def output_name(path: str | Path, fmt: str) -> str:
+    """The output name of one input alone (its stem and the format's suffix); a batch names its outputs by
+    :func:`physaug.io.batch.output_names`."""
     p = Path(path)
     suffix = p.suffix.lower() if fmt == "same" else "." + fmt
     return f"{p.stem}{suffix}"
 
 
-def _write(out: Path, name: str, res: dict, man) -> dict:
+def why_failed(row: dict) -> str:
+    """The reason a corrected clip is not a success, for its manifest row (``fall``, ``drift``, ...)."""
+    return str(row.get("failure") or ("fall" if row.get("fell") else "not a success"))
+
+
+def _write(out: Path, item, res: dict, batch, *, drop_failed: bool = False) -> dict:
+    """Write a computed clip (its curves, then its motion: atomically) and append its row. A clip that is not a
+    success is written under :func:`physaug.io.batch.failed_name` (``drop_failed``: not written)."""
     from physaug.io import save_motion
     from physaug.io.atomic import atomic_write
+    from physaug.io.batch import failed_name
     from physaug.types import Motion
 
     mo = Motion(**res["motion"])
-    curves = out / "curves" / (Path(name).stem + ".npz")
-    curves.parent.mkdir(parents=True, exist_ok=True)
+    ok = bool(res["row"].get("success"))
+    name = item.name if ok else None if drop_failed else failed_name(item.name)
+    curves = out / "curves" / Path(item.name).with_suffix(".npz")
 
     def w(p):
         with open(p, "wb") as f:
             np.savez(f, **res["curves"])
 
     atomic_write(curves, w)
-    save_motion(mo, out / name)  # atomic per file (the ASF first, then the AMC)
-    row = {"output": name, "source": res["path"], "status": "ok", "curves": str(curves.relative_to(out)),
-           **res["row"]}
-    man.append(row)
-    return row
+    if name is not None:
+        save_motion(mo, out / name)  # atomic per file (the ASF first, then the AMC)
+    row = {"output": name, "status": "ok", "curves": curves.relative_to(out).as_posix(), **res["row"]}
+    if not ok:
+        row["why"] = why_failed(res["row"])
+    return batch.record(item, row)
 
 
 #: the settings that decide a corrected clip: a folder's clips are only resumed with the same ones (the thread and
@@ -365,24 +387,46 @@ def _check_resume_settings(out: Path, info: dict) -> None:
                               "rerun with the settings in its run.json to resume it, or write to a new --out")
 
 
+def _items(files: Sequence[str | Path], fmt: str, options: dict, skeleton) -> list:
+    """One :class:`physaug.io.batch.Item` per distinct input file (a file given twice, however spelled, once)."""
+    from physaug.io.batch import Item, content_key, output_names, seed_for, skeleton_file
+
+    names = output_names(files, "same" if fmt == "same" else "." + fmt)
+    items, seen = [], set()
+    for f in files:
+        opts = {**options, "seed": seed_for(options["seed"], Path(f).stem)}
+        key = content_key({"input": f, "asf": skeleton_file(f, skeleton)}, opts)
+        if key not in seen:
+            seen.add(key)
+            items.append(Item(name=names[str(f)], key=key, source=str(f)))
+    return items
+
+
 def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, seed: int = 0, method: str = "mpc",
                   fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
                   drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None,
-                  input_floor: float | None = None) -> dict:
-    """Correct ``files`` into ``out`` (resumable). Returns counts and the rows of this run. ``input_floor``: see
-    :func:`correct_motion` (the same for every file)."""
+                  input_floor: float | None = None, limits=None, drop_failed: bool = False,
+                  wait: bool = False) -> dict:
+    """Correct ``files`` into ``out`` (resumable, one writer at a time). Returns counts, the rows of this run and
+    the :class:`physaug.io.batch.Tally` of all the files (``tally.exit_code()``). ``input_floor``: see
+    :func:`correct_motion` (the same for every file); ``limits``: an :class:`physaug.io.batch.InputLimits`
+    (inputs beyond them are rejected before simulation); ``drop_failed``: write no file for a clip that is not a
+    success (else it is written as ``NAME.failed.EXT``); ``wait``: wait for another run writing to ``out``."""
     from tqdm import tqdm
 
-    from physaug.io.manifest import Manifest, write_run_info
+    from physaug.io.batch import Batch, BatchError, FolderLock, InputLimits, make_folder, os_error_line, \
+        remove_stale_temps, run_tasks
+    from physaug.io.batch import file_digest
+    from physaug.io.manifest import write_run_info
     from physaug.physics.correct.mpc import MPCConfig
 
     cfg = config or MPCConfig()
     cfg.validate()
+    limits = (limits or InputLimits()).validate()
     input_floor = _input_floor(input_floor)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     if workers < 1:
         raise ValidationError(f"correct: --workers must be >= 1, got {workers}")
+    out = make_folder(out)
     if workers > 1 and ray_address is None:
         cfg = dataclasses.replace(cfg, nthread=max(1, cfg.nthread // workers))
     info = {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
@@ -390,65 +434,55 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
             "ray_address": ray_address, "skeleton": str(skeleton) if skeleton else None,
             "drop_first": drop_first, "policy": str(policy) if policy else None,
             "residual_forces": _policy_residual(policy) if method == "ppo" else False,
-            "input_floor": None if input_floor is None else float(input_floor)}
-    man = Manifest(out / "manifest.jsonl", key="source")
-    if man.rows:
-        _check_resume_settings(out, info)
-    write_run_info(out, info)
-    by_source = {r["source"]: r for r in man.rows}
-    tasks, skipped = [], 0
-    for f in files:
-        name = output_name(f, fmt)
-        r = by_source.get(str(f))
-        if r is not None and (r.get("status") == "rejected" or (out / r.get("output", name)).exists()):
-            skipped += 1
-            continue
-        tasks.append({"path": str(f), "name": name, "config": cfg.to_dict(), "seed": seed_for(seed, Path(f).stem),
-                      "method": method, "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None, "drop_first": drop_first,
-                      "input_floor": info["input_floor"]})
-    done_rows, rejected = [], 0
-    bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
+            "input_floor": None if input_floor is None else float(input_floor), "limits": limits.to_dict()}
+    options = {"method": method, "config": {k: v for k, v in cfg.to_dict().items() if k != "nthread"},
+               "seed": seed, "format": fmt, "drop_first": drop_first, "input_floor": info["input_floor"],
+               "policy": file_digest(policy) if isinstance(policy, (str, os.PathLike)) else None}
+    with FolderLock(out, wait=wait):
+        remove_stale_temps(out)
+        batch = Batch(out)
+        if batch.manifest.rows:
+            _check_resume_settings(out, info)
+        write_run_info(out, info)
+        items = _items(files, fmt, options, skeleton)
+        tasks, skipped = [], 0
+        for it in items:
+            row = batch.done(it)
+            if row is not None and not (row.get("status") == "rejected" and row.get("limits") not in
+                                        (None, limits.to_dict())):
+                skipped += 1
+                continue
+            tasks.append({"item": it, "path": it.source, "config": cfg.to_dict(),
+                          "seed": seed_for(seed, Path(it.source).stem), "method": method,
+                          "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None,
+                          "drop_first": drop_first, "input_floor": info["input_floor"], "limits": limits.to_dict()})
+        done_rows, rejected = [], 0
+        bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
 
-    def handle(task, res):
-        nonlocal rejected
-        if res["status"] != "ok":
-            log.error("%s: rejected: %s", task["path"], res["error"])
-            man.append({"source": task["path"], "output": None, "status": "rejected", "error": res["error"]})
-            rejected += 1
-        else:
-            done_rows.append(_write(out, task["name"], res, man))
-        bar.update(1)
+        def handle(task, res):
+            nonlocal rejected
+            it = task["item"]
+            try:
+                if res["status"] != "ok":
+                    log.error("%s: rejected: %s", task["path"], res["error"])
+                    batch.record(it, {"output": None, "status": "rejected", "why": res["why"], "error": res["error"],
+                                      "limits": task["limits"]})
+                    rejected += 1
+                else:
+                    done_rows.append(_write(out, it, res, batch, drop_failed=drop_failed))
+            except OSError as e:
+                raise BatchError(os_error_line(e)) from None
+            bar.update(1)
 
-    t0 = time.perf_counter()
-    if ray_address is not None:
-        import ray
+        t0 = time.perf_counter()
+        run_tasks(tasks, _compute_ray if ray_address is not None else _compute, handle, workers=workers,
+                  ray_address=ray_address, ray_cpus=max(1, cfg.nthread))
+        bar.close()
+        wall = time.perf_counter() - t0
+        if report:
+            from physaug.physics.correct.report import write_report
 
-        if not ray.is_initialized():
-            if ray_address == "local":
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(address=ray_address, log_to_driver=False)
-        remote = ray.remote(num_cpus=max(1, cfg.nthread))(_compute_ray)
-        pending = {remote.remote(t): t for t in tasks}
-        while pending:
-            ready, _ = ray.wait(list(pending), num_returns=1)
-            for ref in ready:
-                handle(pending.pop(ref), ray.get(ref))
-    elif workers > 1 and len(tasks) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-            futs = {ex.submit(_compute, t): t for t in tasks}
-            for fu in as_completed(futs):
-                handle(futs[fu], fu.result())
-    else:
-        for t in tasks:
-            handle(t, _compute(t))
-    bar.close()
-    wall = time.perf_counter() - t0
-    if report:
-        from physaug.physics.correct.report import write_report
-
-        write_report(out)
-    return {"written": len(done_rows), "skipped": skipped, "rejected": rejected, "rows": done_rows, "wall_s": wall}
+            write_report(out)
+        tally = batch.tally(items, skipped)
+    return {"written": len(done_rows), "skipped": skipped, "rejected": rejected, "rows": done_rows, "wall_s": wall,
+            "failed": sum(not r.get("success") for r in done_rows), "tally": tally}
