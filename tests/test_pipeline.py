@@ -26,6 +26,8 @@ OVERRIDES = {
     "report.examples": 1,
 }
 TIMING = ("wall_s", "wall_total_s", "realtime_factor", "curves")  # measured times, not results
+# manifest keys hash the inputs' bytes, and a model.pt trained here records its training time
+KEYS = ("key",)
 MPC = {"samples": 8, "horizon": 4, "knots": 2, "nthread": 1}
 
 
@@ -53,7 +55,7 @@ def _digest(out: Path) -> dict[str, str]:
         rows = [json.loads(l) for l in m.read_text().splitlines() if l.strip()]
         keys = [r.get("output") or r.get("source") for r in rows]
         assert len(keys) == len(set(keys)), f"duplicate rows in {m}"
-        stable = [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+        stable = [{k: v for k, v in r.items() if k not in TIMING + KEYS} for r in rows]
         text = json.dumps(sorted(stable, key=str), sort_keys=True, default=str).replace(str(out), "<OUT>")
         d[str(m.relative_to(out))] = text
     return d

@@ -71,6 +71,15 @@ def main(argv: list[str] | None = None) -> int:
     except PhysaugError as e:
         print(f"physaug {args.command}: error: {e}", file=sys.stderr)
         return 1
+    except OSError as e:  # a system fault (permissions, a file where a folder should be, a full disk): one line
+        from physaug.io.batch import os_error_line
+
+        print(f"physaug {args.command}: error: {os_error_line(e)}", file=sys.stderr)
+        return 1
+    except MemoryError:
+        print(f"physaug {args.command}: error: out of memory (an input whose header asks for too much?)",
+              file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"physaug {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import shutil
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -120,35 +119,6 @@ _SECTIONS = {"data": DataConfig, "ik": IKConfig, "cvae": CVAEStageConfig, "corre
              "filter": FilterConfig, "export": ExportConfig, "report": ReportConfig}
 
 
-def _coerce(cls: type, key: str, value: Any, where: str) -> Any:
-    f = {x.name: x for x in dataclasses.fields(cls)}.get(key)
-    if f is None:
-        raise ValidationError(f"{where}: unknown key {key!r} (known: {', '.join(x.name for x in dataclasses.fields(cls))})")
-    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-    try:
-        if isinstance(default, bool):
-            if isinstance(value, str):
-                if value.lower() not in ("true", "false", "1", "0", "yes", "no"):
-                    raise ValueError(value)
-                return value.lower() in ("true", "1", "yes")
-            return bool(value)
-        if isinstance(default, int):
-            return int(value)
-        if isinstance(default, float):
-            return float(value)
-        if isinstance(default, list) and isinstance(value, str):
-            return [v.strip() for v in value.split(",") if v.strip()]
-        if isinstance(default, dict) and not isinstance(value, dict):
-            import json
-
-            value = json.loads(value) if isinstance(value, str) else value
-            if not isinstance(value, dict):
-                raise ValueError(value)
-    except (TypeError, ValueError):  # json.JSONDecodeError is a ValueError
-        raise ValidationError(f"{where}: {key} = {value!r} is not a {type(default).__name__}") from None
-    return value
-
-
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PipelineConfig:
     """Read a pipeline TOML (see configs/hdm05.toml) and apply ``overrides`` (``{"ik.n_per_source": 2}``)."""
     raw: dict[str, Any] = {}
@@ -159,25 +129,34 @@ def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | N
         p = Path(path)
         raw = read_toml(p, "pipeline config")
         base = str(p.resolve().parent.parent if p.resolve().parent.name == "configs" else p.resolve().parent)
+    from physaug.fields import parse_fields
+
     cfg = PipelineConfig(base_dir=base)
+    where = f"{path}" if path is not None else "config"
+    top = {}
     for k, v in raw.items():
         if k in _SECTIONS:
             if not isinstance(v, dict):
-                raise ValidationError(f"config [{k}] must be a table")
+                raise ValidationError(f"{where}: [{k}] must be a table")
             sec = getattr(cfg, k)
-            for kk, vv in v.items():
-                setattr(sec, kk, _coerce(type(sec), kk, vv, f"config [{k}]"))
+            for kk, vv in parse_fields(type(sec), v, f"{where} [{k}]").items():
+                setattr(sec, kk, vv)
         else:
-            setattr(cfg, k, _coerce(PipelineConfig, k, v, "config"))
+            top[k] = v
+    for k, v in parse_fields(PipelineConfig, {k: v for k, v in top.items()}, where).items():
+        if k in _SECTIONS:
+            raise ValidationError(f"{where}: {k} must be a table")
+        setattr(cfg, k, v)
     for dotted, v in (overrides or {}).items():
-        if "." in dotted:
-            s, kk = dotted.split(".", 1)
-            if s not in _SECTIONS:
-                raise ValidationError(f"--set {dotted}: unknown section {s!r}")
-            sec = getattr(cfg, s)
-            setattr(sec, kk, _coerce(type(sec), kk, v, f"--set {dotted}"))
-        else:
-            setattr(cfg, dotted, _coerce(PipelineConfig, dotted, v, f"--set {dotted}"))
+        # a string is command-line text (--set ik.n_per_source=2): read as JSON where the field is not a string
+        s, _, kk = dotted.rpartition(".")
+        if s and s not in _SECTIONS:
+            raise ValidationError(f"--set {dotted}: unknown section {s!r} (known: {', '.join(_SECTIONS)})")
+        target = getattr(cfg, s) if s else cfg
+        if not s and kk in _SECTIONS:
+            raise ValidationError(f"--set {dotted}: {kk} is a section; set its keys ({kk}.KEY=VALUE)")
+        for key, val in parse_fields(type(target), {kk: v}, f"--set {dotted}", text=True).items():
+            setattr(target, key, val)
     if cfg.correct.method not in ("mpc", "ppo"):
         raise ValidationError(f"correct.method must be 'mpc' or 'ppo', got {cfg.correct.method!r}")
     if cfg.export.format not in ("same", "amc", "bvh", "npz"):
@@ -188,10 +167,6 @@ def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | N
 # ---------------------------------------------------------------------------
 # helpers
 # ---------------------------------------------------------------------------
-def _stream(name: str) -> int:
-    return zlib.crc32(name.encode("utf-8"))
-
-
 def _suffix(cfg: PipelineConfig, source_suffix: str) -> str:
     return source_suffix if cfg.export.format == "same" else "." + cfg.export.format
 
@@ -203,12 +178,6 @@ def _load(path: Path):
     return load_motion(path, skeleton=asf if path.suffix.lower() == ".amc" and asf.exists() else None)
 
 
-def _save(motion, path: Path) -> None:
-    from physaug.io import save_motion
-
-    save_motion(motion, path)
-
-
 def _copy_motion_file(src: Path, dst: Path) -> None:
     """Copy a motion file (and its ASF for AMC), atomically."""
     from physaug.io.atomic import atomic_write
@@ -216,10 +185,6 @@ def _copy_motion_file(src: Path, dst: Path) -> None:
     atomic_write(dst, lambda t: shutil.copyfile(src, t))
     if src.suffix.lower() == ".amc" and src.with_suffix(".asf").exists():
         atomic_write(dst.with_suffix(".asf"), lambda t: shutil.copyfile(src.with_suffix(".asf"), t))
-
-
-def _done(man, name: str, folder: Path) -> bool:
-    return name in man and (folder / name).exists()
 
 
 @dataclass
@@ -265,54 +230,31 @@ def stage_sources(ctx: Context) -> None:
 
 
 def stage_ik(ctx: Context) -> None:
-    from tqdm import tqdm
-
-    from physaug.augment.ik import augment, load_spec
-    from physaug.io.manifest import Manifest
+    from physaug.augment.ik import load_spec
+    from physaug.batch import ik_jobs
+    from physaug.io.batch import open_batch, run_jobs
 
     cfg = ctx.cfg
-    root = ctx.out / "ik"
-    man = Manifest(root / "manifest.jsonl", key="output")
     specs = {k: load_spec(cfg.path(v)) for k, v in cfg.ik.specs.items() if k in ctx.classes}
     todo_sources = [c for c in ctx.sources if c.label in specs]
-    n = cfg.ik.n_per_source
-    bar = tqdm(total=len(todo_sources) * n, desc="ik", unit="motion", disable=not ctx.progress)
-    failed = 0
-    for c in todo_sources:
-        src = Path(c.path)
-        suf = _suffix(cfg, src.suffix.lower())
-        names = {k: f"{c.label}/{src.stem}_ik{k:03d}{suf}" for k in range(n)}
-        todo = [k for k, nm in names.items() if not _done(man, nm, root)]
-        bar.update(n - len(todo))
-        if not todo:
-            continue
-        try:
-            m = _load(src)
-            results = augment(m, specs[c.label], seed=cfg.seed, stream=_stream(src.stem), indices=todo)
-        except PhysaugError as e:
-            log.error("ik: %s", e)
-            for k in todo:
-                man.append({"output": names[k], "source": str(src), "label": c.label, "method": "ik",
-                            "error": str(e)})
-            failed += len(todo)
-            bar.update(len(todo))
-            continue
-        for r in results:
-            path = root / names[r.index]
-            _save(r.motion, path)
-            man.append({"output": names[r.index], "source": str(src), "label": c.label, "actor": c.actor,
-                        "method": "ik", "spec": specs[c.label].name, "seed": cfg.seed, "stream": _stream(src.stem),
-                        **r.row()})
-            bar.update(1)
-    bar.close()
-    ctx.stats["ik"] = {"written": sum(1 for r in man.rows if "error" not in r), "failed": failed}
+    by_path = {str(c.path): c for c in todo_sources}
+
+    def name(src, k):
+        c = by_path[src]
+        return f"{c.label}/{Path(src).stem}_ik{k:03d}{_suffix(cfg, Path(src).suffix.lower())}"
+
+    jobs = ik_jobs([(str(c.path), cfg.ik.n_per_source) for c in todo_sources], lambda src: specs[by_path[src].label],
+                   name, seed=cfg.seed, options={"format": cfg.export.format}, skeleton=None,
+                   row_of=lambda src: {"label": by_path[src].label, "actor": by_path[src].actor, "method": "ik"})
+    with open_batch(ctx.out / "ik") as batch:
+        tally, _ = run_jobs(batch, jobs, progress=ctx.progress, desc="ik", log=log)
+    ctx.stats["ik"] = {"written": tally.succeeded, "failed": tally.rejected + tally.failed}
 
 
 def stage_cvae(ctx: Context) -> None:
-    from tqdm import tqdm
-
-    from physaug.augment.cvae.sample import generate, load_model
-    from physaug.io.manifest import Manifest
+    from physaug.augment.cvae.sample import load_model
+    from physaug.batch import cvae_job
+    from physaug.io.batch import open_batch, run_jobs, seed_for
 
     cfg = ctx.cfg
     root = ctx.out / "cvae"
@@ -333,33 +275,21 @@ def stage_cvae(ctx: Context) -> None:
             ccfg = cvae_config(preset, **over)
             train(ctx.sources, ctx.classes, ccfg, root / "model", progress=ctx.progress)
     bundle = load_model(model_path)
-    man = Manifest(root / "manifest.jsonl", key="output")
     suf = _suffix(cfg, Path(ctx.sources[0].path).suffix.lower())
     ref_actor = ctx.sources[0].actor or "xx"
     n = cfg.cvae.n_per_class
-    bar = tqdm(total=len(ctx.classes) * n, desc="cvae", unit="motion", disable=not ctx.progress)
+    jobs = []
     for label in ctx.classes:
         if label not in bundle.classes:
             log.warning("cvae: model %s has no class %r; skipped", model_path, label)
-            bar.update(n)
             continue
         names = [f"{label}/HDM_{ref_actor}_{label}_{k:03d}_{int(cfg.data.fps)}_cvae{suf}" for k in range(n)]
-        if all(_done(man, nm, root) for nm in names):
-            bar.update(n)
-            continue
-        seed = (cfg.seed * 1_000_003 + _stream(label)) % (2**31)
-        motions = generate(bundle, label, n, seed, fps=cfg.data.fps)
-        for k, (nm, m) in enumerate(zip(names, motions)):
-            if _done(man, nm, root):
-                bar.update(1)
-                continue
-            m = m.replace(actor=None, source=str(model_path))
-            _save(m, root / nm)
-            man.append({"output": nm, "source": str(model_path), "label": label, "method": "cvae",
-                        "seed": seed, "index": k, "frames": m.n_frames})
-            bar.update(1)
-    bar.close()
-    ctx.stats["cvae"] = {"written": len(man.rows), "model": str(model_path)}
+        jobs.append(cvae_job(bundle, label, names, seed=seed_for(cfg.seed, label, bits=31), model_path=model_path,
+                             fps=cfg.data.fps, options={"format": suf},
+                             motion=lambda m: m.replace(actor=None, source=str(model_path))))
+    with open_batch(root) as batch:
+        tally, _ = run_jobs(batch, jobs, progress=ctx.progress, desc="cvae", log=log)
+    ctx.stats["cvae"] = {"written": tally.succeeded, "model": str(model_path)}
 
 
 def _recogniser(ctx: Context):
@@ -383,7 +313,7 @@ def _generated(ctx: Context) -> list[tuple[str, Path, dict]]:
     items = []
     for stage in ("ik", "cvae"):
         for r in read_manifest(ctx.out / stage / "manifest.jsonl"):
-            if "error" not in r:
+            if r.get("status", "ok") == "ok" and r.get("output"):
                 items.append((stage, ctx.out / stage / r["output"], r))
     return items
 
@@ -494,10 +424,16 @@ STAGES = ("sources", "ik", "cvae", "correct", "dataset", "report")
 
 def run(cfg: PipelineConfig, *, progress: bool = True, stop_after: str | None = None) -> Context:
     """Run (or resume) the pipeline; returns the context with per-stage statistics."""
+    from physaug.io.batch import FolderLock, make_folder
+
+    out = make_folder(cfg.out)
+    with FolderLock(out):  # one run per folder (each stage's folder is locked again by its own batch)
+        return _run_stages(cfg, out, progress=progress, stop_after=stop_after)
+
+
+def _run_stages(cfg: PipelineConfig, out: Path, *, progress: bool, stop_after: str | None) -> Context:
     from physaug.io.manifest import write_run_info
 
-    out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
     write_run_info(out, cfg.to_dict())
     ctx = Context(cfg, out, progress)
     steps: list[tuple[str, Callable[[], None]]] = [("sources", lambda: stage_sources(ctx))]

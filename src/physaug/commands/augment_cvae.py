@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import argparse
 
+from physaug.commands import add_batch_arguments
+
 NAME = "augment-cvae"
-HELP = "generate N motions of a class with a trained CVAE; writes files and manifest.jsonl rows"
+HELP = "generate N motions of a class with a trained CVAE; writes files and manifest.jsonl rows (exit 0: all written)"
 ORDER = 41
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -16,6 +18,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--format", choices=["amc", "bvh", "npz"], help="file format (default: the training data's)")
     p.add_argument("--skeleton", help="decode onto this skeleton file (ASF/BVH/npz) instead of the model's reference")
     p.add_argument("--fps", type=float, help="output frame rate (default: the training data's, e.g. 120)")
+    add_batch_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,12 +27,12 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
-    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.augment.cvae.sample import load_model
     from physaug.augment.cvae.train import versions
+    from physaug.batch import cvae_job
     from physaug.errors import ValidationError
-    from physaug.io import save_motion
     from physaug.io.atomic import atomic_write_json
-    from physaug.io.manifest import Manifest
+    from physaug.io.batch import open_batch, run_jobs
 
     if args.n < 1:
         raise ValidationError(f"--n must be >= 1, got {args.n}")
@@ -48,23 +51,23 @@ def run(args: argparse.Namespace) -> int:
             from physaug.io import load_motion
 
             sk = load_motion(args.skeleton).skeleton
-    motions = generate(b, args.label, args.n, args.seed, skeleton=sk, fps=fps)
     out = Path(args.out)
-    man = Manifest(out / "manifest.jsonl", key="id")
-    written = 0
-    for i, m in enumerate(motions):
-        rel = (Path(args.label) / f"cvae_{args.label}_s{args.seed}_{i:04d}.{fmt}").as_posix()
-        if rel in man and (out / rel).is_file():
-            continue  # done by an earlier (perhaps interrupted) run with the same seed
-        save_motion(m, out / rel)
-        man.append({"id": rel, "path": rel, "label": args.label, "method": "cvae", "seed": args.seed, "index": i,
-                    "model": str(Path(args.model).resolve()), "model_epoch": b.epoch, "skeleton": m.skeleton.name,
-                    "frames": m.n_frames, "fps": m.fps})
-        written += 1
-    atomic_write_json(out / f"augment_cvae_{args.label}_s{args.seed}.json",
-                      {"args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
-                       "model_epoch": b.epoch, "model_config": b.config, "format": fmt, "fps": fps,
-                       "versions": versions()})
-    print(json.dumps({"written": written, "skipped": len(motions) - written, "out": str(out),
+    names = [(Path(args.label) / f"cvae_{args.label}_s{args.seed}_{i:04d}.{fmt}").as_posix() for i in range(args.n)]
+    model = str(Path(args.model).resolve())
+    job = cvae_job(b, args.label, names, seed=args.seed, model_path=args.model, fps=fps, skeleton=sk,
+                   skeleton_path=args.skeleton, options={"format": fmt},
+                   row={"model": model, "model_epoch": b.epoch})
+
+    def check(item, path, m, ctx):
+        return {"path": item.name, "skeleton": m.skeleton.name, "fps": m.fps}
+
+    with open_batch(out, wait=args.wait) as batch:
+        tally, written = run_jobs(batch, [job], progress=False, desc="augment-cvae", check=check)
+        atomic_write_json(out / f"augment_cvae_{args.label}_s{args.seed}.json",
+                          {"args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
+                           "model_epoch": b.epoch, "model_config": b.config, "format": fmt, "fps": fps,
+                           "versions": versions()})
+    print(json.dumps({"written": written, "skipped": tally.skipped, "out": str(out),
                       "manifest": str(out / "manifest.jsonl")}))
-    return 0
+    print(tally.line("augment-cvae", out))
+    return tally.exit_code()

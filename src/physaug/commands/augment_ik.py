@@ -40,42 +40,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None, keep_dofs: bool = False,
-            row_of=None) -> list:
-    """One :class:`physaug.io.batch.Job` per ``(source path, n)``: ``n`` IK motions, item ``k`` named
-    ``names(src, k)``; the context of each is ``(IKResult, effector index)``.
-
-    ``spec_of(src)``: its IKSpec; ``options``: what else changes the output (``n`` does not: motion ``k`` is the
-    same however many are made); ``row_of(src)``: extra manifest fields. The command and the pipeline share it."""
-    from pathlib import Path
-
-    from physaug.augment.ik import augment, project_to_dofs
-    from physaug.io import load_motion
-    from physaug.io.batch import Item, Job, content_key, skeleton_file, stream_of
-
-    jobs = []
-    for src, n in sources:
-        spec = spec_of(src)
-        stream = stream_of(Path(src).stem)
-        sdict = {k: v for k, v in spec.to_dict().items() if k != "path"}
-        inputs = {"input": src, "asf": skeleton_file(src, skeleton)}
-        items = tuple(Item(name=names(src, k), source=str(src),
-                           key=content_key(inputs, {**options, "spec": sdict, "seed": seed, "stream": stream, "k": k}))
-                      for k in range(n))
-        extra = dict(row_of(src)) if row_of else {}
-
-        def make(todo, src=src, spec=spec, stream=stream, extra=extra):
-            m = load_motion(src, skeleton=skeleton)
-            eff = m.skeleton.index(spec.effector)
-            for r in augment(m, spec, seed=seed, stream=stream, indices=todo):
-                mo = project_to_dofs(r.motion, m.skeleton) if keep_dofs else r.motion
-                yield r.index, mo, {"source": str(src), **extra, "spec": spec.name, "seed": seed, "stream": stream,
-                                    **r.row()}, (r, eff)
-
-        jobs.append(Job(items=items, make=make))
-    return jobs
-
-
 def run(args: argparse.Namespace) -> int:
     import logging
     from pathlib import Path
@@ -85,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from physaug.augment.ik import load_spec
     from physaug.errors import ValidationError
     from physaug.io import load_motion
+    from physaug.batch import ik_jobs
     from physaug.io.batch import open_batch, output_names, run_jobs
     from physaug.io.manifest import write_run_info
 

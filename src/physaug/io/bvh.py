@@ -31,6 +31,12 @@ _ROT = {"xrotation": "x", "yrotation": "y", "zrotation": "z"}
 _POS = {"xposition": 0, "yposition": 1, "zposition": 2}
 
 
+#: the frame times a BVH header may declare (s): 10 kHz to 1 Hz (an absurd one would ask for huge arrays when the
+#: motion is resampled)
+MIN_FRAME_TIME = 1e-4
+MAX_FRAME_TIME = 1.0
+
+
 def _tokens(lines: list[str], start: int, stop: int):
     for i in range(start, stop):
         s = lines[i]
@@ -174,8 +180,10 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
     except ValueError:
         raise FormatError(path, f"'Frames: {hdr['frames'][0]}' is not a whole number", hdr["frames"][1]) from None
     dt = to_float(hdr["frame time"][0], path, hdr["frame time"][1], "Frame Time")
-    if dt <= 0:
-        raise FormatError(path, f"Frame Time must be positive, got {dt}", hdr["frame time"][1])
+    if not MIN_FRAME_TIME <= dt <= MAX_FRAME_TIME:
+        raise FormatError(path, f"Frame Time {dt:g} s is outside {MIN_FRAME_TIME:g}..{MAX_FRAME_TIME:g} s "
+                                f"({1 / MAX_FRAME_TIME:g} to {1 / MIN_FRAME_TIME:g} frames per second)",
+                          hdr["frame time"][1])
     if n_frames < 1:
         raise FormatError(path, f"'Frames: {n_frames}': no frames", hdr["frames"][1])
     data_lines = []

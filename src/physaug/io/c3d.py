@@ -35,6 +35,28 @@ class Markers:
     units: str
 
 
+def _check_size(path: Path) -> None:
+    """Refuse a file shorter than its header's frames need (ezc3d reads a truncated file as a shorter one)."""
+    import struct
+
+    raw = path.read_bytes()
+    if len(raw) < 512:
+        raise FormatError(path, f"{len(raw)} bytes: shorter than a C3D header (truncated file?)")
+    pblock = raw[0]
+    proc = raw[(pblock - 1) * 512 + 3] if 0 < pblock and len(raw) >= pblock * 512 else 84
+    end = ">" if proc == 86 else "<"  # 84 Intel, 85 DEC: little-endian words; 86 MIPS: big-endian
+    n_pts, n_analog, first, last = struct.unpack(end + "4H", raw[2:10])
+    scale = struct.unpack(end + "f", raw[12:16])[0] if proc != 85 else -1.0  # DEC floats: assume real data
+    data_start = struct.unpack(end + "H", raw[16:18])[0]
+    word = 4 if scale < 0 else 2
+    frames = last - first + 1
+    need = (data_start - 1) * 512 + frames * (n_pts * 4 + n_analog) * word
+    if data_start >= 1 and frames > 0 and len(raw) < need:
+        have = max(0, (len(raw) - (data_start - 1) * 512) // max(1, (n_pts * 4 + n_analog) * word))
+        raise FormatError(path, f"its header declares {frames} frames but the file holds {have} "
+                                f"({len(raw)} of {need} bytes: truncated file?)")
+
+
 def load_c3d(path: str | Path) -> Markers:
     path = Path(path)
     if not path.is_file():
@@ -57,6 +79,7 @@ def load_c3d(path: str | Path) -> Markers:
     units = str(params.get("UNITS", {}).get("value", ["mm"])[0]).strip().lower() or "mm"
     rate = float(params["RATE"]["value"][0])
     first = int(c["header"]["points"]["first_frame"])
+    _check_size(path)
     xyz = pts[:3].transpose(2, 1, 0) * _UNIT.get(units, 1e-3)
     # ezc3d marks missing points with NaN already; also treat exact zeros as missing
     missing = np.all(xyz == 0.0, axis=-1)

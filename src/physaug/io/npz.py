@@ -69,6 +69,8 @@ def load_npz(path: str | Path) -> Motion:
     except FileNotFoundError:
         raise FormatError(path, "file not found") from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        if "pickle" in str(e).lower():  # numpy takes any file that is neither zip nor .npy for a pickle
+            raise FormatError(path, "not an npz file (not a zip archive of arrays)") from None
         raise FormatError(path, f"not a readable npz file ({e})") from None
     try:
         with z:
