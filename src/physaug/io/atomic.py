@@ -28,10 +28,20 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
         write(tmp_p)
         os.chmod(tmp_p, 0o666 & ~_umask())  # mkstemp makes 0600 files; give the usual permissions
         os.replace(tmp_p, path)
+    except OSError as e:
+        tmp_p.unlink(missing_ok=True)
+        raise named(e, path) from None
     except BaseException:
         tmp_p.unlink(missing_ok=True)
         raise
     return path
+
+
+def named(e: OSError, path: str | Path) -> OSError:
+    """``e`` with ``path`` as its file name where it has none (a failed ``write`` names no file)."""
+    if e.filename is not None or e.errno is None:
+        return e
+    return type(e)(e.errno, e.strerror, str(path))
 
 
 def atomic_write_text(path: str | Path, text: str, encoding: str = "utf-8") -> Path:

@@ -63,10 +63,15 @@ class Manifest:
         if self.key not in row:
             raise KeyError(f"manifest row lacks its key {self.key!r}")
         line = json.dumps(dict(row), sort_keys=True, default=_jsonable) + "\n"
-        with open(self.path, "a", encoding="utf-8") as f:
-            f.write(line)
-            f.flush()
-            os.fsync(f.fileno())
+        try:
+            with open(self.path, "a", encoding="utf-8") as f:
+                f.write(line)
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as e:
+            from physaug.io.atomic import named
+
+            raise named(e, self.path) from None
         self.rows.append(dict(row))
         self.done.add(row[self.key])
 
