@@ -43,7 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Run 'physaug COMMAND --help' for the options of a command.\n\n"
                "Environment: PHYSAUG_PORTABLE_NUMERICS=1 holds torch's MKL and oneDNN kernels to AVX2, so that a\n"
                "seed trains the same network on AVX2 and AVX-512 CPUs (checked: CVAE, PPO, GRU predictor), at AVX2\n"
-               "speed (docs/pipeline.md).",
+               "speed (docs/pipeline.md).\n\n"
+               "Exit status: 0 success; 1 an error, or a batch command (augment-ik, augment-cvae, correct) none of\n"
+               "whose items succeeded; 3 a batch command some of whose items failed or were rejected (its last\n"
+               "line gives the counts); 2 a usage error; 130 interrupted.",
     )
     p.add_argument("--version", action="version", version=f"physaug {__version__}")
     p.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
