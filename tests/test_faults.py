@@ -5,7 +5,6 @@ workers die with their parent, and the readers refuse absurd or truncated files.
 from __future__ import annotations
 
 import dataclasses
-import json
 import os
 import resource
 import shutil

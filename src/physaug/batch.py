@@ -6,7 +6,7 @@ the loop (skip what is done, load, generate, save, append a row) is written once
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 
 def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None, keep_dofs: bool = False,

@@ -30,7 +30,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from physaug.errors import PhysaugError, ValidationError
+from physaug.errors import ValidationError
 
 log = logging.getLogger("physaug.pipeline")
 

@@ -389,7 +389,7 @@ def _check_resume_settings(out: Path, info: dict) -> None:
 
 def _items(files: Sequence[str | Path], fmt: str, options: dict, skeleton) -> list:
     """One :class:`physaug.io.batch.Item` per distinct input file (a file given twice, however spelled, once)."""
-    from physaug.io.batch import Item, content_key, output_names, seed_for, skeleton_file
+    from physaug.io.batch import Item, content_key, output_names, skeleton_file
 
     names = output_names(files, "same" if fmt == "same" else "." + fmt)
     items, seen = [], set()
@@ -414,9 +414,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     success (else it is written as ``NAME.failed.EXT``); ``wait``: wait for another run writing to ``out``."""
     from tqdm import tqdm
 
-    from physaug.io.batch import Batch, BatchError, FolderLock, InputLimits, make_folder, os_error_line, \
-        remove_stale_temps, run_tasks
-    from physaug.io.batch import file_digest
+    from physaug.io.batch import BatchError, InputLimits, file_digest, open_batch, os_error_line, run_tasks
     from physaug.io.manifest import write_run_info
     from physaug.physics.correct.mpc import MPCConfig
 
@@ -426,7 +424,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     input_floor = _input_floor(input_floor)
     if workers < 1:
         raise ValidationError(f"correct: --workers must be >= 1, got {workers}")
-    out = make_folder(out)
+    out = Path(out)
     if workers > 1 and ray_address is None:
         cfg = dataclasses.replace(cfg, nthread=max(1, cfg.nthread // workers))
     info = {"command": "correct", "method": method, "config": cfg.to_dict(), "seed": seed,
@@ -438,9 +436,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     options = {"method": method, "config": {k: v for k, v in cfg.to_dict().items() if k != "nthread"},
                "seed": seed, "format": fmt, "drop_first": drop_first, "input_floor": info["input_floor"],
                "policy": file_digest(policy) if isinstance(policy, (str, os.PathLike)) else None}
-    with FolderLock(out, wait=wait):
-        remove_stale_temps(out)
-        batch = Batch(out)
+    with open_batch(out, wait=wait) as batch:
         if batch.manifest.rows:
             _check_resume_settings(out, info)
         write_run_info(out, info)
