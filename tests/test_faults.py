@@ -5,6 +5,7 @@ workers die with their parent, and the readers refuse absurd or truncated files.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import resource
 import shutil
@@ -102,6 +103,21 @@ def test_manifest_keyed_on_content_not_spelling(tmp_path, monkeypatch):
     m = _clip(4, 53)
     save_motion(m, src / "kick.amc")
     assert correct_files([src / "kick.amc"], out, config=FAST, progress=False, report=False)["written"] == 1
+
+
+def test_folders_from_before_keys_resume(two_trees, tmp_path):
+    """A manifest whose rows have no ``key`` (written before them): its written clips are not computed again, and a
+    success is still counted as one."""
+    out = tmp_path / "out"
+    files = [two_trees / "A" / "clip.npz"]
+    correct_files(files, out, config=FAST, progress=False, report=False)
+    man = out / "manifest.jsonl"
+    rows = read_manifest(man)
+    man.write_text("".join(json.dumps({k: v for k, v in r.items() if k != "key"}) + "\n" for r in rows))
+    before = (out / "clip.npz").stat().st_mtime_ns
+    again = correct_files(files, out, config=FAST, progress=False, report=False)
+    assert (again["written"], again["skipped"]) == (0, 1) and again["tally"].exit_code() == EXIT_OK
+    assert len(read_manifest(man)) == 1 and (out / "clip.npz").stat().st_mtime_ns == before
 
 
 def test_content_key_oracle(tmp_path):

@@ -270,10 +270,20 @@ class Batch:
         self.out = Path(out)
         self.manifest = Manifest(self.out / manifest, key="key")
         self.by_key = {r["key"]: r for r in self.manifest.rows if "key" in r}
+        # rows written before manifests had keys: found by their source and output name (written ones only, so
+        # that what they rejected is tried again)
+        self.unkeyed = {(str(r.get("source")), r.get("output") or r.get("id")): r for r in self.manifest.rows
+                        if "key" not in r and r.get("status", "ok") == "ok" and (r.get("output") or r.get("id"))}
 
     def done(self, item: Item) -> dict | None:
         """The row of an earlier run that stands for ``item`` (its output file still there), else None."""
         row = self.by_key.get(item.key)
+        if row is None and (item.source, item.name) in self.unkeyed:
+            row = self.unkeyed[(item.source, item.name)]
+            row = {**row, "output": row.get("output") or row.get("id")}
+            if (self.out / row["output"]).is_file():
+                self.by_key[item.key] = row
+                return row
         if row is None:
             return None
         out = row.get("output")
