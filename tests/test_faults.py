@@ -412,3 +412,26 @@ def test_workers_die_with_their_parent(tmp_path, sample_dir):
         os.kill(k, signal.SIGKILL)
     assert not left, "workers outlived their parent"
     assert not (tmp_path / "out" / "manifest.jsonl").exists() or len(read_manifest(tmp_path / "out" / "manifest.jsonl")) < 4
+
+
+def test_generators_refuse_two_sources_of_one_name(tmp_path, sample_dir):
+    """The pipeline names IK motions by class and stem: two sources of one stem in two folders are refused before
+    anything is written, not written over each other."""
+    from physaug.batch import ik_jobs
+    from physaug.augment.ik import load_spec
+    from physaug.io.batch import open_batch, run_jobs
+
+    src = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    for sub in ("A", "B"):
+        (tmp_path / sub).mkdir()
+        shutil.copy(src, tmp_path / sub / src.name)
+        shutil.copy(sample_dir / "hdm05" / "HDM_bd.asf", tmp_path / sub / "HDM_bd.asf")
+    m = load_motion(tmp_path / "B" / src.name)
+    save_motion(m.replace(root_pos=m.root_pos + 0.01), tmp_path / "B" / src.name)  # B's differs
+    spec = load_spec(ROOT / "configs/ik/hdm05_kickLFront1Reps.toml")
+    jobs = ik_jobs([(str(tmp_path / s / src.name), 1) for s in ("A", "B")], lambda s: spec,
+                   lambda s, k: f"kick/{Path(s).stem}_ik{k:03d}.amc", seed=0, options={})
+    with open_batch(tmp_path / "out") as batch:
+        with pytest.raises(ValidationError, match="would both be written as"):
+            run_jobs(batch, jobs, progress=False)
+    assert not list((tmp_path / "out").rglob("*.amc"))

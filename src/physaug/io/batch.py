@@ -337,11 +337,17 @@ def run_jobs(batch: Batch, jobs: Sequence[Job], *, progress: bool = True, desc: 
              check: Callable[[Item, Path, Any, Any], dict] | None = None, log=None) -> tuple[Tally, int]:
     """The batch loop of the generators: for each job, skip the items ``batch`` has done, make the others, save
     each motion (atomically) and append its row. ``check(item, path, motion, context)`` may add fields to a row
-    after its file is written (a read-back). Returns the tally of all the jobs' items and how many were written here."""
+    after its file is written (a read-back). Two items of one name and different keys are refused before anything
+    is made. Returns the tally of all the jobs' items and how many were written here."""
     from tqdm import tqdm
 
     from physaug.io import save_motion
 
+    owner: dict[str, Item] = {}
+    for it in (it for j in jobs for it in j.items):
+        o = owner.setdefault(it.name, it)
+        if o.key != it.key:
+            raise ValidationError(f"{o.source} and {it.source} would both be written as {batch.out / it.name}")
     bar = tqdm(total=sum(len(j.items) for j in jobs), desc=desc, unit="motion", disable=not progress)
     skipped = written = 0
     for job in jobs:
