@@ -160,3 +160,19 @@ def test_only_the_feet_touch_a_floor_they_stand_on(which, request):
         ends = d.geom_xpos[g] + np.outer([-1, 1], d.geom_xmat[g].reshape(3, 3)[:, 2] * m.geom_size[g][1])
         lowest = ends[:, 2].min() - m.geom_size[g][0]
         assert lowest + 0.02 > 0.03  # 3 cm of clearance under the shins at rest (CMU, before: 4 mm)
+
+
+def test_zero_length_bone_is_one_error_naming_the_segment(hdm_kick):
+    """A skeleton whose ankle sits on its knee (a zero-length shin) is refused before MuJoCo sees a capsule of no
+    length, with the segment named; the unchanged skeleton builds."""
+    import numpy as np
+
+    from physaug.errors import ValidationError
+    from physaug.humanoid import build_humanoid
+
+    sk = hdm_kick.skeleton
+    off = np.array(sk.offsets)
+    off[sk.index("lfoot")] = 0.0
+    with pytest.raises(ValidationError, match="knee_l-ankle_l"):
+        build_humanoid(sk.replace(offsets=off))
+    build_humanoid(sk)

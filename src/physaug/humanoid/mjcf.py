@@ -334,6 +334,7 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
     """
     _check_build_args(height, mass, timestep)
     kp0, source, convention = _source_keypoints(skeleton, keypoints)
+    _check_segments(kp0, source)
     shape = _scaled_shape(kp0, height)
     props = _mass_properties(shape, mass)
     gains = _joint_gains(shape, mass)
@@ -348,6 +349,25 @@ def build_humanoid(skeleton=None, *, height: float | None = REF_HEIGHT, mass: fl
         kp=gains.kp, kd=gains.kd, torque_limit=gains.torque, joint_range=gains.range, timestep=float(timestep),
         source=source, convention=convention, meta={"unit": shape.u},
     )
+
+
+#: keypoint pairs that span a limb segment, a capsule of the humanoid: none may be (near) zero-length
+_SEGMENTS = tuple((f"{a}_{s}", f"{b}_{s}") for s in "lr" for a, b in
+                  (("hip", "knee"), ("knee", "ankle"), ("ankle", "toe_end"), ("shoulder", "elbow"),
+                   ("elbow", "wrist"))) + (("hip_l", "hip_r"), ("shoulder_l", "shoulder_r"), ("neck", "head_top"))
+
+
+def _check_segments(kp: Mapping[str, np.ndarray], source) -> None:
+    """One ValidationError naming the skeleton and the segments whose two keypoints coincide (a zero-length bone
+    gives MuJoCo a capsule it cannot build), or nothing. Lengths are checked against 0.5 % of the figure's
+    extent, so the test does not depend on the file's unit."""
+    pts = np.array([np.asarray(v, dtype=float) for v in kp.values()])
+    extent = float(np.ptp(pts, axis=0).max()) if len(pts) else 0.0
+    short = [f"{a}-{b}" for a, b in _SEGMENTS if a in kp and b in kp
+             and not np.linalg.norm(np.asarray(kp[a], dtype=float) - np.asarray(kp[b], dtype=float)) > 0.005 * extent]
+    if short:
+        raise ValidationError(f"build_humanoid: skeleton {source or '(keypoints)'}: zero-length segments "
+                              f"{', '.join(short)} (their joints coincide in the rest pose)")
 
 
 def _check_build_args(height: float | None, mass: float, timestep: float) -> None:
