@@ -51,6 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("evaluate",),
     ("viz",),
     ("report",),
+    ("batch",),
     ("pipeline",),
     ("commands",),
     ("cli",),
