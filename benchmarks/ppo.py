@@ -16,7 +16,7 @@ Prints ``name: value`` lines:
                                run's reward_joints reading; _sum_reading / _mean_reading: the same
                                evaluations in each reading (physaug.physics.rewards: the sum over joints
                                as printed, or DeepMimic's normalised joint weights, the code MotionAug
-                               builds on; runs since 2026-12-20); hours_to_mean_reading_0_7_no_fall:
+                               builds on); hours_to_mean_reading_0_7_no_fall:
                                until the mean reading reached 0.7 with every held-out clip tracked to
                                its end (MotionAug keeps a clip only then)
   best_heldout_mean_reward     best held-out mean per-step reward of that run, and when (hours)
@@ -26,10 +26,9 @@ Prints ``name: value`` lines:
 Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
 with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's; ``--spec`` another spec), or kicks
 sampled from a CVAE trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ...
---holdout tr``). ``--mix P`` replaces a fraction P of the source's motions by the same actors' takes of nine
-other HDM05 classes (``MIX_CLASSES``; physaug.physics.ppo.sources.MixSource).
+--holdout tr``).
 Usage: python benchmarks/ppo.py [--quick] [--sb3] [--no-throughput] [--run DIR | --minutes 60]
-                                [--source ik|cvae --cvae MODEL] [--spec SPEC] [--mix P]
+                                [--source ik|cvae --cvae MODEL] [--spec SPEC]
 """
 from __future__ import annotations
 
@@ -55,19 +54,8 @@ def _load(f):
     return load_motion(f, skeleton=DATA / "asf" / f"HDM_{a}.asf")
 
 
-#: the other HDM05 classes the training actors stand through (lieDownFloor is left out: it ends on the floor)
-MIX_CLASSES = ("depositFloorR", "elbowToKnee1RepsLelbowStart", "grabHighR", "hopBothLegs1hops",
-               "jogLeftCircle4StepsRstart", "rotateArmsBothBackward1Reps", "sneak2StepsLStart", "squat1Reps",
-               "throwBasketball")
-
-
 def _takes(cls: str) -> list[str]:
     return sorted(glob.glob(str(DATA / "cut" / cls / "HDM_*.amc")))
-
-
-def other_class_takes(classes=MIX_CLASSES):
-    """The training actors' (bd, bk, dg, mm) takes of ``classes``; never the held-out actor tr's."""
-    return [_load(f) for c in classes for f in _takes(c) if "HDM_tr_" not in f]
 
 
 def kick_sets():
@@ -228,16 +216,11 @@ def main() -> None:
     ap.add_argument("--source", choices=["ik", "cvae"], default="ik", help="motion source of the kick training")
     ap.add_argument("--cvae", type=Path, help="trained CVAE model.pt with class kickLFront1Reps (--source cvae)")
     ap.add_argument("--no-throughput", action="store_true", help="skip the throughput runs")
-    ap.add_argument("--mix", type=float, default=0.0, metavar="P",
-                    help="replace a fraction P of the source's motions by the training actors' takes of other HDM05 "
-                         "classes (MIX_CLASSES; default 0: off)")
     ap.add_argument("--spec", type=Path, default=ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml",
                     help="IK spec of the kick source (default: the paper's, configs/ik/hdm05_kickLFront1Reps.toml)")
     args = ap.parse_args()
     if args.source == "cvae" and args.run is None and args.cvae is None:
         ap.error("--source cvae needs --cvae MODEL")
-    if not 0.0 <= args.mix <= 1.0:
-        ap.error(f"--mix must be in [0, 1], got {args.mix}")
 
     from physaug.augment.ik import load_spec
     from physaug.errors import ValidationError
@@ -247,7 +230,7 @@ def main() -> None:
     except ValidationError as e:
         ap.error(str(e))
     from physaug.humanoid import build_humanoid
-    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource, MixSource
+    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource
     from physaug.physics.ppo.train import load_config, train
 
     train_m, held_m = kick_sets()
@@ -268,12 +251,7 @@ def main() -> None:
             src = CVAESource(hum, args.cvae, "kickLFront1Reps", fps=kcfg.control_hz, seed=kcfg.seed,
                              feet=kcfg.reference_feet)
         else:
-            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet, **kcfg.source_options())
-        if args.mix > 0.0:
-            extra = ClipSource.from_motions(hum, other_class_takes(), fps=kcfg.control_hz, seed=kcfg.seed + 7,
-                                            feet=kcfg.reference_feet)
-            src = MixSource(src, extra, args.mix, seed=kcfg.seed)
-            print(f"kick_mix: {args.mix} of the motions from {len(extra.refs)} takes of {len(MIX_CLASSES)} other classes")
+            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet)
         print(f"kick_source: {args.source}")
         if args.source == "ik":
             print(f"kick_spec: {args.spec}")

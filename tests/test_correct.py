@@ -217,10 +217,10 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     assert len(read_manifest(out / "manifest.jsonl")) == 4
     r3 = correct_files(files, out, config=dataclasses.replace(FAST, nthread=1), progress=False)
     assert r3["skipped"] == 3 and r3["written"] == 0
-    # a run.json from before a knob existed: a knob whose default does what the older version did (ankle_support)
+    # a run.json from before a knob existed: a knob whose default does what the older version did (ff_support)
     # resumes, one whose default changed what a run does (ctrl_ramp: older versions held their goals) is refused
     rec = json.loads(info)
-    for knob, resumes in (("ankle_support", True), ("ctrl_ramp", False)):
+    for knob, resumes in (("ff_support", True), ("ctrl_ramp", False)):
         old = json.loads(info)
         del old["config"]["config"][knob]
         (out / "run.json").write_text(json.dumps(old))
@@ -229,7 +229,7 @@ def test_batch_resume_and_rejection(tmp_path, clips):
         else:
             with pytest.raises(ValidationError, match=r"ctrl_ramp: False -> True"):
                 correct_files(files, out, config=FAST, progress=False, report=False)
-    assert rec["config"]["config"]["ankle_support"] is None
+    assert rec["config"]["config"]["ff_support"] == "off"
 
 
 def test_input_floor_scores_each_motion_on_the_floor_it_stands_on():
@@ -426,33 +426,6 @@ def test_contact_reference_swing_foot_points_along_the_source_toe():
     assert n_swing >= 10 and steep >= 1  # the bundled kick does point its toe up: the case the test is about
 
 
-def test_stance_noise_scales_the_planted_leg_only():
-    from physaug.humanoid import build_humanoid
-    from physaug.humanoid.mjcf import JOINT_BODIES
-    from physaug.physics.correct.mpc import MPCTracker
-
-    hum = build_humanoid()
-    leg = lambda s: np.concatenate([np.arange(3 * JOINT_BODIES.index(f"{s}_{b}"), 3 * JOINT_BODIES.index(f"{s}_{b}") + 3)
-                                    for b in ("thigh", "shin", "foot")])  # noqa: E731
-    plain = MPCTracker(hum, MPCConfig(samples=64, knots=3))
-    half = MPCTracker(hum, MPCConfig(samples=64, knots=3, stance_noise=0.25))
-    try:
-        a = plain.sample_noise(np.random.default_rng(0), np.array([1.0, 0.0]))
-        b = half.sample_noise(np.random.default_rng(0), np.array([1.0, 0.0]))
-        c = half.sample_noise(np.random.default_rng(0), np.array([0.5, 0.0]))
-        assert not a[0].any() and not b[0].any()  # sample 0 is the nominal plan
-        np.testing.assert_allclose(b[..., leg("l")], 0.25 * a[..., leg("l")])  # left foot planted
-        np.testing.assert_allclose(c[..., leg("l")], 0.625 * a[..., leg("l")])  # half in contact
-        rest = np.setdiff1d(np.arange(45), leg("l"))
-        np.testing.assert_array_equal(b[..., rest], a[..., rest])  # swing leg, torso, arms unchanged
-        np.testing.assert_array_equal(half.sample_noise(np.random.default_rng(0), None), a)
-    finally:
-        plain.close()
-        half.close()
-    with pytest.raises(Exception, match="stance_noise"):
-        MPCConfig(stance_noise=1.5).validate()
-
-
 def test_cli_defaults_are_the_config_defaults():
     """Oracle: MPCConfig's own defaults. `physaug correct` with no tuning flags builds exactly MPCConfig()
     (the help shows the CLI's defaults, so they must not drift from the config's)."""
@@ -477,8 +450,8 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
     from physaug.commands import correct as cmd
     from physaug.errors import ValidationError
 
-    assert cmd.parse_knobs(["w_body=100", "sigma=0.12", "cone=elliptic", 'reference_feet="source"']) == {
-        "w_body": 100, "sigma": 0.12, "cone": "elliptic", "reference_feet": "source"}
+    assert cmd.parse_knobs(["w_body=100", "sigma=0.12", "ff_support=full", 'reference_feet="source"']) == {
+        "w_body": 100, "sigma": 0.12, "ff_support": "full", "reference_feet": "source"}
     with pytest.raises(ValidationError):
         cmd.parse_knobs(["w_body"])
     from physaug.commands import parse_key_values
@@ -495,10 +468,11 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
     cmd.add_arguments(p)
     out = tmp_path / "out"
     assert cmd.run(p.parse_args([str(f), "--out", str(out), "--samples", "4", "--horizon", "2", "--no-progress",
-                                 "--set", "w_body=100", "--set", "noslip_iterations=2", "--set", "knots=2"])) == 0
+                                 "--set", "w_body=100", "--set", "w_com=20", "--set", "knots=2"])) == 0
     cfg = json.loads((out / "run.json").read_text())["config"]["config"]
-    assert (cfg["w_body"], cfg["noslip_iterations"], cfg["samples"], cfg["sigma"]) == (100, 2, 4, MPCConfig().sigma)
-    for bad, msg in (("w_bdy=1", "unknown knobs"), ("cone=round", "cone"), ("samples=abc", "samples must be int"),
+    assert (cfg["w_body"], cfg["w_com"], cfg["samples"], cfg["sigma"]) == (100, 20, 4, MPCConfig().sigma)
+    for bad, msg in (("w_bdy=1", "unknown knobs"), ("ff_support=round", "ff_support"),
+                     ("cone=elliptic", "cone is no longer a knob"), ("samples=abc", "samples must be int"),
                      ("sigma=true", "sigma must be float"), ("ctrl_ramp=no", "ctrl_ramp must be bool"),
                      ("prune_steps=[3,\"x\"]", "prune_steps must be a list of numbers or str"),
                      ("knots=2.5", "knots must be int")):
@@ -508,105 +482,22 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
 
 
 
-@pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_lead": -0.5}, {"ff_lead_scale": {"feet": 0.0}},
-                                 {"cone": "round"}, {"impratio": 0.0}, {"noslip_iterations": -1},
-                                 {"w_lift": -1.0}, {"lift_tol": -0.01}, {"toe_floor": "yes"}, {"toe_floor": 1},
-                                 {"foot_gain": 0.0}, {"foot_gain": float("nan")}, {"gain_scale": -1.0},
-                                 {"foot_gain_swing": 0.0}, {"kv_cap": -1.0}, {"kv_cap": float("inf")}])
+@pytest.mark.parametrize("bad", [{"w_local": -1.0}, {"ff_support": "round"}, {"toe_floor": "yes"}, {"toe_floor": 1},
+                                 {"kv_cap": -1.0}, {"kv_cap": float("inf")}])
 def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
     with pytest.raises(ValidationError, match="MPCConfig"):
         MPCConfig(**bad).validate()
-    MPCConfig(ff_lead_scale={"foot": 0.0}).validate()  # a known group is fine
 
 
-def test_contact_solver_knobs_reach_the_tracker_model():
-    import mujoco
+def test_removed_knobs_are_refused_by_name():
+    from physaug.errors import ValidationError
 
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
-
-    hum = build_humanoid(None)
-    plain = MPCTracker(hum, MPCConfig(samples=2))
-    tk = MPCTracker(hum, MPCConfig(samples=2, cone="elliptic", impratio=4.0, noslip_iterations=3))
-    try:
-        assert plain.m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL and plain.m.opt.noslip_iterations == 0
-        assert tk.m.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC
-        assert tk.m.opt.impratio == 4.0 and tk.m.opt.noslip_iterations == 3
-    finally:
-        plain.close()
-        tk.close()
-
-
-def test_mppi_mean_weights_by_hand():
-    """Oracle: the MPPI weights computed by hand, the zero-temperature limit (the best sample) and the cases
-    with nothing to weigh."""
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
-
-    tk = MPCTracker(build_humanoid(None), MPCConfig(samples=4, mppi_temperature=0.5))
-    try:
-        U = np.stack([np.full((3, 45), v) for v in (1.0, 2.0, 4.0, 8.0)])
-        cost = np.array([1.0, 2.0, 3.0, np.inf])  # an unstable sample carries no weight
-        sd = np.std([1.0, 2.0, 3.0])
-        w = np.exp(-np.array([0.0, 1.0, 2.0]) / (0.5 * sd))
-        want = (w @ np.array([1.0, 2.0, 4.0])) / w.sum()
-        np.testing.assert_allclose(tk._mppi_mean(cost, U), np.full((3, 45), want), rtol=1e-12)
-        assert tk._mppi_mean(np.array([2.0, 2.0, 2.0, 2.0]), U) is None  # no spread
-        assert tk._mppi_mean(np.array([1.0, np.inf, np.inf, np.inf]), U) is None  # one finite sample
-    finally:
-        tk.close()
-    cold = MPCTracker(build_humanoid(None), MPCConfig(samples=4, mppi_temperature=1e-6))
-    try:
-        np.testing.assert_allclose(cold._mppi_mean(np.array([3.0, 1.0, 2.0, 5.0]), U), U[1])
-    finally:
-        cold.close()
-    with pytest.raises(Exception, match="mppi_temperature"):
-        MPCConfig(mppi_temperature=-1.0).validate()
-
-
-def test_mppi_tracking_is_deterministic_and_executes_the_mean():
-    m = _short()
-    cfg = MPCConfig(samples=8, horizon=4, knots=2, mppi_temperature=1.0, prune_steps=())
-    a = correct_motion(m, config=cfg, seed=3)
-    b = correct_motion(m, config=cfg, seed=3)
-    np.testing.assert_array_equal(a.track.qpos, b.track.qpos)
-    info = a.track.info
-    assert 0 < info["mppi_mean_executed"] <= info["replannings"]
-    plain = correct_motion(m, config=dataclasses.replace(FAST, prune_steps=()), seed=3)
-    assert plain.track.info["mppi_mean_executed"] == 0
-    assert not np.array_equal(a.track.qpos[1:], plain.track.qpos[1:])
-    # the mean's extra rollout is counted: one more horizon per replanning at most
-    per = 4 * 8  # horizon x substeps (240 / 30)
-    assert plain.track.physics_steps == 8 * per * plain.track.info["replannings"]
-    assert a.track.physics_steps <= 9 * per * info["replannings"]
-    assert a.track.physics_steps > 8 * per * info["replannings"]
-
-
-def test_foot_contact_knobs_reach_the_tracker_model():
-    import mujoco
-
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
-
-    hum = build_humanoid(None)
-    plain = MPCTracker(hum, MPCConfig(samples=2))
-    tk = MPCTracker(hum, MPCConfig(samples=2, foot_condim=6, foot_torsion=0.03, foot_roll=0.002))
-    try:
-        feet = [mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
-        others = np.setdiff1d(np.arange(tk.m.ngeom), feet)
-        np.testing.assert_array_equal(tk.m.geom_condim[feet], 6)
-        np.testing.assert_allclose(tk.m.geom_friction[feet], [[1.0, 0.03, 0.002]] * 2)
-        np.testing.assert_array_equal(tk.m.geom_condim[others], plain.m.geom_condim[others])
-        np.testing.assert_array_equal(plain.m.geom_condim, 3)
-        np.testing.assert_array_equal(tk.m.geom_friction[others], plain.m.geom_friction[others])
-    finally:
-        plain.close()
-        tk.close()
-    for bad in ({"foot_condim": 2}, {"foot_torsion": -0.1}):
-        with pytest.raises(Exception, match="MPCConfig"):
-            MPCConfig(**bad).validate()
+    with pytest.raises(ValidationError, match="MPCConfig: ankle_support, cone are no longer knobs"):
+        MPCConfig.from_dict({"samples": 4, "cone": "elliptic", "ankle_support": 0.5})
+    # at the values where they did nothing (an older run's record) they are dropped
+    assert MPCConfig.from_dict({"samples": 4, "cone": "pyramidal", "ankle_support": None}) == MPCConfig(samples=4)
 
 
 def test_pruning_survivors_by_hand():
@@ -785,49 +676,6 @@ def test_correct_motion_refuses_a_bad_fallback_before_tracking():
         correct_motion(_short(), config=MPCConfig(samples=8, horizon=4, knots=2, fallback=[1]), seed=3)
 
 
-def test_lift_cost_is_the_hinge_on_each_stance_foots_lowest_sole_corner():
-    """The oracle: MuJoCo's own foot-box geoms (mj_kinematics, geom_xpos + geom_xmat * size corners), not the
-    humanoid's FK; only the feet the reference has in contact count, and only above lift_tol."""
-    import mujoco
-
-    from physaug import rotations as Rot
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
-
-    hum = build_humanoid(None)
-    base = MPCTracker(hum, MPCConfig(samples=2, horizon=2, knots=2))
-    lift = MPCTracker(hum, MPCConfig(samples=2, horizon=2, knots=2, w_lift=1000.0, lift_tol=0.01))
-    rng = np.random.default_rng(0)
-    K, H = 3, 2
-    qpos = np.tile(hum.rest_qpos(), (K, H, 1))
-    qpos[..., 2] += rng.uniform(-0.02, 0.08, size=(K, H))  # some below the floor, some within tol, some above
-    qpos[..., 7:] = Rot.from_rotvec(0.15 * rng.standard_normal((K, H, 15, 3))).reshape(K, H, 60)
-    qvel = np.zeros((K, H, 51))
-    U = np.zeros((K, H, 45))
-    T = 4
-    refs = {"qpos": np.tile(hum.rest_qpos(), (T, 1)), "qvel": np.zeros((T, 51)), "com": np.zeros((T, 3)),
-            "xpos": np.zeros((T, 16, 3)), "up": np.tile([0.0, 0.0, 1.0], (T, 1)),
-            "contact": np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0], [0.0, 0.0]])}
-    t_idx = np.array([0, 2])
-    diff = lift._stage_cost(qpos, qvel, U, t_idx, refs) - base._stage_cost(qpos, qvel, U, t_idx, refs)
-    m, d = lift.m, mujoco.MjData(lift.m)
-    gid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{s}_foot") for s in "lr"]
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
-    want = np.zeros((K, H))
-    for k in range(K):
-        for h in range(H):
-            d.qpos[:] = qpos[k, h]
-            mujoco.mj_kinematics(m, d)
-            for f, g in enumerate(gid):
-                corners = d.geom_xpos[g] + (signs * m.geom_size[g]) @ d.geom_xmat[g].reshape(3, 3).T
-                want[k, h] += 1000.0 * refs["contact"][t_idx[h], f] * max(corners[:, 2].min() - 0.01, 0.0) ** 2
-    want[:, -1] *= 1.0 + lift.cfg.w_terminal
-    np.testing.assert_allclose(diff, want, rtol=1e-6, atol=1e-9)
-    assert (want > 0).any() and (want == 0).any()
-    base.close()
-    lift.close()
-
-
 def test_swing_clearance_lifts_a_dipping_foot_smoothly():
     """Closed form: a swing foot dipping 3 cm below the floor in one frame. The per-frame lift (the old rule) is a
     3 cm spike, a 6 cm second difference (54 m/s^2 at 30 Hz); the smoothed clearance lifts that frame by at least
@@ -940,86 +788,9 @@ def test_a_rollout_that_blows_up_stays_non_finite():
         tk.close()
 
 
-def test_foot_gain_scales_only_the_ankle_servos():
-    """Oracle: MuJoCo's own actuator forces for the same state and targets; the ankle servos' are foot_gain
-    times the plain model's, every other servo's the same; the feed-forward's kp / kd agree with the model."""
-    import mujoco
-
-    from physaug.humanoid import build_humanoid
-    from physaug.humanoid.mjcf import JOINT_BODIES
-    from physaug.physics.correct.mpc import MPCTracker
-
-    hum = build_humanoid(None)
-    # no damping cap: the cap would bound the ankles' kv in both models alike (tested below)
-    plain = MPCTracker(hum, MPCConfig(samples=2, kv_cap=0.0))
-    soft = MPCTracker(hum, MPCConfig(samples=2, foot_gain=0.3, kv_cap=0.0))
-    try:
-        qvel = 0.3 * np.random.default_rng(0).standard_normal(plain.m.nv)
-        forces = []
-        for tk in (plain, soft):  # the same state and servo goals in both models
-            d = mujoco.MjData(tk.m)
-            d.qpos[:] = hum.rest_qpos()
-            d.qvel[:] = qvel
-            d.ctrl[:] = 0.2
-            mujoco.mj_forward(tk.m, d)
-            forces.append(d.actuator_force.copy())
-        foot = np.array([b.endswith("_foot") for b in JOINT_BODIES]).repeat(3)
-        assert np.abs(forces[0][foot]).min() > 1.0  # the ankles do push
-        np.testing.assert_allclose(forces[1][foot], 0.3 * forces[0][foot], rtol=1e-9)
-        np.testing.assert_array_equal(forces[1][~foot], forces[0][~foot])
-        np.testing.assert_allclose(soft.kp[foot[::3]], 0.3 * plain.kp[foot[::3]])
-        np.testing.assert_array_equal(soft.kd[~foot[::3]], plain.kd[~foot[::3]])
-    finally:
-        plain.close()
-        soft.close()
-
-
-def test_swing_foot_gain_applies_in_the_phase_the_reference_gives():
-    """Oracles: with both feet in contact the rollout is the plain tracker's bit for bit; with both in swing it is
-    that of a tracker whose ankles are scaled for good (foot_gain); with one in swing MuJoCo's actuator forces of
-    that ankle only are scaled."""
-    import mujoco
-
-    from physaug.humanoid import build_humanoid
-    from physaug.humanoid.mjcf import JOINT_BODIES
-    from physaug.physics.correct.mpc import NU, MPCTracker
-
-    hum = build_humanoid(None)
-    K, H = 3, 2
-    plain = MPCTracker(hum, MPCConfig(samples=K, horizon=H))
-    both = MPCTracker(hum, MPCConfig(samples=K, horizon=H, foot_gain=0.3))
-    swing = MPCTracker(hum, MPCConfig(samples=K, horizon=H, foot_gain_swing=0.3))
-    try:
-        state, base_q, ff, fb = _stand_rollout_inputs(swing, K, H)
-
-        def roll(tk, contact):
-            S = np.empty((K, H, tk.nstate))
-            tk._rollout(state, base_q, ff, dict(fb, contact=np.tile(contact, (H, 1))), S, np.empty((K, H, NU)))
-            return S
-
-        np.testing.assert_array_equal(roll(swing, [1.0, 1.0]), roll(plain, [1.0, 1.0]))
-        np.testing.assert_array_equal(roll(swing, [0.0, 0.0]), roll(both, [0.0, 0.0]))
-        assert not np.array_equal(roll(swing, [0.0, 0.0]), roll(plain, [0.0, 0.0]))
-        m_lr = swing._phase_models[(1, 0)][0]  # left stance, right swing
-        forces = []
-        for m in (plain.m, m_lr):
-            d = mujoco.MjData(m)
-            d.qpos[:] = hum.rest_qpos()
-            d.ctrl[:] = 0.2
-            mujoco.mj_forward(m, d)
-            forces.append(d.actuator_force.copy())
-        right = np.repeat([b == "r_foot" for b in JOINT_BODIES], 3)
-        np.testing.assert_allclose(forces[1][right], 0.3 * forces[0][right], rtol=1e-9)
-        np.testing.assert_array_equal(forces[1][~right], forces[0][~right])
-        assert swing._phase_models[(1, 1)][0] is swing.m
-    finally:
-        for tk in (plain, both, swing):
-            tk.close()
-
-
 def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
     """Oracle: the offsets of frame t with per-frame gains are those computed with frame t's gains for the whole
-    clip (the contact-phase gains of foot_gain_swing)."""
+    clip (gains that change with the contact phase)."""
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
 
@@ -1039,32 +810,6 @@ def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
         np.testing.assert_array_equal(got[~pick], stiff[~pick])
         np.testing.assert_array_equal(got[pick], soft[pick])
         assert not np.array_equal(stiff, soft)
-    finally:
-        tk.close()
-
-
-def test_swing_phase_models_carry_every_option_of_the_tracker_model():
-    """The per-phase copies (foot_gain_swing) are made after the contact, solver and auto-reset options are set:
-    each phase's model equals the tracker's own in all of them (it once missed them, being copied first)."""
-    import mujoco
-
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
-
-    cfg = MPCConfig(samples=2, horizon=2, foot_gain_swing=0.5, contact_timeconst=0.03, foot_condim=4,
-                    foot_torsion=0.02, foot_roll=0.001, cone="elliptic", impratio=2.0, noslip_iterations=2)
-    tk = MPCTracker(build_humanoid(None), cfg)
-    try:
-        feet = [mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
-        assert tk.m.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
-        copies = [mv for mv, _, _ in tk._phase_models.values() if mv is not tk.m]
-        assert len(copies) == 3  # every phase with a foot in swing
-        for mv in copies:
-            for name in ("disableflags", "cone", "impratio", "noslip_iterations", "timestep"):
-                assert getattr(mv.opt, name) == getattr(tk.m.opt, name), name
-            np.testing.assert_array_equal(mv.geom_solref, tk.m.geom_solref)
-            np.testing.assert_array_equal(mv.geom_condim[feet], [4, 4])
-            np.testing.assert_array_equal(mv.geom_friction, tk.m.geom_friction)
     finally:
         tk.close()
 
@@ -1200,73 +945,6 @@ def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
     finally:
         tk.close()
         hold.close()
-
-
-def test_ankle_support_limits_are_the_torques_that_tip_the_foot():
-    """Oracle: MuJoCo's contact physics. A foot box alone on the floor (the humanoid's size, set off sideways so
-    that its two edges are far apart from the ankle, and turned a little), the body's whole mass at the foot body's
-    origin (the ankle), is pushed with an applied torque about the foot frame's roll or pitch axis, each way: the
-    torque at which it tips onto that edge (bisection) is the limit ``ankle_support_limits`` gives, or a little
-    under it (soft contacts). Then the tracker's ankle servos are clamped at the humanoid's limits (MuJoCo's
-    actuator forces), the yaw servo and the rest not."""
-    import mujoco
-
-    from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker, ankle_support_limits
-
-    hum = build_humanoid(None)
-    m = hum.compile()
-    g = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "l_foot")
-    size, mass = m.geom_size[g], float(m.body_subtreemass[0])
-    for name, dy in (("l_foot", 0.02), ("r_foot", -0.02)):
-        pos = np.array([0.08, dy, -0.04])
-        quat = np.array([np.cos(0.05), 0.0, 0.0, np.sin(0.05)])  # 5.7 deg of yaw
-        xml = f"""<mujoco><option timestep="0.001"/><worldbody>
-          <geom type="plane" size="2 2 0.1" friction="1 0.005 0.0001"/>
-          <body name="foot" pos="0 0 {-pos[2] + size[2] + 1e-4}"><freejoint/>
-            <inertial pos="0 0 0" mass="{mass}" diaginertia="0.1 0.1 0.1"/>
-            <geom name="{name}" type="box" pos="{pos[0]} {pos[1]} {pos[2]}" size="{size[0]} {size[1]} {size[2]}"
-                  quat="{quat[0]} {quat[1]} {quat[2]} {quat[3]}" friction="1 0.005 0.0001"/></body>
-        </worldbody></mujoco>"""
-        fm = mujoco.MjModel.from_xml_string(xml)
-        lim = ankle_support_limits(fm, 1.0, feet=(name,))[name]
-        assert max(-lim[0, 0], lim[0, 1]) > 1.5 * min(-lim[0, 0], lim[0, 1])  # the two roll edges differ
-
-        def tips(tau) -> bool:
-            d = mujoco.MjData(fm)
-            for _ in range(500):  # the torque in the foot frame, turned to the world as the foot turns
-                d.xfrc_applied[1, 3:] = d.xmat[1].reshape(3, 3) @ tau
-                mujoco.mj_step(fm, d)
-            return np.degrees(np.arccos(np.clip(d.xmat[1, 8], -1.0, 1.0))) > 5.0
-
-        for axis in (0, 1):
-            for side in (0, 1):
-                lo, hi = 0.5, 1.5  # the tipping torque by bisection, as a fraction of the limit
-                assert not tips(np.eye(3)[axis] * lo * lim[axis, side]) and tips(np.eye(3)[axis] * hi * lim[axis, side])
-                for _ in range(8):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (lo, mid) if tips(np.eye(3)[axis] * mid * lim[axis, side]) else (mid, hi)
-                # soft contacts let the loaded edge sink a little, so the foot tips a little before the rigid limit
-                assert 0.8 <= lo <= 1.02, (name, axis, side, lo)
-    lims = ankle_support_limits(m, 1.0)
-    assert set(lims) == {"l_foot", "r_foot"}
-    # the tracker's ankle servos saturate at those limits (MuJoCo's own clamp); yaw and every other servo keep theirs
-    tk = MPCTracker(hum, MPCConfig(samples=2, ankle_support=0.5))
-    try:
-        d = mujoco.MjData(tk.m)
-        d.qpos[:] = hum.rest_qpos()
-        for sign in (1.0, -1.0):
-            d.ctrl[:] = sign * 2.0  # far goals: every servo at a limit
-            mujoco.mj_forward(tk.m, d)
-            for name, lim in lims.items():
-                a = mujoco.mj_name2id(tk.m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{name}_x")
-                np.testing.assert_allclose(d.actuator_force[a:a + 2], 0.5 * lim[:, 0 if sign < 0 else 1], rtol=1e-9)
-                assert abs(d.actuator_force[a + 2]) == pytest.approx(m.actuator_forcerange[a + 2, 1])
-            others = [i for i in range(tk.m.nu) if "foot" not in mujoco.mj_id2name(tk.m, mujoco.mjtObj.mjOBJ_ACTUATOR, i)]
-            np.testing.assert_allclose(np.abs(d.actuator_force[others]), m.actuator_forcerange[others, 1])
-    finally:
-        tk.close()
-
 
 
 def _kick_reference(frames: int = 40):

@@ -14,7 +14,7 @@ torch = pytest.importorskip("torch")
 from physaug.humanoid import Retargeter, build_humanoid
 from physaug.physics.env import BatchedImitationEnv
 from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, gae, load_policy, train
-from physaug.physics.ppo.sources import ClipSource, IKSource, MixSource, MotionPool
+from physaug.physics.ppo.sources import ClipSource, IKSource, MotionPool
 from physaug.physics.ppo.stream import StreamEnv
 
 
@@ -151,184 +151,10 @@ def _kick_spec():
     return load_spec(Path(__file__).resolve().parents[1] / "configs" / "ik" / "hdm05_kickLFront1Reps.toml")
 
 
-def test_ik_source_speed_and_recorded_takes(setup, hdm_kick):
-    """The IK source's options: a playback speed plays the same IK motion faster (at speed 2 every reference
-    frame is the plain source's frame 2k), clip_fraction 1 gives the recorded take itself, and with the options at
-    their neutral values the stream of motions is the one it was."""
-    import zlib
-
-    from physaug.augment.ik import augment
-    from physaug.errors import ValidationError
-    from physaug.humanoid.mapping import qvel_from_qpos
-
-    hum, _ = setup
-    spec = _kick_spec()
-    two = [hdm_kick, hdm_kick.slice(0, hdm_kick.n_frames - 16).replace(source="shorter take")]  # two sources
-    same = IKSource(hum, two, spec, seed=0, batch=1, speed=(1.0, 1.0), clip_fraction=0.0).sample(8)
-    # the stream as documented: the source's rng picks the take, motion k is IK-seeded (seed, k, the take's stream)
-    rng = np.random.default_rng(0)
-    for k, b in enumerate(same):
-        m = two[int(rng.integers(0, 2))]
-        (r,) = augment(m, spec, seed=0, stream=zlib.crc32(m.source.encode()), indices=[k])
-        np.testing.assert_array_equal(Retargeter(hum, r.motion.skeleton).to_reference(r.motion, fps=30.0).qpos, b.qpos)
-    assert len({r.n_frames for r in same}) == 2
-    base = IKSource(hum, [hdm_kick], spec, seed=0, batch=2).sample(4)
-    fast = IKSource(hum, [hdm_kick], spec, seed=0, batch=2, speed=(2.0, 2.0)).sample(4)
-    for a, f in zip(base, fast):
-        assert f.n_frames == (a.n_frames - 1) // 2 + 1
-        np.testing.assert_allclose(f.qpos[:, 7:], a.qpos[::2][:f.n_frames, 7:], atol=1e-9)  # joint rotations
-        # its joint velocities are those of the plain source's every other frame, 1/30 s apart (twice as fast)
-        np.testing.assert_allclose(f.qvel[:, 6:], qvel_from_qpos(a.qpos[::2][:f.n_frames], 30.0)[:, 6:], atol=1e-6)
-        assert np.abs(f.qvel[1:-1, 6:]).mean() > 1.5 * np.abs(a.qvel[1:-1, 6:]).mean()
-    take = ClipSource.from_motions(hum, [hdm_kick]).refs[0]
-    for r in IKSource(hum, [hdm_kick], spec, seed=0, batch=2, clip_fraction=1.0).sample(3):
-        np.testing.assert_allclose(r.qpos, take.qpos, atol=1e-12)
-    assert not np.allclose(base[0].qpos[:, 7:], take.qpos[:base[0].n_frames, 7:])  # IK changed the kick
-    # random speeds and takes: the same seed gives the same motions; the source's state resumes the stream
-    opts = {"speed": (0.8, 1.25), "clip_fraction": 0.5}
-    s1 = IKSource(hum, [hdm_kick], spec, seed=3, batch=2, **opts)
-    s2 = IKSource(hum, [hdm_kick], spec, seed=3, batch=2, **opts)
-    a = s1.sample(6)
-    st = s1.state()
-    nxt = s1.sample(2)
-    b = s2.sample(6)
-    assert [r.n_frames for r in a] == [r.n_frames for r in b] and len({r.n_frames for r in a}) > 1
-    for x, y in zip(a, b):
-        np.testing.assert_array_equal(x.qpos, y.qpos)
-    s2.set_state(st)
-    for x, y in zip(nxt, s2.sample(2)):
-        np.testing.assert_array_equal(x.qpos, y.qpos)
-    for bad in ({"speed": (0.0, 1.0)}, {"speed": (1.2, 1.0)}, {"speed": "fast"}, {"speed": (1.0, float("nan"))},
-                {"clip_fraction": 1.5}):
-        with pytest.raises(ValidationError):
-            IKSource(hum, [hdm_kick], spec, **bad)
-
-
-def test_mix_source_replaces_a_fraction_and_leaves_the_primary_stream_alone(setup, hdm_kick, tmp_path):
-    """MixSource: each motion is an extra clip with probability ``fraction`` (a binomial count, checked at 4 sigma),
-    the primary's motions keep their order and values (fraction 0: exactly the primary's stream), its state
-    resumes the stream, it round-trips through a training checkpoint, and bad settings are refused."""
-    from physaug.errors import ValidationError
-
-    hum, _ = setup
-    T = hdm_kick.n_frames
-    prim_m = [hdm_kick.slice(0, T - 8 * i).replace(source=f"p{i}") for i in range(3)]
-    extra_m = [hdm_kick.slice(4 * i, T).replace(source=f"e{i}") for i in range(1, 3)]
-    extra_names = {"e1", "e2"}
-    spec = _kick_spec()
-    # fraction 0: the IK source's own stream, motion for motion
-    plain = IKSource(hum, [hdm_kick], spec, seed=0, batch=2).sample(3)
-    mixed = MixSource(IKSource(hum, [hdm_kick], spec, seed=0, batch=2), ClipSource.from_motions(hum, extra_m), 0.0)
-    for a, b in zip(plain, mixed.sample(3)):
-        np.testing.assert_array_equal(a.qpos, b.qpos)
-    # fraction 1: extra clips only
-    assert {r.source for r in MixSource(ClipSource.from_motions(hum, prim_m), ClipSource.from_motions(hum, extra_m),
-                                        1.0).sample(20)} == extra_names
-    # fraction 0.3: the count of extra clips is binomial, and the primary's draws are its own stream in order
-    prim = ClipSource.from_motions(hum, prim_m, seed=5)
-    ref_stream = ClipSource(prim.refs, seed=5)
-    mix = MixSource(prim, ClipSource.from_motions(hum, extra_m, seed=6), 0.3, seed=1)
-    got = mix.sample(300) + mix.sample(100)
-    is_extra = [r.source in extra_names for r in got]
-    n, p = len(got), 0.3
-    assert abs(sum(is_extra) - n * p) < 4 * np.sqrt(n * p * (1 - p)) and mix.extra_made == sum(is_extra)
-    want = ref_stream.sample(n - sum(is_extra))
-    assert all(g is w for g, w in zip([r for r, e in zip(got, is_extra) if not e], want))
-    # its state resumes the stream; describe names both sources
-    st = mix.state()
-    nxt = mix.sample(10)
-    mix2 = MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m), 0.3, seed=1)
-    mix2.set_state(st)
-    assert [r.source for r in mix2.sample(10)] == [r.source for r in nxt]
-    d = mix.describe()
-    assert d["kind"] == "mix" and d["fraction"] == 0.3 and d["primary"]["kind"] == "clips" and len(d["extra"]["clips"]) == 2
-    # a training run on it checkpoints and resumes the mix's state
-    src = MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m), 0.5, seed=2)
-    train(src, tmp_path, _tiny(total_steps=128), progress=False, tensorboard=False, describe=src.describe())
-    ck = torch.load(tmp_path / "ckpt.pt", weights_only=False)
-    assert ck["source_state"]["extra_made"] == src.extra_made > 0
-    assert json.loads((tmp_path / "run.json").read_text())["config"]["source"]["kind"] == "mix"
-    for bad in (dict(fraction=1.5), dict(fraction=-0.1), dict(extra=prim_m)):
-        kw = {"primary": ClipSource(prim.refs), "extra": ClipSource.from_motions(hum, extra_m), "fraction": 0.5} | bad
-        with pytest.raises(ValidationError):
-            MixSource(**kw)
-    with pytest.raises(ValidationError, match="feet"):
-        MixSource(ClipSource(prim.refs), ClipSource.from_motions(hum, extra_m, feet="contact"), 0.5)
-
-
-def _momentum(env):
-    """Each humanoid's linear momentum (kg m/s), from MuJoCo's subtree velocities."""
-    import mujoco
-
-    m = env.sim.mjmodel
-    d = mujoco.MjData(m)
-    out = []
-    for i in range(env.n):
-        d.qpos[:], d.qvel[:] = env.sim.qpos[i], env.sim.qvel[i]
-        mujoco.mj_forward(m, d)
-        mujoco.mj_subtreeVel(m, d)
-        out.append(m.body_subtreemass[1] * d.subtree_linvel[1])
-    return np.array(out)
-
-
-@pytest.mark.parametrize("sim_hz", [120.0, 240.0])
-def test_random_pushes_give_their_impulse_and_leave_the_other_draws_alone(setup, sim_hz):
-    """Newton's second law as the oracle: a push of force F held for a control step changes the humanoid's
-    momentum by F dt against the same environment unpushed (the floor acts nearly the same on both within the
-    step: within 5 %).
-    Pushes have their own random stream: the random start frames are those of the environment without pushes."""
-    hum, ref = setup
-    n = 6
-    plain = StreamEnv(hum, ref, n, nthread=1, sim_hz=sim_hz)
-    push = StreamEnv(hum, ref, n, nthread=1, sim_hz=sim_hz, push_force=300.0, push_rate=30.0, push_s=0.1)
-    assert push.push_steps == 3
-    for e in (plain, push):
-        e.seed(4)
-        e.reset_idx(np.arange(n))
-    np.testing.assert_array_equal(push.frame, plain.frame)  # the start frames do not see the pushes' draws
-    np.testing.assert_array_equal(push.sim.qpos, plain.sim.qpos)
-    z = np.zeros((n, 45))
-    plain.step(z)
-    push.step(z)
-    assert push.pushes_started == n  # push_rate = control rate: every environment starts one at once
-    impulse = push.push_vec / push.control_hz
-    assert np.all(np.linalg.norm(impulse, axis=1) > 0)
-    dp = (_momentum(push) - _momentum(plain))[:, :2]
-    along = (dp * impulse).sum(1) / (impulse ** 2).sum(1)
-    across = np.abs(dp[:, 0] * impulse[:, 1] - dp[:, 1] * impulse[:, 0]) / (impulse ** 2).sum(1)
-    np.testing.assert_allclose(along, 1.0, atol=0.05)  # the floor's reaction differs a little at some frames
-    assert np.all(across < 0.05)
-    assert np.all(push.push_left == 2)  # a push lasts round(push_s * control_hz) control steps
-    for e in (plain, push):
-        e.reset_idx(np.arange(2))  # a reset ends the push
-    assert list(push.push_left) == [0, 0, 2, 2, 2, 2]
-    for e in (plain, push):  # after steps that drew pushes, the next start frames are still the plain ones
-        e.reset_idx(np.arange(n))
-    np.testing.assert_array_equal(push.frame, plain.frame)
-    vecs = []  # the pushes' law: direction uniform on the circle, magnitude uniform in [0, push_force]
-    for _ in range(500):
-        push.push_left[:] = 0
-        push.sim.qfrc_root[:] = 0.0
-        push._push()
-        vecs.append(push.push_vec.copy())
-    v = np.concatenate(vecs) / 300.0
-    mag = np.linalg.norm(v, axis=1)
-    assert mag.max() <= 1.0 and abs(mag.mean() - 0.5) < 0.03 and np.linalg.norm(v.mean(0)) < 0.05
-    assert abs(np.mean(v[:, 0] > 0) - 0.5) < 0.05 and abs(np.mean(v[:, 1] > 0) - 0.5) < 0.05
-    plain.close()
-    push.close()
-    from physaug.errors import ValidationError
-
-    for kw in ({"push_force": -1.0, "push_rate": 1.0}, {"push_force": 100.0}, {"push_force": 1.0, "push_rate": float("nan")}):
-        with pytest.raises(ValidationError, match="push_"):
-            StreamEnv(hum, ref, 1, nthread=1, **kw)
-
-
 def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
     """A TOML string where a switch or a number belongs is one error naming the file and the key (a string
-    "false" would otherwise be taken as true); ints stand in for floats; the IK source's options are refused
-    with another source, before anything is written."""
-    from physaug.cli import main
+    "false" would otherwise be taken as true); ints stand in for floats; a knob that no longer exists is refused
+    by name."""
     from physaug.errors import ValidationError
     from physaug.physics.ppo.train import load_config
 
@@ -338,25 +164,16 @@ def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
         return p
 
     for text, key in (('ctrl_ramp = "false"', "ctrl_ramp"), ('kv_cap = "1"', "kv_cap"), ("total_steps = 1.5", "total_steps"),
-                      ("residual_force = 1", "residual_force"), ("source_speed = 1.0", "source_speed"),
+                      ("residual_force = 1", "residual_force"), ("source_speed = [0.8, 1.0]", "source_speed is no longer a knob"),
                       ('reference_feet = 1', "reference_feet"), ('[ppo]\nlr = "3e-5"', "lr"), ("[ppo]\nepochs = 2.0", "epochs"),
                       ('reward_joints = "avg"', "reward_joints"), ("reward_joints = 16", "reward_joints"),
-                      ("push_force = -5.0\npush_rate = 1.0", "push_force"), ("push_force = 100.0", "push_rate"),
-                      ('push_s = "0.1"', "push_s")):
+                      ("push_force = 100.0", "push_force"), ("obs_future = [3]", "obs_future")):
         with pytest.raises(ValidationError, match=rf"c\.toml: .*{key}"):
             load_config(cfg(text))
     with pytest.raises(ValidationError, match=r"\[ppo\]: unknown keys \['lrr'\]"):
         load_config(cfg("[ppo]\nlrr = 1e-4"))
-    c = load_config(cfg("kv_cap = 1\nsource_speed = [0.8, 1.25]\nsource_clips = 0.25\n[ppo]\nlr = 1"))
-    assert c.kv_cap == 1.0 and c.source_speed == (0.8, 1.25) and c.ppo.lr == 1.0
-    assert c.source_options() == {"speed": (0.8, 1.25), "clip_fraction": 0.25} and c.uses_source_options()
-    assert not TrainConfig().uses_source_options()
-    kick = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
-    out = tmp_path / "run"
-    assert main(["train-policy", "--source", "clips", str(kick), "--config",
-                 str(cfg(_TINY_TOML.replace("[ppo]", "source_speed = [0.8, 1.25]\n[ppo]"))), "--out", str(out),
-                 "--no-progress"]) == 1
-    assert not out.exists()
+    c = load_config(cfg("kv_cap = 1\npush_force = 0.0\nobs_future = []\n[ppo]\nlr = 1"))  # removed, at no-op values
+    assert c.kv_cap == 1.0 and c.ppo.lr == 1.0
 
 
 # -- training --------------------------------------------------------------------------------------
@@ -528,143 +345,6 @@ def test_reward_joints_travels_with_the_policy_and_tracking_reports_both_reading
     first = [list(csv.DictReader(open(d / "progress.csv")))[0] for d in (tmp_path, tmp_path / "sum")]
     assert first[0]["episodes"] == first[1]["episodes"] and first[0]["falls"] == first[1]["falls"]
     assert float(first[0]["reward_per_step"]) > float(first[1]["reward_per_step"])
-
-
-def test_training_with_random_pushes(setup, tmp_path):
-    """Pushes are a training-time option: counted per iteration, recorded in the run's config, kept out of the
-    policy's environment settings (corrections and evaluations do not push), and they change what is learnt."""
-    import csv
-    import json
-
-    hum, ref = setup
-    train(ClipSource([ref]), tmp_path / "push", _tiny(total_steps=2 * 128, push_force=200.0, push_rate=10.0),
-          progress=False, tensorboard=False)
-    train(ClipSource([ref]), tmp_path / "plain", _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
-    rows = {k: list(csv.DictReader(open(tmp_path / k / "progress.csv"))) for k in ("push", "plain")}
-    assert all(int(r["pushes"]) > 0 for r in rows["push"]) and all(int(r["pushes"]) == 0 for r in rows["plain"])
-    run = json.loads((tmp_path / "push" / "run.json").read_text())
-    assert run["config"]["train"]["push_force"] == 200.0 and run["config"]["train"]["push_rate"] == 10.0
-    pol = load_policy(tmp_path / "push" / "policy.pt")
-    assert not any(k.startswith("push") for k in pol.env)
-    pa, pb = _params(tmp_path / "push" / "policy.pt"), _params(tmp_path / "plain" / "policy.pt")
-    assert any(not torch.equal(pa[k], pb[k]) for k in pa if k.startswith("mu."))
-    ck = torch.load(tmp_path / "push" / "ckpt.pt", map_location="cpu", weights_only=False)
-    assert ck["push_rng"] is not None  # resumed runs go on with the same push stream
-
-
-def test_lookahead_observation(setup):
-    """Reference frames further ahead: each extra block is what a plain environment observes as its next frame
-    when it stands k - 1 frames later in the same state; the first 236 numbers are the plain observation's; the
-    look-ahead clamps at the clip's end; the phase is the last entry only when kept."""
-    from physaug.errors import ValidationError
-    from physaug.physics.ppo.stream import FUTURE_DIM, obs_dim
-
-    hum, ref = setup
-    T = ref.n_frames
-    look = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False, obs_future=(3, 6), obs_phase=False)
-    plain = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False)
-    assert look.obs_dim == obs_dim((3, 6), False) == 236 + 2 * FUTURE_DIM
-    frames = np.array([2, 10, T - 4])
-    look.reset_idx(np.arange(3), frames)
-    look.step(np.zeros((3, look.act_dim)))  # a state off the reference
-    qpos, qvel, at = look.sim.qpos.copy(), look.sim.qvel.copy(), look.frame.copy()
-    o = look.obs()
-    assert o.shape == (3, look.obs_dim)
-    for b, k in enumerate((3, 6)):
-        plain.reset_idx(np.arange(3), np.minimum(at + k - 1, T - 1))
-        plain.sim.set_state(qpos, qvel, np.arange(3))
-        np.testing.assert_allclose(o[:, 236 + b * FUTURE_DIM:236 + (b + 1) * FUTURE_DIM], plain.obs()[:, 116:236],
-                                   atol=1e-12)
-    plain.reset_idx(np.arange(3), at)
-    plain.sim.set_state(qpos, qvel, np.arange(3))
-    np.testing.assert_allclose(o[:, :236], plain.obs()[:, :236], atol=1e-12)
-    # frame T - 3 + 6 is past the end: the block is the last frame's (as the plain env's next frame at T - 2)
-    plain.reset_idx(np.arange(3), np.full(3, T - 2))
-    plain.sim.set_state(qpos, qvel, np.arange(3))
-    assert at[2] + 6 > T - 1
-    np.testing.assert_allclose(o[2, 236 + FUTURE_DIM:], plain.obs()[2, 116:236], atol=1e-12)
-    kept = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, random_start=False, obs_future=(3,))
-    kept.reset_idx(np.arange(3), at)
-    kept.sim.set_state(qpos, qvel, np.arange(3))
-    np.testing.assert_allclose(kept.obs()[:, 236], at / (T - 1))  # the phase, before the look-ahead
-    for bad in ((1,), (3, 3), (6, 3), (2.5,), "3"):
-        with pytest.raises(ValidationError):
-            StreamEnv(hum, ref, 1, nthread=1, obs_future=bad)
-    for e in (look, plain, kept):
-        e.close()
-
-
-def test_error_observation(setup):
-    """With obs_error each observed reference frame's state features are their difference from the humanoid's
-    own, checked against physaug.physics.env.state_features of the reference and simulated states; everything
-    else is the plain observation's, with and without the look-ahead and the phase."""
-    from physaug.physics.env import state_features
-    from physaug.physics.ppo.stream import error_observation
-
-    hum, ref = setup
-    start = np.array([0, 5, ref.n_frames - 2])
-    for fut, phase in (((), True), ((3, 6), False), ((4,), True)):
-        plain = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, obs_future=fut, obs_phase=phase)
-        err = StreamEnv(hum, ref, 3, nthread=1, sim_hz=120.0, obs_future=fut, obs_phase=phase, obs_error=True)
-        for e in (plain, err):
-            e.reset_idx(np.arange(3), start)
-            e.step(np.full((3, 45), 0.02))  # off the reference
-        o, oe = plain.obs(), err.obs()
-        own = state_features(err.sim.qpos, err.sim.qvel)
-        head = 237 if phase else 236
-        blocks = [(116, 1)] + [(head + 120 * i, k) for i, k in enumerate(fut)]
-        frame = err.frame
-        for s0, k in blocks:
-            j = np.minimum(frame + k, ref.n_frames - 1)
-            want = state_features(ref.qpos[j], ref.qvel[j]) - own
-            np.testing.assert_allclose(oe[:, s0:s0 + 116], want, atol=1e-9)
-            o[:, s0:s0 + 116] = oe[:, s0:s0 + 116]
-        np.testing.assert_array_equal(oe, o)  # the rest unchanged
-        np.testing.assert_allclose(oe[:, :116], own, atol=1e-12)
-        plain.close()
-        err.close()
-    from physaug.errors import ValidationError
-
-    with pytest.raises(ValidationError, match="expected 357"):
-        error_observation(np.zeros((1, 237)), 1, True)
-    with pytest.raises(ValidationError, match="obs_error"):
-        StreamEnv(hum, ref, 1, nthread=1, obs_error="yes")
-
-
-def test_error_observation_travels_with_the_policy(setup, tmp_path):
-    hum, ref = setup
-    from physaug.physics.ppo.correct import track
-
-    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, obs_error=True), progress=False, tensorboard=False)
-    pol = load_policy(tmp_path / "policy.pt")
-    assert pol.env["obs_error"] is True
-    (a,) = track(pol.ac, hum, [ref], pol.env)
-    (b,) = track(pol.ac, hum, [ref], {**pol.env, "obs_error": False})
-    assert not np.array_equal(a.qpos, b.qpos)  # the policy's actions follow the observation it was trained on
-    del pol.env["obs_error"]  # a policy saved before the option: the plain observation
-    (c,) = track(pol.ac, hum, [ref], pol.env)
-    np.testing.assert_array_equal(c.qpos, b.qpos)
-
-
-def test_lookahead_observation_travels_with_the_policy(setup, tmp_path, hdm_kick):
-    """A policy trained with look-ahead records it and corrects with it; behaviour cloning, whose demonstrations
-    use the plain observation, refuses it."""
-    from physaug.errors import ValidationError
-    from physaug.physics.ppo.bc import mpc_config_for
-    from physaug.physics.ppo.correct import track
-
-    hum, ref = setup
-    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, obs_future=(3, 6), obs_phase=False), progress=False,
-          tensorboard=False)
-    pol = load_policy(tmp_path / "policy.pt")
-    assert pol.env["obs_future"] == [3, 6] and pol.env["obs_phase"] is False and pol.ac.obs_dim == 236 + 240
-    a = correct_with_policy(pol, hdm_kick)
-    a = a[0] if isinstance(a, list) else a
-    assert a.track.qpos.shape[0] >= 2
-    with pytest.raises(ValidationError, match="observes 476 numbers, the environment gives 237"):
-        track(pol.ac, hum, [ref], {**pol.env, "obs_future": [], "obs_phase": True})
-    with pytest.raises(ValidationError, match="behaviour cloning"):
-        mpc_config_for(pol.env)
 
 
 def test_load_policy_rejects_other_files(tmp_path):

@@ -63,9 +63,6 @@ def run(args: argparse.Namespace) -> int:
         cfg.residual_force = True
     if args.feedforward is not None:
         cfg.feedforward = bool(args.feedforward)
-    if args.source != "ik" and cfg.uses_source_options():
-        raise ValidationError(f"train-policy --source {args.source}: source_speed and source_clips are options of "
-                              f"the IK source (--source ik)")
     hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
     motions = [load_motion(f, skeleton=args.skeleton) for f in args.files]
     if args.source == "clips":
@@ -79,8 +76,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValidationError("train-policy --source ik: give the source motions as FILES")
         from physaug.augment.ik import load_spec
 
-        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.control_hz, seed=cfg.seed, feet=cfg.reference_feet,
-                       **cfg.source_options())
+        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.control_hz, seed=cfg.seed, feet=cfg.reference_feet)
     else:
         if not (args.cvae and args.label):
             raise ValidationError("train-policy --source cvae needs --cvae MODEL and --label LABEL")

@@ -16,12 +16,9 @@ keeps the nominal itself as sample 0, rolls all ``K`` out from the current
 physics state with one ``mujoco.rollout`` call (``nthread`` threads, no Python
 inside the physics loop), scores them with the paper's reward plus balance
 terms, and executes the first ``replan_every`` control steps of the best one.
-With ``mppi_temperature > 0`` the cost-weighted mean of the samples (MPPI, Williams et al. 2017) is rolled
-out as well and executed instead where it scores no worse than the best sample (measured in docs/correct.md:
-MPJPE a little lower, 15 % slower; off by default). With ``prune_steps`` the samples are cut in half (``prune_keep``)
-at the listed horizon steps by their cost so far (successive halving: 1.3-1.5x faster than unpruned; on by default
-since 2026-12-17, with ``fallback``: ``correct_motion`` corrects a clip that still fails once more unpruned;
-docs/correct.md).
+With ``prune_steps`` the samples are cut in half (``prune_keep``) at the listed horizon steps by their cost so
+far (successive halving, on by default; with ``fallback``, ``correct_motion`` corrects a clip that still fails
+once more unpruned).
 The executed states are read from a rollout (no second simulation of the executed plan), so the
 result is a function of the start state, the reference, the config and the seed
 only: bit for bit reproducible.
@@ -31,7 +28,6 @@ joint servos and ground contact alone.
 """
 from __future__ import annotations
 
-import copy
 import dataclasses
 import time
 from dataclasses import dataclass, field
@@ -67,90 +63,45 @@ class MPCConfig:
     horizon: int = 10  #: H control steps
     knots: int = 4  #: spline knots over the horizon (linear interpolation)
     replan_every: int = 1  #: control steps executed from each plan (2: twice as fast, MPJPE +1-2 cm)
-    #: rad, noise on the knots (times the group scale); 0.06 (was 0.12): the best of 32 samples carries half the
-    #: noise into the executed motion, MPJPE walks 6.8 -> 4.6 cm, kicks 4.8 -> 3.3 (docs/correct.md)
+    #: rad, noise on the knots (times the group scale): the best of 32 samples carries about half of it into the
+    #: executed motion
     sigma: float = 0.06
     sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
                                                        "head": 0.2, "hand": 0.1})
-    #: noise on a leg the reference has in contact is scaled by ``1 - (1 - stance_noise) * contact``
-    #: (1: the same noise on every leg; < 1: the planner moves planted feet less)
-    stance_noise: float = 1.0
     feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
     ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
     #: the feed-forward's inverse dynamics puts the root's residual (the floor's support) on the feet the reference
     #: has in contact, so that the stance leg's torques carry the body: "full" all of it, "feasible" the part a floor
     #: can apply to each foot (no pull, friction cone, centre of pressure inside the sole), "off" none (the residual
-    #: is dropped and the legs' torques hold only themselves; docs/correct.md "A feed-forward that carries the body")
+    #: is dropped and the legs' torques hold only themselves)
     ff_support: str = "off"
-    ff_lead: float = 1.0  #: fraction of the servo velocity lead ``kv/kp * omega^`` in the feed-forward term
-    ff_lead_scale: dict = field(default_factory=dict)  #: per joint group (as sigma_scale), times ff_lead (default 1)
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
     root_feedback: float = 0.5  #: swing hips: thighs keep (this fraction of) the reference world orientation
-    stance_gain: float = 0.0  #: stance hips: extra pelvis-orientation correction (SIMBICON torso control), x pelvis error
-    torso_world: float = 0.0  #: abdomen keeps (this fraction of) the reference world orientation of the torso
-    com_kp: float = 0.0  #: rad/m, swing-foot placement from the horizontal CoM error (SIMBICON c_d)
-    com_kd: float = 0.0  #: rad/(m/s), swing-foot placement from the horizontal root velocity error (SIMBICON c_v)
-    ankle_kp: float = 0.0  #: rad/m, stance ankles lean against the horizontal CoM error
-    ankle_kd: float = 0.0  #: rad/(m/s), stance ankles against the velocity error
-    contact_timeconst: float | None = None  #: s, geom solref time constant (None: the model's, 0.02)
-    #: friction cone of the tracker's model: "pyramidal" (MuJoCo's default) or "elliptic"
-    cone: str = "pyramidal"
-    impratio: float = 1.0  #: frictional-to-normal impedance ratio (elliptic cones; > 1: stiffer friction, less creep)
-    noslip_iterations: int = 0  #: MuJoCo noslip solver iterations (> 0: no soft-contact slip)
-    #: contact dimensionality of the foot boxes (3: sliding friction only, MuJoCo's default; 4: + torsional;
-    #: 6: + rolling). With 3, a foot on one or two corners pivots freely about the vertical
-    foot_condim: int = 3
-    foot_torsion: float | None = None  #: m, torsional friction of the foot boxes (None: the model's, 0.005)
-    foot_roll: float | None = None  #: m, rolling friction of the foot boxes (None: the model's, 0.0001)
-    gain_scale: float = 1.0  #: servo kp and kv of the tracker's model scaled by this (torque limits unchanged)
-    #: servo kp and kv of the two ankles (the foot boxes' ball joints) times this, on top of gain_scale: a compliant
-    #: ankle lets a planted foot settle on the floor instead of rocking on its edges (docs/correct.md)
-    foot_gain: float = 1.0
-    #: ... and times this for a foot the reference has in swing at that control step (contact weight < 0.5): the
-    #: stance ankle stays stiff for balance, the swing ankle follows its target without slamming into its torque
-    #: limit (1: the same gains in both phases)
-    foot_gain_swing: float = 1.0
     #: cap each servo's kv at ``kv_cap * 2 I / dt`` (``I`` the smallest of its joint's three diagonal inertias at
     #: the rest pose, armature included; ``dt`` the physics step); 0: no cap. Above ``2 I / dt`` a servo at its
     #: torque limit chatters: MuJoCo drops the damping of a clamped actuator from the implicit step, the light foot
-    #: overshoots the servo's linear band in one step and the torque flips between its limits every step. 1 (the
-    #: default since 2026-12-17, tenth session) caps the feet, forearms, upper arms and shins
-    #: (docs/correct.md "Servos that chattered at their torque limit")
+    #: overshoots the servo's linear band in one step and the torque flips between its limits every step. 1 caps
+    #: the feet, forearms, upper arms and shins
     kv_cap: float = 1.0
-    #: limit each ankle servo's roll and pitch torque to what the foot can hold against the floor: ``ankle_support``
-    #: x the body's weight x the foot box's extent from the ankle in that direction (the quasi-static tipping torque:
-    #: beyond it the foot rolls onto an edge). None: the joint class's limit (about 300 Nm on every axis, while a
-    #: 70-kg body tips its foot sideways at 30-40 Nm). docs/correct.md "Ankle torque within the foot's support"
-    ankle_support: float | None = None
     #: first-order hold of the servo goals: over each control step's substeps the goal moves linearly from the
     #: previous step's goal to this step's (the first step holds its goal). False: each goal is held over its whole
-    #: step, so the servos' goals jump every 1/30 s. True (the default since 2026-12-18, twelfth session) lowered
-    #: MPJPE, skating and the stance foot's hops on every seed (docs/correct.md "Servo goals that ramp")
+    #: step, so the servos' goals jump every 1/30 s
     ctrl_ramp: bool = True
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
-    w_body: float = 30.0  #: mean squared body-position error (m^2), world frame (30 with sigma 0.06; was 100)
+    w_body: float = 30.0  #: mean squared body-position error (m^2), world frame
     w_local: float = 300.0  #: mean squared root-relative body-position error (m^2): the squared MPJPE
-    w_foot: float = 0.0  #: squared foot-position error summed over both feet (m^2) (50 made walks fall: measured)
     w_up: float = 20.0  #: 1 - cos(pelvis up vs reference up)
     w_height: float = 10.0  #: pelvis height error^2 (m^2)
     w_com: float = 50.0  #: horizontal CoM error^2 (m^2)
     w_ctrl: float = 0.01  #: mean squared offset (rad^2)
-    w_slip: float = 0.0  #: horizontal speed^2 (m^2/s^2) of the feet the reference has in contact (weighted by contact)
-    #: squared height (m^2) above ``lift_tol`` of the lowest sole corner of each foot the reference has in contact
-    w_lift: float = 0.0
-    lift_tol: float = 0.01  #: m
     w_terminal: float = 2.0  #: extra weight on the last step of the horizon
-    #: MPPI-style averaging (Williams et al. 2017): > 0 also rolls out the cost-weighted mean of the samples,
-    #: weights ``exp(-(J - J_min) / (mppi_temperature * std J))``, and executes it where it scores better than
-    #: the best sample (0: predictive sampling only, the best sample)
-    mppi_temperature: float = 0.0
     #: successive halving over the horizon: before each of these control steps h (1 .. horizon-1) the surviving
     #: samples are ranked by the cost of their first h steps (as if the horizon ended there: its last step carries
     #: the terminal weight) and only the best ``prune_keep`` of them (the nominal plan always among them) are
     #: simulated further; () rolls every sample over the whole horizon; "auto" (the default): the steps nearest
-    #: 0.3 and 0.6 of the horizon ([3, 6] for 10; docs/correct.md "Pruning by default")
+    #: 0.3 and 0.6 of the horizon ([3, 6] for 10)
     prune_steps: tuple | str = "auto"
     prune_keep: float = 0.5
     reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
@@ -171,7 +122,7 @@ class MPCConfig:
     #: (``correct_motion``; None or {}: none). The default corrects a clip that fails pruned once more unpruned
     fallback: dict | None = field(default_factory=lambda: {"prune_steps": []})
     #: with a fallback, the first attempt gives up after this many retries (None: after ``retries``); the fallback
-    #: attempt has all ``retries``. 3: no kick or walk needed more than 3 pruned retries (3 seeds, docs/correct.md)
+    #: attempt has all ``retries``
     fallback_after: int | None = 3
 
     def __post_init__(self):
@@ -203,6 +154,9 @@ class MPCConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MPCConfig":
+        from physaug.physics.knobs import REMOVED_MPC, drop_removed
+
+        d = drop_removed(d, REMOVED_MPC, "MPCConfig")
         names = {f.name for f in dataclasses.fields(cls)}
         bad = [k for k in d if k not in names]
         if bad:
@@ -222,25 +176,10 @@ class MPCConfig:
             raise ValidationError(f"MPCConfig: replan_every {self.replan_every} exceeds the horizon {self.horizon}")
         if self.sigma < 0:
             raise ValidationError("MPCConfig: sigma must be >= 0")
-        if not 0.0 <= self.stance_noise <= 1.0:
-            raise ValidationError(f"MPCConfig: stance_noise must be in [0, 1], got {self.stance_noise}")
-        if self.w_local < 0 or self.ff_lead < 0:
-            raise ValidationError("MPCConfig: w_local and ff_lead must be >= 0")
-        if not (self.w_lift >= 0 and self.lift_tol >= 0):
-            raise ValidationError(f"MPCConfig: w_lift and lift_tol must be >= 0, got {self.w_lift}, {self.lift_tol}")
-        bad = sorted(set(self.ff_lead_scale) - set(_GROUP.values()))
-        if bad:
-            raise ValidationError(f"MPCConfig: ff_lead_scale has unknown joint groups {bad} "
-                                  f"(known: {sorted(set(_GROUP.values()))})")
-        if not all(np.isfinite(g) and g > 0 for g in (self.gain_scale, self.foot_gain, self.foot_gain_swing)):
-            raise ValidationError(f"MPCConfig: gain_scale, foot_gain and foot_gain_swing must be > 0, got "
-                                  f"{self.gain_scale}, {self.foot_gain}, {self.foot_gain_swing}")
-        if self.ankle_support is not None and not (np.isfinite(self.ankle_support) and self.ankle_support > 0):
-            raise ValidationError(f"MPCConfig: ankle_support must be > 0 or null, got {self.ankle_support}")
+        if self.w_local < 0:
+            raise ValidationError("MPCConfig: w_local must be >= 0")
         if not (np.isfinite(self.kv_cap) and self.kv_cap >= 0):
             raise ValidationError(f"MPCConfig: kv_cap must be >= 0, got {self.kv_cap}")
-        if self.mppi_temperature < 0:
-            raise ValidationError(f"MPCConfig: mppi_temperature must be >= 0, got {self.mppi_temperature}")
         if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
             raise ValidationError(f"MPCConfig: prune_steps must be a list of control steps or \"auto\", "
                                   f"got {self.prune_steps!r}")
@@ -272,14 +211,6 @@ class MPCConfig:
                     raise ValidationError(f"MPCConfig: fallback {self.fallback}: {e}") from None
         if self.retry_samples is not None and self.retry_samples < 1:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
-        if self.cone not in ("pyramidal", "elliptic"):
-            raise ValidationError(f"MPCConfig: cone must be 'pyramidal' or 'elliptic', got {self.cone!r}")
-        if self.foot_condim not in (1, 3, 4, 6):
-            raise ValidationError(f"MPCConfig: foot_condim must be 1, 3, 4 or 6, got {self.foot_condim}")
-        if (self.foot_torsion is not None and self.foot_torsion < 0) or (self.foot_roll is not None and self.foot_roll < 0):
-            raise ValidationError("MPCConfig: foot_torsion and foot_roll must be >= 0")
-        if self.impratio <= 0 or self.noslip_iterations < 0:
-            raise ValidationError("MPCConfig: impratio must be > 0 and noslip_iterations >= 0")
         if self.ff_support not in FF_SUPPORT_MODES:
             raise ValidationError(f"MPCConfig: ff_support must be one of {FF_SUPPORT_MODES}, got {self.ff_support!r}")
         if not isinstance(self.toe_floor, (bool, np.bool_)):
@@ -400,16 +331,6 @@ def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: n
     return np.clip(off, -clip, clip)
 
 
-def _scale_servos(model, kp: np.ndarray, kd: np.ndarray, joints, g: float) -> None:
-    """Scale, in place, the PD servos of ball joints ``joints`` (indices into JOINT_BODIES) by ``g``: their kp
-    and kv in ``model`` (its three position actuators each) and in the gain arrays ``kp`` / ``kd [15]``."""
-    for j in joints:
-        kp[j] *= g
-        kd[j] *= g
-        model.actuator_gainprm[3 * j:3 * j + 3, 0] *= g
-        model.actuator_biasprm[3 * j:3 * j + 3, 1:3] *= g
-
-
 def cap_servo_damping(model, kd: np.ndarray, cap: float) -> None:
     """Cap, in place, the kv of every ball joint's three servos at ``cap * 2 I / dt`` (:func:`capped_damping`), in
     ``model`` and in the gain array ``kd [15]``.
@@ -471,24 +392,6 @@ def foot_sole(model, name: str) -> tuple[float, float, float, float, float]:
     return float(x0), float(x1), float(y0), float(y1), float(corners[:, 2].min())
 
 
-def ankle_support_limits(model, scale: float, feet=("l_foot", "r_foot")) -> dict[str, np.ndarray]:
-    """Per foot box geom of ``feet``: ``[2, 2]`` (low, high) limits of the roll and pitch torque (axes x and y of
-    the foot body's frame, the ankle ball joint's) that keep the floor's centre of pressure inside the foot.
-
-    A torque ``tau`` on the foot, held by a floor pushing up with the body's weight ``W`` (``model``'s total mass)
-    at a centre of pressure ``r`` (foot frame, sole flat), balances when ``r x (0, 0, W) = -tau``:
-    ``r_y = -tau_x / W``, ``r_x = tau_y / W``. A pure roll torque needs ``r`` on the sole's chord through the
-    ankle along y, a pure pitch torque on its chord along x (:func:`foot_sole`); the limits are those chords'
-    ends times ``W`` and ``scale``. The two are applied as independent servo limits, so a torque with both parts
-    may reach past a corner of the sole."""
-    weight = float(model.body_subtreemass[0] * np.linalg.norm(model.opt.gravity))
-    out = {}
-    for name in feet:
-        x0, x1, y0, y1, _ = foot_sole(model, name)
-        out[name] = scale * weight * np.array([[-y1, -y0], [x0, x1]])
-    return out
-
-
 def feasible_wrench(W: np.ndarray, R: np.ndarray, sole, mu: float) -> np.ndarray:
     """The part of a world wrench ``W [6]`` (force, moment about the foot body's origin) that a floor can apply to a
     flat foot: the normal force not negative, the horizontal force inside the friction cone (``mu``), the centre
@@ -509,11 +412,6 @@ def feasible_wrench(W: np.ndarray, R: np.ndarray, sole, mu: float) -> np.ndarray
     Mf = np.cross(np.array([rx, ry, zs]), F)
     Mf[2] = M[2]
     return np.r_[R @ F, R @ Mf]
-
-
-def _phase(w) -> tuple[int, int]:
-    """(left, right) stance flags of contact weights ``w [2]`` (1: weight >= 0.5)."""
-    return int(w[0] >= 0.5), int(w[1] >= 0.5)
 
 
 def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -539,45 +437,9 @@ class MPCTracker(RolloutPoolOwner):
         self.nsub = int(round(self.cfg.sim_hz / self.cfg.control_hz))
         self.kp = np.array(humanoid.kp, dtype=float)
         self.kd = np.array(humanoid.kd, dtype=float)
-        if self.cfg.gain_scale != 1.0:
-            _scale_servos(self.m, self.kp, self.kd, range(len(JOINT_BODIES)), float(self.cfg.gain_scale))
-        ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
-        if self.cfg.foot_gain != 1.0:
-            _scale_servos(self.m, self.kp, self.kd, ankles, float(self.cfg.foot_gain))
-        if self.cfg.contact_timeconst is not None:
-            self.m.geom_solref[:, 0] = float(self.cfg.contact_timeconst)
-        if self.cfg.ankle_support is not None:
-            for name, lim in ankle_support_limits(self.m, float(self.cfg.ankle_support)).items():
-                a = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{name}_x")  # then _y, _z (yaw kept)
-                self.m.actuator_forcerange[a:a + 2] = lim
-                self.m.actuator_forcelimited[a:a + 2] = 1
-        feet = [mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in ("l_foot", "r_foot")]
-        self.m.geom_condim[feet] = int(self.cfg.foot_condim)
-        if self.cfg.foot_torsion is not None:
-            self.m.geom_friction[feet, 1] = float(self.cfg.foot_torsion)
-        if self.cfg.foot_roll is not None:
-            self.m.geom_friction[feet, 2] = float(self.cfg.foot_roll)
-        self.m.opt.cone = (mujoco.mjtCone.mjCONE_ELLIPTIC if self.cfg.cone == "elliptic"
-                           else mujoco.mjtCone.mjCONE_PYRAMIDAL)
-        self.m.opt.impratio = float(self.cfg.impratio)
-        self.m.opt.noslip_iterations = int(self.cfg.noslip_iterations)
         # a rollout that blows up must stay non-finite (its cost inf, the executed step a "nan" failure), not be
         # reset silently to the model's rest pose by MuJoCo
         self.m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
-        # per (left, right) phase, 1 = the reference has that foot in contact: the model and the servo gains
-        # (the tracker's own when no foot is in swing or the swing gain is 1); the copies are made after every
-        # option above is set, so that each phase's model has them all
-        self._phase_models: dict[tuple[int, int], tuple] = {}
-        for phase in ((0, 0), (0, 1), (1, 0), (1, 1)):
-            if self.cfg.foot_gain_swing == 1.0 or all(phase):
-                self._phase_models[phase] = (self.m, self.kp, self.kd)
-                continue
-            mv, kpv, kdv = copy.deepcopy(self.m), self.kp.copy(), self.kd.copy()
-            _scale_servos(mv, kpv, kdv, [a for a, stance in zip(ankles, phase) if not stance],
-                          float(self.cfg.foot_gain_swing))
-            cap_servo_damping(mv, kdv, float(self.cfg.kv_cap))
-            self._phase_models[phase] = (mv, kpv, kdv)
-        # the damping cap comes last, in every phase's model: it bounds the scaled gains
         cap_servo_damping(self.m, self.kd, float(self.cfg.kv_cap))
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -586,14 +448,7 @@ class MPCTracker(RolloutPoolOwner):
         self._pool = rollout.Rollout(nthread=max(1, self.cfg.nthread))
         scale = np.array([self.cfg.sigma_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
         self.sigma = np.repeat(scale, 3) * self.cfg.sigma  # [45]
-        self._feet = [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]
         self._hips = [JOINT_BODIES.index("l_thigh"), JOINT_BODIES.index("r_thigh")]
-        self._knees = [JOINT_BODIES.index("l_shin"), JOINT_BODIES.index("r_shin")]
-        self._ankles = [JOINT_BODIES.index("l_foot"), JOINT_BODIES.index("r_foot")]
-        self._abd = JOINT_BODIES.index("abdomen")
-        # action dims of each leg (thigh, shin, foot), for the stance-leg noise scaling
-        self._leg_dims = [np.concatenate([np.arange(3 * JOINT_BODIES.index(f"{s}_{b}"), 3 * JOINT_BODIES.index(f"{s}_{b}") + 3)
-                                          for b in ("thigh", "shin", "foot")]) for s in ("l", "r")]
         H, nk = self.cfg.horizon, self.cfg.knots
         # linear interpolation matrix knots -> control steps [H, nk]
         if nk == 1:
@@ -616,47 +471,18 @@ class MPCTracker(RolloutPoolOwner):
 
     def _feedback(self, st, q, fb, h):
         """Balance feedback on the joint targets ``q [K, 15, 4]`` from the states ``st [K, nstate]`` (numpy,
-        vectorised over the samples, once per control step). ``fb``: per-step reference arrays."""
-        c = self.cfg
-        K = st.shape[0]
+        vectorised over the samples, once per control step): each swing hip turns its thigh by ``root_feedback``
+        x (1 - the reference's contact weight of that foot) of the pelvis orientation error. ``fb``: per-step
+        reference arrays (``root [H, 4]``, ``contact [H, 2]``)."""
         P = st[:, 4:8]
         E = R.to_rotvec(R.mul(R.conj(P), fb["root"][h][None]))  # [K, 3] pelvis-frame rotvec of P^-1 P^
         w = fb["contact"][h]  # [2] stance weights (left, right)
         q = q.copy()
-        need_com = c.com_kp or c.com_kd or c.ankle_kp or c.ankle_kd
-        if need_com:
-            qp = st[:, 1:1 + NQ]
-            com = self.humanoid.com(qp)
-            dcom = com[:, :2] - fb["com"][h][None, :2]
-            dvel = st[:, 1 + NQ:1 + NQ + 2] - fb["vel"][h][None, :2]
-        z = np.array([0.0, 0.0, 1.0])
         for k, hip in enumerate(self._hips):
-            a = (1.0 - w[k]) * c.root_feedback - w[k] * c.stance_gain
+            a = (1.0 - w[k]) * self.cfg.root_feedback
             if a:
                 q[:, hip] = R.mul(R.from_rotvec(a * E), q[:, hip])
-            if need_com and (c.com_kp or c.com_kd) and w[k] < 1.0:
-                delta = np.zeros((K, 3))
-                delta[:, :2] = (1.0 - w[k]) * (c.com_kp * dcom + c.com_kd * dvel)
-                rw = np.cross(delta, z)  # world rotvec moving the swing foot along delta
-                rl = R.apply(R.conj(P), rw)  # in the pelvis frame
-                q[:, hip] = R.mul(R.from_rotvec(rl), q[:, hip])
-            if need_com and (c.ankle_kp or c.ankle_kd) and w[k] > 0.0:
-                delta = np.zeros((K, 3))
-                delta[:, :2] = w[k] * (c.ankle_kp * dcom + c.ankle_kd * dvel)
-                rw = -np.cross(delta, z)  # stance foot: push the body back (ankle torque against the error)
-                ank = self._ankles[k]
-                Sq = self._shin_world(st, k)
-                rl = R.apply(R.conj(Sq), rw)
-                q[:, ank] = R.mul(R.from_rotvec(rl), q[:, ank])
-        if c.torso_world:
-            q[:, self._abd] = R.mul(R.from_rotvec(c.torso_world * E), q[:, self._abd])
         return q
-
-    def _shin_world(self, st, k):
-        qp = st[:, 1:1 + NQ]
-        P = qp[:, 3:7]
-        hip, knee = self._hips[k], self._knees[k]
-        return R.mul(R.mul(P, qp[:, 7 + 4 * hip:11 + 4 * hip]), qp[:, 7 + 4 * knee:11 + 4 * knee])
 
     def substep_goals(self, ctrl: np.ndarray) -> np.ndarray:
         """``[T-1, nsub, 45]`` the servo goal of every physics substep of an executed trajectory whose per-step
@@ -707,32 +533,26 @@ class MPCTracker(RolloutPoolOwner):
                 ctrl[:k, 0] = goal
             if C_buf is not None:
                 C_buf[alive, h] = goal
-            mk = self._phase_models[_phase(fb["contact"][h])][0]
-            self._pool.rollout([mk] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
+            self._pool.rollout([self.m] * k, self._datas, st, ctrl[:k], nstep=nsub, state=out[:k])
             st = out[:k, -1].copy()
             st[:, 0] = 0.0
             S_buf[alive, h] = st
             steps += k * nsub
         return alive, steps
 
-    def sample_noise(self, rng: np.random.Generator, contact=None, samples: int | None = None) -> np.ndarray:
+    def sample_noise(self, rng: np.random.Generator, samples: int | None = None) -> np.ndarray:
         """``[K, knots, 45]`` knot offsets for one replanning (``K = samples``, default the config's):
-        Gaussian, ``sigma`` per joint group, sample 0 zero (the nominal plan); a leg whose foot the
-        reference has in contact (``contact [2]``, left and right, in [0, 1]) gets
-        ``1 - (1 - stance_noise) * contact`` of it."""
+        Gaussian, ``sigma`` per joint group, sample 0 zero (the nominal plan)."""
         c = self.cfg
         noise = rng.standard_normal((samples or c.samples, c.knots, NU)) * self.sigma
-        if c.stance_noise != 1.0 and contact is not None:
-            for side, dims in enumerate(self._leg_dims):
-                noise[..., dims] *= 1.0 - (1.0 - c.stance_noise) * float(contact[side])
         noise[0] = 0.0
         return noise
 
-    def _plan_cost(self, S, U, t_idx, refs, feet0) -> np.ndarray:
+    def _plan_cost(self, S, U, t_idx, refs) -> np.ndarray:
         """Total cost ``[n]`` of rollout states ``S [n, h, nstate]`` of plans ``U [n, h, 45]`` over frames ``t_idx [h]``."""
-        return self._stage_cost(S[..., 1:1 + NQ], S[..., 1 + NQ:1 + NQ + NV], U, t_idx, refs, feet0).sum(axis=1)
+        return self._stage_cost(S[..., 1:1 + NQ], S[..., 1 + NQ:1 + NQ + NV], U, t_idx, refs).sum(axis=1)
 
-    def _stage_cost(self, qpos, qvel, U, t_idx, refs, feet0=None):
+    def _stage_cost(self, qpos, qvel, U, t_idx, refs):
         """Cost ``[K, H]`` of states ``qpos [K, H, 67]``; ``t_idx [H]`` reference frames; the last of the ``H``
         steps carries the terminal weight."""
         c = self.cfg
@@ -745,24 +565,13 @@ class MPCTracker(RolloutPoolOwner):
         e_local = 0.0
         if c.w_local:
             e_local = np.mean(np.sum(((xpos - xpos[..., :1, :]) - (rx - rx[..., :1, :])) ** 2, axis=-1), axis=-1)
-        e_foot = np.sum((xpos[..., self._feet, :] - rx[..., self._feet, :]) ** 2, axis=(-2, -1))
         up = xmat[..., 0, :, 2]
         e_up = 1.0 - np.sum(up * rup, axis=-1)
         e_h = (qpos[..., 2] - rq[..., 2]) ** 2
         e_com = np.sum((com[..., :2] - rc[..., :2]) ** 2, axis=-1)
         e_u = np.mean(U ** 2, axis=-1)
-        e_slip = 0.0
-        if c.w_slip and feet0 is not None:
-            f = xpos[..., self._feet, :2]  # [K, H, 2, 2]
-            prev = np.concatenate([np.broadcast_to(feet0, f.shape[:1] + (1,) + f.shape[2:]), f[:, :-1]], axis=1)
-            v2 = np.sum((f - prev) ** 2, axis=-1) * c.control_hz ** 2  # [K, H, 2]
-            e_slip = np.sum(v2 * refs["contact"][t_idx][None], axis=-1)
-        e_lift = 0.0
-        if c.w_lift:
-            low = hm.foot_corners(qpos, xpos, xmat)[..., 2].reshape(qpos.shape[:-1] + (2, 8)).min(axis=-1)
-            e_lift = np.sum(np.maximum(low - c.lift_tol, 0.0) ** 2 * refs["contact"][t_idx][None], axis=-1)
-        cost = (-c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_foot * e_foot + c.w_up * e_up + c.w_height * e_h + c.w_com * e_com
-                + c.w_ctrl * e_u + c.w_slip * e_slip + c.w_lift * e_lift)
+        cost = (-c.w_reward * r + c.w_body * e_body + c.w_local * e_local + c.w_up * e_up + c.w_height * e_h
+                + c.w_com * e_com + c.w_ctrl * e_u)
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
 
@@ -793,13 +602,9 @@ class MPCTracker(RolloutPoolOwner):
                                   "(Retargeter.to_reference(feet=\"contact\")); this reference has none")
         contact = np.zeros((T, 2)) if contact is None else np.asarray(contact, dtype=float)
         refs["contact"] = contact[pad]
-        fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad], "com": ref.com[pad], "vel": ref.qvel[pad, 0:3]}
-        if c.feedforward:
-            lead = c.ff_lead * np.array([c.ff_lead_scale.get(_group(b), 1.0) for b in JOINT_BODIES])
-            # the servo offsets that give the reference's torques, with each frame's contact-phase gains
-            gains = [self._phase_models[_phase(w)][1:] for w in contact]
-            kp_t, kd_t = (np.stack([g[i] for g in gains]) for i in (0, 1))
-            ff = feedforward_targets(self.m, ref, kp_t, kd_t, c.ff_clip, lead, contact=contact,
+        fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad]}
+        if c.feedforward:  # the servo offsets that give the reference's torques
+            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, contact=contact,
                                      support=c.ff_support)[pad]
         else:
             ff = np.zeros((len(pad), NU))
@@ -825,8 +630,7 @@ class MPCTracker(RolloutPoolOwner):
         retries, retry_until = 0, -1
         retry_log: list[dict] = []  # per retry: the failed frame, why, and the frame planned again from
         back = max(1, int(round(c.backtrack_s * c.control_hz)))
-        mbuf = (np.empty((1, H, self.nstate)), np.empty((1, H, NU)))  # the MPPI mean's rollout
-        n_best = n_mean = n_plans = 0  # replannings won by the nominal plan, executed as the MPPI mean, in all
+        n_best = n_plans = 0  # replannings won by the nominal plan, in all
         t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
         while t < t_stop:
             saved[t] = (state.copy(), plan.copy(), None if last_ctrl is None else last_ctrl.copy())
@@ -836,39 +640,25 @@ class MPCTracker(RolloutPoolOwner):
                 bufs[K] = (np.empty((K, H, self.nstate)), np.empty((K, H, NU)))
             S_buf, C_buf = bufs[K]
             # samples: nominal + perturbed knots
-            noise = self.sample_noise(rng, refs["contact"][min(t + 1, len(pad) - 1)], samples=K)
+            noise = self.sample_noise(rng, samples=K)
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
             tf = np.arange(t + 1, t + 1 + H)  # reference frames the H steps aim at
             base_q = R.mul(ref_jq[tf][None], R.from_rotvec(U.reshape(K, H, 15, 3)))  # [K, H, 15, 4]
             fbt = {k: v[tf] for k, v in fbr.items()}
-            feet0 = hm.fk_mat(state[1:1 + NQ])[0][self._feet, :2]
             prune = None
             if self._prune_plan:
-                def prune(alive, h, S=S_buf, U=U, tf=tf, feet0=feet0):
-                    return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs, feet0))
+                def prune(alive, h, S=S_buf, U=U, tf=tf):
+                    return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs))
             alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune, last_ctrl)
             steps += n_steps
             S = S_buf
             rows = alive if len(alive) < K else slice(None)  # no copy of the states when nothing was pruned
             cost = np.full(K, np.inf)
-            cost[rows] = self._plan_cost(S[rows], U[rows], tf, refs, feet0)
+            cost[rows] = self._plan_cost(S[rows], U[rows], tf, refs)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             best = int(np.argmin(cost))
-            # the executed plan: the best sample, or (MPPI) the cost-weighted mean where it scores better
-            sel = (S[best], C_buf[best], U[best])
             n_best += best == 0
-            if c.mppi_temperature > 0:
-                Um = self._mppi_mean(cost, U)
-                if Um is not None:
-                    bq = R.mul(ref_jq[tf][None], R.from_rotvec(Um.reshape(1, H, 15, 3)))
-                    self._rollout(state, bq, ff[tf], fbt, mbuf[0], mbuf[1], prev_ctrl=last_ctrl)
-                    Sm = mbuf[0]
-                    steps += H * nsub
-                    cm = float(self._plan_cost(Sm, Um[None], tf, refs, feet0)[0])
-                    if np.isfinite(cm) and cm <= cost[best]:
-                        sel = (Sm[0], mbuf[1][0], Um)
-                        n_mean += 1
-            S_sel, C_sel, U_sel = sel
+            S_sel, C_sel, U_sel = S[best], C_buf[best], U[best]  # the executed plan: the best sample
             n_exec = min(c.replan_every, t_stop - t)
             qpos_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1:1 + NQ]
             qvel_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1 + NQ:1 + NQ + NV]
@@ -916,8 +706,7 @@ class MPCTracker(RolloutPoolOwner):
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
-                                 "retry_log": retry_log, "replannings": n_plans, "nominal_best": n_best,
-                                 "mppi_mean_executed": n_mean},
+                                 "retry_log": retry_log, "replannings": n_plans, "nominal_best": n_best},
                            ctrl=ctrl_out[:Tn - 1])
 
     def _survivors(self, alive: np.ndarray, j: np.ndarray) -> np.ndarray:
@@ -928,18 +717,6 @@ class MPCTracker(RolloutPoolOwner):
         j[alive == 0] = -np.inf
         n_keep = max(1, int(np.ceil(self.cfg.prune_keep * len(alive))))
         return np.sort(alive[np.argsort(j, kind="stable")[:n_keep]])
-
-    def _mppi_mean(self, cost: np.ndarray, U: np.ndarray) -> np.ndarray | None:
-        """The cost-weighted mean plan ``[H, 45]`` of the samples ``U [K, H, 45]`` (None: no spread to weigh)."""
-        fin = np.isfinite(cost)
-        if fin.sum() < 2:
-            return None
-        J = cost[fin]
-        sd = float(J.std())
-        if not sd > 0:
-            return None
-        w = np.exp(-(J - J.min()) / (self.cfg.mppi_temperature * sd))
-        return np.einsum("k,khu->hu", w / w.sum(), U[fin])
 
     def _failed(self, qpos, refs, k, cos_fall) -> str | None:
         """Why simulated frame ``k`` fails ("nan", "height", "tilt", "error"), or None."""

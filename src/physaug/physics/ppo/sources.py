@@ -8,8 +8,6 @@ rate: ``source.sample(n) -> list[ReferenceTrajectory]``.
   every motion is new, from a random source clip and a target drawn from the
   class region; motion ``k`` of the source is seeded ``(seed, k, stream)``.
 * :class:`CVAESource`: the CVAE sampler (a trained model from ``physaug train-cvae``).
-* :class:`MixSource`: another source, with a fraction of its motions replaced by extra clips (for
-  example the training actors' takes of other classes: more varied motions to learn balance from).
 
 Retargeting costs ~20 ms per motion and IK ~4 ms (measured), so the trainer keeps a
 rolling pool of fresh motions (see :class:`MotionPool`) rather than making one per
@@ -33,23 +31,6 @@ def _check_feet(feet: str) -> str:
     if feet not in FEET:
         raise ValidationError(f"motion source: reference feet must be one of {list(FEET)}, got {feet!r}")
     return feet
-
-
-def check_speed(speed: Sequence[float]) -> tuple[float, float]:
-    """``(lo, hi)`` playback-speed range, checked: finite, ``0 < lo <= hi``."""
-    try:
-        lo, hi = (float(v) for v in speed)
-    except (TypeError, ValueError):
-        raise ValidationError(f"motion source: speed must be a pair [lo, hi], got {speed!r}") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0.0 < lo <= hi):
-        raise ValidationError(f"motion source: speed range must satisfy 0 < lo <= hi, got [{lo}, {hi}]")
-    return lo, hi
-
-
-def with_speed(motion, factor: float):
-    """``motion`` played ``factor`` times as fast: the same frames, a frame rate ``factor`` times the source's
-    (the retargeting resamples it to the control rate). Its duration is divided by ``factor``."""
-    return motion if factor == 1.0 else motion.replace(fps=motion.fps * float(factor))
 
 
 def _retarget(cache: dict, humanoid, motion, fps: float, feet: str = "source") -> ReferenceTrajectory:
@@ -102,14 +83,10 @@ class IKSource:
     kind = "ik"
 
     def __init__(self, humanoid, motions, spec, fps: float = 30.0, seed: int = 0, batch: int = 8,
-                 feet: str = "source", speed: Sequence[float] = (1.0, 1.0), clip_fraction: float = 0.0):
+                 feet: str = "source"):
         if not motions:
             raise ValidationError("IKSource: no source motions")
         self.feet = _check_feet(feet)
-        self.speed = check_speed(speed)
-        self.clip_fraction = float(clip_fraction)
-        if not 0.0 <= self.clip_fraction <= 1.0:
-            raise ValidationError(f"IKSource: clip_fraction must be in [0, 1], got {clip_fraction!r}")
         self.humanoid, self.motions, self.spec = humanoid, list(motions), spec
         self.fps, self.seed, self.batch = float(fps), int(seed), max(1, int(batch))
         self.rng = np.random.default_rng(seed)
@@ -127,14 +104,7 @@ class IKSource:
             idx = list(range(self.made, self.made + k))
             self.made += k
             for r in augment(self.motions[s], self.spec, seed=self.seed, stream=self._streams[s], indices=idx):
-                m = r.motion
-                # the extra draws are made only where the options are on, so that without them the stream of
-                # motions is the one it always was
-                if self.clip_fraction > 0.0 and self.rng.random() < self.clip_fraction:
-                    m = self.motions[s]  # the recorded take itself
-                if self.speed != (1.0, 1.0):
-                    m = with_speed(m, float(np.exp(self.rng.uniform(np.log(self.speed[0]), np.log(self.speed[1])))))
-                out.append(_retarget(self._cache, self.humanoid, m, self.fps, self.feet))
+                out.append(_retarget(self._cache, self.humanoid, r.motion, self.fps, self.feet))
         return out
 
     def state(self) -> dict:
@@ -146,7 +116,7 @@ class IKSource:
 
     def describe(self) -> dict:
         return {"kind": self.kind, "spec": self.spec.to_dict(), "sources": [m.source for m in self.motions],
-                "seed": self.seed, "feet": self.feet, "speed": list(self.speed), "clip_fraction": self.clip_fraction}
+                "seed": self.seed, "feet": self.feet}
 
 
 class CVAESource:
@@ -190,54 +160,6 @@ class CVAESource:
     def describe(self) -> dict:
         return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed,
                 "feet": self.feet}
-
-
-class MixSource:
-    """``primary``'s motions, each replaced with probability ``fraction`` by a clip of ``extra`` (a :class:`ClipSource`).
-
-    The replacement draws come from their own generator (seeded ``[seed, 0x313]``), and ``primary`` is asked only for
-    the motions it supplies, so with ``fraction`` 0 the stream is ``primary``'s own, motion for motion.
-    """
-
-    kind = "mix"
-
-    def __init__(self, primary, extra: "ClipSource", fraction: float, seed: int = 0):
-        f = float(fraction)
-        if not 0.0 <= f <= 1.0:
-            raise ValidationError(f"MixSource: fraction must be in [0, 1], got {fraction!r}")
-        if not isinstance(extra, ClipSource):
-            raise ValidationError(f"MixSource: extra must be a ClipSource, got {type(extra).__name__}")
-        self.feet = getattr(primary, "feet", "source")  # the references' feet mode, as the other sources'
-        if extra.feet != self.feet:
-            raise ValidationError(f"MixSource: the extra clips have {extra.feet!r} feet, the primary source {self.feet!r}")
-        self.primary, self.extra, self.fraction, self.seed = primary, extra, f, int(seed)
-        self.rng = np.random.default_rng([self.seed, 0x313])
-        self.extra_made = 0
-
-    def sample(self, n: int) -> list[ReferenceTrajectory]:
-        n = int(n)
-        use_extra = self.rng.random(n) < self.fraction
-        k = int(use_extra.sum())
-        prim = iter(self.primary.sample(n - k)) if k < n else iter(())
-        ext = iter(self.extra.sample(k)) if k else iter(())
-        self.extra_made += k
-        return [next(ext) if e else next(prim) for e in use_extra]
-
-    def state(self) -> dict:
-        return {"rng": self.rng.bit_generator.state, "extra_made": self.extra_made,
-                "primary": self.primary.state() if hasattr(self.primary, "state") else None,
-                "extra": self.extra.state()}
-
-    def set_state(self, s: dict) -> None:
-        self.rng.bit_generator.state = s["rng"]
-        self.extra_made = int(s["extra_made"])
-        if s.get("primary") is not None:
-            self.primary.set_state(s["primary"])
-        self.extra.set_state(s["extra"])
-
-    def describe(self) -> dict:
-        return {"kind": self.kind, "fraction": self.fraction, "seed": self.seed,
-                "primary": self.primary.describe(), "extra": self.extra.describe()}
 
 
 class MotionPool:

@@ -58,26 +58,9 @@ class TrainConfig:
     #: references the policy tracks: Retargeter.to_reference's feet mode, "source" (the round-trip map) or
     #: "contact" (flat stance feet on the floor, the sampling corrector's default)
     reference_feet: str = "source"
-    #: the IK source's playback speeds: each motion is played at a speed drawn log-uniformly in [lo, hi]
-    #: (1, 1: as captured; docs/ppo.md "Generalising to the held-out actor")
-    source_speed: tuple = (1.0, 1.0)
-    #: the IK source: this fraction of its motions is the recorded take itself instead of its IK variant
-    source_clips: float = 0.0
-    #: reference frames further ahead in the observation, as offsets (> 1) from the current frame (StreamEnv;
-    #: none: the next frame only); obs_phase False drops the phase (docs/ppo.md "Generalising to the held-out actor")
-    obs_future: tuple = ()
-    obs_phase: bool = True
-    #: each observed reference frame's state features minus the humanoid's own (StreamEnv; the tracking error)
-    obs_error: bool = False
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
-    #: random pushes during training (StreamEnv: a horizontal root force of up to push_force N, push_rate pushes
-    #: per second per environment, each push_s long; 0 N: none). Training only: not in the policy's environment
-    #: settings, so evaluations and corrections never push (docs/ppo.md "Random pushes")
-    push_force: float = 0.0
-    push_rate: float = 0.0
-    push_s: float = 0.1
     hidden: tuple = (256, 256)
     init_log_std: float = -2.3
     pool_size: int = 256
@@ -98,25 +81,12 @@ class TrainConfig:
                 "drift_tol": self.drift_tol, "residual_force": self.residual_force,
                 "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
                 "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
-                "ctrl_ramp": self.ctrl_ramp, "obs_future": list(self.obs_future), "obs_phase": self.obs_phase,
-                "obs_error": self.obs_error,
-                "reward_joints": self.reward_joints}
-
-    def push_options(self) -> dict:
-        """The training environment's random pushes (``StreamEnv(..., **cfg.push_options())``)."""
-        return {"push_force": self.push_force, "push_rate": self.push_rate, "push_s": self.push_s}
+                "ctrl_ramp": self.ctrl_ramp, "reward_joints": self.reward_joints}
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
         return d
-
-    def source_options(self) -> dict:
-        """The IK source's keyword arguments from this config (``IKSource(..., **cfg.source_options())``)."""
-        return {"speed": tuple(self.source_speed), "clip_fraction": float(self.source_clips)}
-
-    def uses_source_options(self) -> bool:
-        return tuple(float(v) for v in self.source_speed) != (1.0, 1.0) or float(self.source_clips) != 0.0
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
@@ -129,6 +99,9 @@ class TrainConfig:
             raise ValidationError(f"PPO config [ppo]: unknown keys {sorted(bad)}")
         check_field_types(PPOConfig, ppo_d, "PPO config [ppo]")
         ppo = PPOConfig(**ppo_d)
+        from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
+
+        d = drop_removed(d, REMOVED_TRAIN, "PPO config")
         names = {f.name for f in dataclasses.fields(cls)}
         bad = set(d) - names
         if bad:
@@ -137,11 +110,7 @@ class TrainConfig:
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
-        from physaug.physics.ppo.stream import check_push
-
-        check_push(d.get("push_force", cls.push_force), d.get("push_rate", cls.push_rate), d.get("push_s", cls.push_s),
-                   "PPO config")
-        for k in ("hidden", "source_speed", "obs_future"):
+        for k in ("hidden",):
             if k in d:
                 d[k] = tuple(d[k])
         return cls(ppo=ppo, **d)
@@ -237,8 +206,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                          "resumed": ck is not None})
 
     pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
-    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread,
-                                **cfg.push_options())
+    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
@@ -252,8 +220,6 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         opt.load_state_dict(ck["optim"])
         gen.set_state(ck["torch_gen"])
         env.rng.bit_generator.state = ck["env_rng"]
-        if ck.get("push_rng") is not None:
-            env.push_rng.bit_generator.state = ck["push_rng"]
         pool.rng.bit_generator.state = ck["pool_rng"]
         it, steps, elapsed = ck["iteration"], ck["env_steps"], ck["elapsed_s"]
         best, reached = ck.get("best", -np.inf), ck.get("reached")
@@ -305,7 +271,6 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
             obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_cfg,
                    "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
                    "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
-                   "push_rng": env.push_rng.bit_generator.state,
                    "pool_rng": pool.rng.bit_generator.state,
                    "source_state": source.state() if hasattr(source, "state") else None,
                    "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
@@ -317,7 +282,6 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
             t0 = time.perf_counter()
             warn0 = warns.count
-            push0 = env.pushes_started
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
             ep_returns, ep_lens, ep_means = [], [], []
@@ -396,7 +360,6 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                     reached = {"iteration": it, "env_steps": steps, "wall_s": elapsed, "eval_mean_reward": mr}
                     save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, env_cfg, humanoid_desc,
                                 {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
-            row["pushes"] = env.pushes_started - push0  # random pushes started in this iteration (0: none configured)
             row["sim_warnings"] = warns.count - warn0  # MuJoCo's unstable-simulation resets in this iteration
             logger.write(row, steps)
             last_row = row
