@@ -181,7 +181,7 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     if not pol.exists():
         pol = run / "best.pt"
     b = load_policy(pol)
-    held_refs = held_refs_for(b.env.get("reference_feet", "source"))
+    held_refs = held_refs_for(b.env.actuation.reference_feet)
     res = track(b.ac, hum, held_refs, b.env)
     print(f"heldout_policy: {pol.name}")
     print(f"heldout_mean_reward: {np.mean([r.mean_reward for r in res]):.4f}")
@@ -235,7 +235,7 @@ def main() -> None:
 
     train_m, held_m = kick_sets()
     hum = build_humanoid(None)
-    feet = load_config(args.config).reference_feet
+    feet = load_config(args.config).actuation.reference_feet
     held = ClipSource.from_motions(hum, held_m, feet=feet).refs
 
     if not args.no_throughput:
@@ -248,10 +248,10 @@ def main() -> None:
         kcfg = load_config(args.config)
         kcfg.max_minutes = args.minutes
         if args.source == "cvae":
-            src = CVAESource(hum, args.cvae, "kickLFront1Reps", fps=kcfg.control_hz, seed=kcfg.seed,
-                             feet=kcfg.reference_feet)
+            src = CVAESource(hum, args.cvae, "kickLFront1Reps", fps=kcfg.actuation.control_hz, seed=kcfg.seed,
+                             feet=kcfg.actuation.reference_feet)
         else:
-            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.reference_feet)
+            src = IKSource(hum, train_m, spec, seed=kcfg.seed, feet=kcfg.actuation.reference_feet)
         print(f"kick_source: {args.source}")
         if args.source == "ik":
             print(f"kick_spec: {args.spec}")
@@ -269,7 +269,7 @@ def throughput(args, hum, held, train_m, spec) -> None:
     from physaug.physics.ppo.stream import StreamEnv
 
     ne = load_config(args.config).n_envs
-    env = StreamEnv(hum, held[0], ne, nthread=2, sim_hz=120.0)
+    env = StreamEnv(hum, held[0], ne, nthread=2)
     env.load(np.arange(ne), [held[i % len(held)] for i in range(ne)])
     env.reset_idx(np.arange(ne))
     from physaug.physics.env import pd_targets
@@ -295,7 +295,7 @@ def throughput(args, hum, held, train_m, spec) -> None:
     if args.torch_threads:
         cfg.torch_threads = args.torch_threads
     print(f"torch_threads: {cfg.torch_threads}")
-    src = IKSource(hum, train_m, spec, seed=0, feet=cfg.reference_feet)
+    src = IKSource(hum, train_m, spec, seed=0, feet=cfg.actuation.reference_feet)
     out = args.out / "throughput"
     import shutil
 

@@ -210,7 +210,7 @@ def test_batch_resume_and_rejection(tmp_path, clips):
     # (which does not change a clip) may differ
     info = (out / "run.json").read_text()
     with pytest.raises(ValidationError, match=r"ctrl_ramp: True -> False"):
-        correct_files(files, out, config=dataclasses.replace(FAST, ctrl_ramp=False), progress=False)
+        correct_files(files, out, config=FAST.replace(ctrl_ramp=False), progress=False)
     with pytest.raises(ValidationError, match=r"seed: 0 -> 1"):
         correct_files(files, out, config=FAST, seed=1, progress=False)
     assert (out / "run.json").read_text() == info and (out / "clip0.npz").read_bytes() == before
@@ -439,7 +439,7 @@ def test_cli_defaults_are_the_config_defaults():
     d = MPCConfig()
     assert (a.samples, a.horizon, a.replan_every, a.sigma, a.retries, a.threads) == (
         d.samples, d.horizon, d.replan_every, d.sigma, d.retries, d.nthread)
-    assert (a.fps, a.sim_hz, a.reference_feet) == (d.control_hz, d.sim_hz, d.reference_feet)
+    assert (a.fps, a.sim_hz, a.reference_feet) == (d.actuation.control_hz, d.actuation.sim_hz, d.actuation.reference_feet)
 
 
 def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
@@ -488,7 +488,7 @@ def test_mpc_config_rejects_bad_knobs(bad):
     from physaug.errors import ValidationError
 
     with pytest.raises(ValidationError, match="MPCConfig"):
-        MPCConfig(**bad).validate()
+        MPCConfig.from_dict(bad).validate()
 
 
 def test_removed_knobs_are_refused_by_name():
@@ -792,7 +792,8 @@ def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
     """Oracle: the offsets of frame t with per-frame gains are those computed with frame t's gains for the whole
     clip (gains that change with the contact phase)."""
     from physaug.humanoid import Retargeter, build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+    from physaug.physics.actuation import feedforward_targets
+    from physaug.physics.correct.mpc import MPCTracker
 
     m = _short()
     hum = build_humanoid(m.skeleton)
@@ -825,9 +826,9 @@ def test_kv_cap_bounds_each_servos_damping_and_nothing_else():
     from physaug.physics.correct.mpc import MPCTracker
 
     hum = build_humanoid(None)
-    plain = MPCTracker(hum, MPCConfig(samples=2, kv_cap=0.0))
-    capped = MPCTracker(hum, MPCConfig(samples=2, kv_cap=1.0))
-    assert MPCConfig().kv_cap == 1.0  # the default
+    plain = MPCTracker(hum, MPCConfig.from_dict({"samples": 2, "kv_cap": 0.0}))
+    capped = MPCTracker(hum, MPCConfig.from_dict({"samples": 2, "kv_cap": 1.0}))
+    assert MPCConfig().actuation.kv_cap == 1.0  # the default
     try:
         dt = plain.m.opt.timestep
         inertia = plain.m.dof_M0[6:].reshape(15, 3).min(axis=1)
@@ -871,7 +872,7 @@ def test_a_capped_servo_does_not_chatter_at_its_torque_limit():
     hum = build_humanoid(None)
     flips, err = {}, {}
     for cap in (0.0, 1.0):
-        tk = MPCTracker(hum, MPCConfig(samples=2, kv_cap=cap))
+        tk = MPCTracker(hum, MPCConfig.from_dict({"samples": 2, "kv_cap": cap}))
         try:
             d = mujoco.MjData(tk.m)
             d.qpos[:] = hum.rest_qpos()
@@ -925,10 +926,10 @@ def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
     hum = build_humanoid(m.skeleton)
     base = dict(samples=1, horizon=1, knots=1, replan_every=1, root_feedback=0.0, retries=1, retry_samples=4,
                 backtrack_s=0.5, fallback=None)
-    cfg = MPCConfig(**base, ctrl_ramp=True)
-    ref = Retargeter(hum, m.skeleton).to_reference(resample(m, cfg.control_hz), feet=cfg.reference_feet)
+    cfg = MPCConfig.from_dict({**base, "ctrl_ramp": True})
+    ref = Retargeter(hum, m.skeleton).to_reference(resample(m, cfg.actuation.control_hz), feet=cfg.actuation.reference_feet)
     tk = MPCTracker(hum, cfg)
-    hold = MPCTracker(hum, MPCConfig(**base, ctrl_ramp=False))
+    hold = MPCTracker(hum, MPCConfig.from_dict({**base, "ctrl_ramp": False}))
     try:
         tr = tk.track(ref, seed=0)
         assert tr.info["retries"] == 1 and len(tr.ctrl) > 20
@@ -965,7 +966,8 @@ def test_support_wrenches_carry_the_body_as_statics_and_forward_dynamics_say():
     with one foot or two in contact; the plain feed-forward's torques leave the body falling."""
     import mujoco
 
-    from physaug.physics.correct.mpc import NV, feedforward_targets, support_wrenches
+    from physaug.humanoid.mjcf import NV
+    from physaug.physics.actuation import feedforward_targets, support_wrenches
 
     hum, ref = _kick_reference()
     m = hum.compile()
@@ -1035,7 +1037,7 @@ def test_feasible_wrench_keeps_what_a_floor_can_push_and_cuts_the_rest():
     side gets it on that edge, with the force and the moment about the foot's vertical axis through the ankle kept;
     too much horizontal force is cut to the cone; a floor that would have to pull gives nothing."""
     from physaug import rotations as R
-    from physaug.physics.correct.mpc import feasible_wrench
+    from physaug.physics.actuation import feasible_wrench
 
     sole = (-0.06, 0.22, -0.04, 0.05, -0.07)  # x0, x1, y0, y1, z
     for Rm in (np.eye(3), R.to_matrix(R.from_rotvec(np.array([0.05, -0.1, 0.8])))):
@@ -1066,13 +1068,14 @@ def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
     of ``feedforward_targets`` with and without the labels (the oracle) at the step's frame, and by nothing else."""
     from physaug.humanoid import Retargeter
     from physaug.kinematics.fk import resample
-    from physaug.physics.correct.mpc import MPCTracker, feedforward_targets
+    from physaug.physics.actuation import feedforward_targets
+    from physaug.physics.correct.mpc import MPCTracker
 
     hum, ref = _kick_reference()
     m = load_motion(SAMPLE)
     plain_ref = Retargeter(hum, m.skeleton).to_reference(resample(m, 30.0), feet="source")
     base = dict(samples=1, horizon=2, knots=1, retries=0, fallback=None)
-    tk = MPCTracker(hum, MPCConfig(**base, ff_support="feasible"))
+    tk = MPCTracker(hum, MPCConfig.from_dict({**base, "ff_support": "feasible"}))
     off = MPCTracker(hum, MPCConfig(**base))
     try:
         with pytest.raises(ValidationError, match="ff_support 'feasible' needs the reference's contact labels"):
@@ -1087,4 +1090,4 @@ def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
         tk.close()
         off.close()
     with pytest.raises(ValidationError, match="ff_support"):
-        MPCConfig(ff_support="yes").validate()
+        MPCConfig.from_dict({"ff_support": "yes"}).validate()

@@ -2,6 +2,8 @@
 the residual root force, end-to-end training, determinism, resume, correction."""
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 
@@ -15,7 +17,8 @@ from physaug.humanoid import Retargeter, build_humanoid
 from physaug.physics.env import BatchedImitationEnv
 from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, gae, load_policy, train
 from physaug.physics.ppo.sources import ClipSource, IKSource, MotionPool
-from physaug.physics.ppo.stream import StreamEnv
+from physaug.physics.actuation import ACTUATION_KEYS, PPO_ACTUATION
+from physaug.physics.ppo.stream import EnvSettings, StreamEnv
 
 
 # -- GAE -------------------------------------------------------------------------------------------
@@ -74,7 +77,7 @@ def test_stream_env_equals_batched_env(setup):
     n = 6
     be = BatchedImitationEnv(hum, [ref], n, nthread=2, sim_hz=120.0)
     obs_b, info = be.reset(seed=3)
-    se = StreamEnv(hum, ref, n, nthread=2, sim_hz=120.0)
+    se = _stream(hum, ref, n, nthread=2)
     se.load(np.arange(n), [ref] * n)
     se.reset_idx(np.arange(n), info["frame"])
     np.testing.assert_array_equal(se.obs(), obs_b)
@@ -95,7 +98,7 @@ def test_stream_env_slot_swap(setup, hdm_kick):
     hum, ref = setup
     short = Retargeter(hum, hdm_kick.skeleton).to_reference(hdm_kick.slice(0, 80) if hasattr(hdm_kick, "slice")
                                                             else hdm_kick, fps=30.0)
-    se = StreamEnv(hum, short, 2, nthread=1, sim_hz=120.0, random_start=False)
+    se = _stream(hum, short, 2, nthread=1, random_start=False)
     se.load([1], [ref])  # a longer clip grows the buffers; slot 0 keeps its own
     se.reset_idx(np.arange(2))
     assert list(se.lengths) == [short.n_frames, ref.n_frames]
@@ -107,8 +110,8 @@ def test_stream_env_slot_swap(setup, hdm_kick):
 def test_residual_force_zero_is_identical_and_nonzero_acts(setup):
     hum, ref = setup
     a = np.zeros((2, 45))
-    plain = StreamEnv(hum, ref, 2, nthread=1, sim_hz=120.0, random_start=False)
-    resid = StreamEnv(hum, ref, 2, nthread=1, sim_hz=120.0, random_start=False, residual_force=True,
+    plain = _stream(hum, ref, 2, nthread=1, random_start=False)
+    resid = _stream(hum, ref, 2, nthread=1, random_start=False, residual_force=True,
                       residual_scale=100.0)
     assert resid.act_dim == 51
     for e in (plain, resid):
@@ -173,16 +176,27 @@ def test_ppo_config_refuses_values_of_the_wrong_type(tmp_path, sample_dir):
     with pytest.raises(ValidationError, match=r"\[ppo\]: unknown keys \['lrr'\]"):
         load_config(cfg("[ppo]\nlrr = 1e-4"))
     c = load_config(cfg("kv_cap = 1\npush_force = 0.0\nobs_future = []\n[ppo]\nlr = 1"))  # removed, at no-op values
-    assert c.kv_cap == 1.0 and c.ppo.lr == 1.0
+    assert c.actuation.kv_cap == 1.0 and c.ppo.lr == 1.0
 
 
 # -- training --------------------------------------------------------------------------------------
 def _tiny(**kw):
+    """A tiny TrainConfig; ``kw`` may name actuation fields too."""
     c = TrainConfig(n_envs=8, n_steps=16, nthread=1, hidden=(32, 32), pool_size=4, refresh=1, total_steps=3 * 128,
                     eval_every=1, ckpt_every=1, warmup_steps=4, ppo=PPOConfig(epochs=2, minibatch=64))
+    act = {k: kw.pop(k) for k in list(kw) if k in ACTUATION_KEYS}
+    c.actuation = dataclasses.replace(c.actuation, **act)
     for k, v in kw.items():
         setattr(c, k, v)
     return c
+
+
+def _stream(hum, ref, n, *, nthread=1, random_start=True, backend="auto", residual_force=False,
+            residual_scale=100.0, **act):
+    """A StreamEnv with PPO's actuation but for ``act``."""
+    settings = EnvSettings(actuation=dataclasses.replace(PPO_ACTUATION, **act), residual_force=residual_force,
+                           residual_scale=residual_scale)
+    return StreamEnv(hum, ref, n, settings=settings, nthread=nthread, random_start=random_start, backend=backend)
 
 
 def test_training_smoke_end_to_end(setup, tmp_path):
@@ -278,7 +292,7 @@ def test_reference_feet_mode_travels_with_the_policy(setup, tmp_path, hdm_kick):
         ClipSource.from_motions(hum, [hdm_kick], feet="flat")
     train(src, tmp_path, _tiny(total_steps=128, reference_feet="contact"), progress=False, tensorboard=False)
     pol = load_policy(tmp_path / "policy.pt")
-    assert pol.env["reference_feet"] == "contact"
+    assert pol.env.actuation.reference_feet == "contact"
     r = correct_with_policy(pol, hdm_kick)
     r = r[0] if isinstance(r, list) else r
     want = Retargeter(hum, hdm_kick.skeleton).to_reference(resample(hdm_kick, 30.0), feet="contact")
@@ -290,15 +304,15 @@ def test_reference_feet_mode_travels_with_the_policy(setup, tmp_path, hdm_kick):
 def test_ctrl_ramp_travels_with_the_policy(setup, tmp_path, hdm_kick):
     """A policy trained with ramped servo goals records it, and correcting with it ramps them: the same weights
     with the setting flipped track differently (the ramp itself is checked against the sampling corrector's in
-    tests/test_ppo_bc.py)."""
+    tests/test_actuation.py)."""
     hum, ref = setup
     train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, ctrl_ramp=True, sim_hz=240.0), progress=False,
           tensorboard=False)
     pol = load_policy(tmp_path / "policy.pt")
-    assert pol.env["ctrl_ramp"] is True
+    assert pol.env.actuation.ctrl_ramp is True
     a = correct_with_policy(pol, hdm_kick)
     a = a[0] if isinstance(a, list) else a
-    pol.env["ctrl_ramp"] = False
+    pol.env = dataclasses.replace(pol.env, actuation=dataclasses.replace(pol.env.actuation, ctrl_ramp=False))
     b = correct_with_policy(pol, hdm_kick)
     b = b[0] if isinstance(b, list) else b
     n = min(a.track.qpos.shape[0], b.track.qpos.shape[0])
@@ -319,7 +333,7 @@ def test_reward_joints_travels_with_the_policy_and_tracking_reports_both_reading
     train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, reward_joints="mean"), eval_refs=[ref],
           progress=False, tensorboard=False)
     pol = load_policy(tmp_path / "policy.pt")
-    assert pol.env["reward_joints"] == "mean"
+    assert pol.env.reward_joints == "mean"
     row = list(csv.DictReader(open(tmp_path / "progress.csv")))[-1]
     assert float(row["eval/mean_reward"]) == pytest.approx(float(row["eval/mean_reward_mean"]))
     assert float(row["eval/mean_reward_mean"]) > float(row["eval/mean_reward_sum"])
@@ -332,12 +346,14 @@ def test_reward_joints_travels_with_the_policy_and_tracking_reports_both_reading
                                   ref.qvel[1:n + 1], ref.com[1:n + 1], joints=j)
         assert a.readings[j] == pytest.approx(want.sum() / (ref.n_frames - 1), rel=1e-9, abs=1e-12), j
     assert a.mean_reward == pytest.approx(a.readings["mean"], rel=1e-12) and a.row()["mean_reward_sum"] == round(a.readings["sum"], 6)
-    pol.env["reward_joints"] = "sum"
+    pol.env = dataclasses.replace(pol.env, reward_joints="sum")
     (b,) = track(pol.ac, hum, [ref], pol.env)
     np.testing.assert_array_equal(a.qpos, b.qpos)
     assert b.mean_reward == pytest.approx(a.readings["sum"], rel=1e-12) and b.readings == pytest.approx(a.readings)
-    del pol.env["reward_joints"]  # a policy saved before the option: the sum reading, as then
-    (c,) = track(pol.ac, hum, [ref], pol.env)
+    # a policy saved before the option (the flat settings of older files): the sum reading, as then
+    old = {**pol.env.actuation.to_dict(), "fall_tol": 0.5, "drift_tol": 0.5, "residual_force": False,
+           "residual_scale": 100.0}
+    (c,) = track(pol.ac, hum, [ref], EnvSettings.from_dict(old))
     assert c.mean_reward == b.mean_reward
     # the training environment rewards in the run's reading: the first rollout (the same initial policy, seed and
     # states in both runs) earns more per step in the mean reading
@@ -358,15 +374,49 @@ def test_load_policy_rejects_other_files(tmp_path):
         load_policy(tmp_path / "missing.pt")
 
 
+def test_policy_settings_travel_typed_and_older_flat_files_still_load(tmp_path):
+    """A policy file keeps its environment as a table with the actuation inside, read back to the same
+    EnvSettings; a file of the older flat form (the actuation's fields beside the others, the removed
+    observation options at their no-op values, missing fields at PPO's defaults) loads onto the same fields; a
+    removed option set to something else, or an unknown setting, is one error naming the file and the key."""
+    from physaug.errors import FormatError
+    from physaug.physics.ppo.correct import FORMAT, save_policy
+    from physaug.physics.ppo.policy import ActorCritic
+
+    ac = ActorCritic(237, 45, (8,))
+    env = EnvSettings(actuation=dataclasses.replace(PPO_ACTUATION, sim_hz=240.0, kv_cap=1.0, ctrl_ramp=True),
+                      reward_joints="mean")
+    save_policy(tmp_path / "new.pt", ac, env, {"height": 1.7, "mass": 70.0})
+    raw = torch.load(tmp_path / "new.pt", weights_only=False)["env"]
+    assert raw["actuation"]["kv_cap"] == 1.0 and "kv_cap" not in raw
+    assert load_policy(tmp_path / "new.pt").env == env
+
+    def old_file(name, **env_d):
+        torch.save({"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_d,
+                    "humanoid": {"height": 1.7, "mass": 70.0}, "meta": {}}, tmp_path / name)
+        return tmp_path / name
+
+    flat = {"control_hz": 30.0, "sim_hz": 240.0, "fall_tol": 0.5, "drift_tol": 0.5, "residual_force": False,
+            "residual_scale": 100.0, "feedforward": False, "ff_clip": 0.5, "reference_feet": "source", "kv_cap": 1.0,
+            "ff_support": "off", "ctrl_ramp": True, "obs_future": [], "obs_phase": True, "obs_error": False,
+            "reward_joints": "mean"}
+    assert load_policy(old_file("flat.pt", **flat)).env == env
+    assert load_policy(old_file("oldest.pt", control_hz=30.0, sim_hz=120.0)).env == EnvSettings()
+    for bad, key in (({"obs_future": [3, 6]}, "obs_future"), ({"kv_capp": 1.0}, "kv_capp"),
+                     ({"ctrl_ramp": "yes"}, "ctrl_ramp")):
+        with pytest.raises(FormatError, match=rf"bad\.pt.*{key}"):
+            load_policy(old_file("bad.pt", **{**flat, **bad}))
+
+
 def test_feedforward_offsets(setup):
     hum, ref = setup
-    from physaug.physics.correct.mpc import feedforward_targets
+    from physaug.physics.actuation import feedforward_targets
     from physaug.physics.env import pd_targets
 
-    plain = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False)
-    zero = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True, ff_clip=0.0)
-    ff = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True)
-    manual = StreamEnv(hum, ref, 1, nthread=1, sim_hz=120.0, random_start=False)
+    plain = _stream(hum, ref, 1, nthread=1, random_start=False)
+    zero = _stream(hum, ref, 1, nthread=1, random_start=False, feedforward=True, ff_clip=0.0)
+    ff = _stream(hum, ref, 1, nthread=1, random_start=False, feedforward=True)
+    manual = _stream(hum, ref, 1, nthread=1, random_start=False)
     off = feedforward_targets(ff.sim.mjmodel, ref, hum.kp, hum.kd, 0.5)
     for e in (plain, zero, ff, manual):
         e.load([0], [ref])
@@ -389,13 +439,13 @@ def test_feedforward_support_offsets(setup, hdm_kick):
     contact labels is refused by name."""
     hum, ref = setup
     from physaug.errors import ValidationError
-    from physaug.physics.correct.mpc import feedforward_targets
+    from physaug.physics.actuation import feedforward_targets
     from physaug.physics.env import pd_targets
 
     cref = Retargeter(hum, hdm_kick.skeleton).to_reference(hdm_kick, fps=30.0, feet="contact")
-    sup = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True,
+    sup = _stream(hum, cref, 1, nthread=1, random_start=False, feedforward=True,
                     ff_support="feasible")
-    manual = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False)
+    manual = _stream(hum, cref, 1, nthread=1, random_start=False)
     plain = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5)
     off = feedforward_targets(sup.sim.mjmodel, cref, hum.kp, hum.kd, 0.5, contact=cref.meta["contact"],
                               support="feasible")
@@ -408,12 +458,12 @@ def test_feedforward_support_offsets(setup, hdm_kick):
         sup.step(a)
         manual.sim.step(pd_targets(cref.qpos[t + 1][None], a) + off[t + 1][None], manual.nsub)
     np.testing.assert_allclose(sup.sim.qpos, manual.sim.qpos, atol=1e-12)
-    env = StreamEnv(hum, cref, 1, nthread=1, sim_hz=120.0, random_start=False, feedforward=True, ff_support="full")
-    with pytest.raises(ValidationError, match="needs references with contact labels"):
+    env = _stream(hum, cref, 1, nthread=1, random_start=False, feedforward=True, ff_support="full")
+    with pytest.raises(ValidationError, match="needs the reference's contact labels"):
         env.load([0], [ref])
     env.close()
     with pytest.raises(ValidationError, match="ff_support"):
-        StreamEnv(hum, ref, 1, nthread=1, feedforward=True, ff_support="yes")
+        _stream(hum, ref, 1, nthread=1, feedforward=True, ff_support="yes")
 
 
 def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
@@ -443,14 +493,18 @@ def test_shipped_configs_load(name):
     d = Path(__file__).resolve().parents[1] / "configs" / "ppo"
     c = load_config(d / name)
     base = load_config(d / "hdm05_kick.toml")
-    assert c.sim_hz / c.control_hz == round(c.sim_hz / c.control_hz)
-    a, b = c.to_dict(), base.to_dict()
+    assert c.actuation.sim_hz / c.actuation.control_hz == c.actuation.nsub
+
+    def flat(cfg):
+        return {**cfg.actuation.to_dict(), **{k: v for k, v in cfg.to_dict().items() if k != "actuation"}}
+
+    a, b = flat(c), flat(base)
     ramp = {"kv_cap": 1.0, "ctrl_ramp": True, "reference_feet": "contact", "ff_support": "feasible"}
     if "ramp" in name:
         assert {k for k in a if a[k] != b[k]} == {"sim_hz"} | set(ramp) and all(a[k] == v for k, v in ramp.items())
     else:
         assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
-    assert c.sim_hz == (240.0 if ("240" in name or "ramp" in name) else 120.0)
+    assert c.actuation.sim_hz == (240.0 if ("240" in name or "ramp" in name) else 120.0)
 
 
 def test_train_rejects_a_source_of_the_other_feet_mode(setup, tmp_path, hdm_kick):

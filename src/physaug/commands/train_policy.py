@@ -42,6 +42,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import dataclasses
+
     from physaug.errors import ValidationError
     from physaug.humanoid import build_humanoid
     from physaug.io import load_motion
@@ -62,13 +64,13 @@ def run(args: argparse.Namespace) -> int:
     if args.residual_force:
         cfg.residual_force = True
     if args.feedforward is not None:
-        cfg.feedforward = bool(args.feedforward)
+        cfg.actuation = dataclasses.replace(cfg.actuation, feedforward=bool(args.feedforward))
     hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
     motions = [load_motion(f, skeleton=args.skeleton) for f in args.files]
     if args.source == "clips":
         if not motions:
             raise ValidationError("train-policy --source clips: give the clips as FILES")
-        src = ClipSource.from_motions(hum, motions, fps=cfg.control_hz, seed=cfg.seed, feet=cfg.reference_feet)
+        src = ClipSource.from_motions(hum, motions, fps=cfg.actuation.control_hz, seed=cfg.seed, feet=cfg.actuation.reference_feet)
     elif args.source == "ik":
         if not args.spec:
             raise ValidationError("train-policy --source ik needs --spec")
@@ -76,14 +78,14 @@ def run(args: argparse.Namespace) -> int:
             raise ValidationError("train-policy --source ik: give the source motions as FILES")
         from physaug.augment.ik import load_spec
 
-        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.control_hz, seed=cfg.seed, feet=cfg.reference_feet)
+        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.actuation.control_hz, seed=cfg.seed, feet=cfg.actuation.reference_feet)
     else:
         if not (args.cvae and args.label):
             raise ValidationError("train-policy --source cvae needs --cvae MODEL and --label LABEL")
-        src = CVAESource(hum, args.cvae, args.label, fps=cfg.control_hz, seed=cfg.seed,
-                         skeleton=motions[0].skeleton if motions else None, feet=cfg.reference_feet)
+        src = CVAESource(hum, args.cvae, args.label, fps=cfg.actuation.control_hz, seed=cfg.seed,
+                         skeleton=motions[0].skeleton if motions else None, feet=cfg.actuation.reference_feet)
     ev = ClipSource.from_motions(hum, [load_motion(f, skeleton=args.skeleton) for f in args.eval],
-                                 fps=cfg.control_hz, feet=cfg.reference_feet).refs if args.eval else None
+                                 fps=cfg.actuation.control_hz, feet=cfg.actuation.reference_feet).refs if args.eval else None
     s = train(src, args.out, cfg, eval_refs=ev, resume=not args.fresh, progress=not args.no_progress,
               describe=src.describe())
     best = s["best_eval_mean_reward"]

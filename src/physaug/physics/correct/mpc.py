@@ -28,6 +28,7 @@ joint servos and ground contact alone.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import time
 from dataclasses import dataclass, field
@@ -38,7 +39,10 @@ import numpy as np
 from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
-from physaug.humanoid.mjcf import BODY_NAMES, JOINT_BODIES, NQ, NU, NV, HumanoidModel
+from physaug.humanoid.mjcf import JOINT_BODIES, NQ, NU, NV, HumanoidModel
+from physaug.physics.actuation import (CORRECTOR_ACTUATION, FF_SUPPORT_MODES, SUPPORT_LEVER,  # noqa: F401
+                                       ActuationConfig, cap_servo_damping, capped_damping, feasible_wrench,
+                                       feedforward_targets, foot_sole, split_actuation, support_wrenches)
 from physaug.physics.sim import RolloutPoolOwner
 from physaug.physics.rewards import humanoid_reward
 
@@ -55,10 +59,11 @@ PRUNE_AUTO = (0.3, 0.6)  #: fractions of the horizon pruned at by ``prune_steps=
 
 @dataclass(frozen=True)
 class MPCConfig:
-    """Knobs of the tracking MPC (docs/correct.md explains each)."""
+    """Knobs of the tracking MPC. As a dict (:meth:`to_dict`, :meth:`from_dict`: run records, ``--set``) the
+    actuation's fields sit beside the planner's, flat."""
 
-    control_hz: float = 30.0
-    sim_hz: float = 240.0
+    #: rates, feed-forward, servo damping cap, goal ramp, reference kind (:class:`ActuationConfig`)
+    actuation: ActuationConfig = CORRECTOR_ACTUATION
     samples: int = 32  #: K rollouts per replanning (sample 0 is the nominal plan)
     horizon: int = 10  #: H control steps
     knots: int = 4  #: spline knots over the horizon (linear interpolation)
@@ -68,25 +73,8 @@ class MPCConfig:
     sigma: float = 0.06
     sigma_scale: dict = field(default_factory=lambda: {"torso": 1.0, "leg": 1.0, "foot": 1.0, "arm": 0.3,
                                                        "head": 0.2, "hand": 0.1})
-    feedforward: bool = True  #: add the mj_inverse torque / kp and the velocity lead
-    ff_clip: float = 0.5  #: rad, clamp of the feed-forward term per component
-    #: the feed-forward's inverse dynamics puts the root's residual (the floor's support) on the feet the reference
-    #: has in contact, so that the stance leg's torques carry the body: "full" all of it, "feasible" the part a floor
-    #: can apply to each foot (no pull, friction cone, centre of pressure inside the sole), "off" none (the residual
-    #: is dropped and the legs' torques hold only themselves)
-    ff_support: str = "off"
     nominal_decay: float = 0.9  #: the shifted plan is scaled by this (offsets relax to the reference)
     root_feedback: float = 0.5  #: swing hips: thighs keep (this fraction of) the reference world orientation
-    #: cap each servo's kv at ``kv_cap * 2 I / dt`` (``I`` the smallest of its joint's three diagonal inertias at
-    #: the rest pose, armature included; ``dt`` the physics step); 0: no cap. Above ``2 I / dt`` a servo at its
-    #: torque limit chatters: MuJoCo drops the damping of a clamped actuator from the implicit step, the light foot
-    #: overshoots the servo's linear band in one step and the torque flips between its limits every step. 1 caps
-    #: the feet, forearms, upper arms and shins
-    kv_cap: float = 1.0
-    #: first-order hold of the servo goals: over each control step's substeps the goal moves linearly from the
-    #: previous step's goal to this step's (the first step holds its goal). False: each goal is held over its whole
-    #: step, so the servos' goals jump every 1/30 s
-    ctrl_ramp: bool = True
     nthread: int = 2
     # cost weights (per control step; the reward enters as -reward)
     w_reward: float = 1.0
@@ -104,7 +92,6 @@ class MPCConfig:
     #: 0.3 and 0.6 of the horizon ([3, 6] for 10)
     prune_steps: tuple | str = "auto"
     prune_keep: float = 0.5
-    reference_feet: str = "contact"  #: Retargeter.to_reference(feet=...): "contact" (flat stance feet on the floor) or "source"
     start_on_floor: bool = True  #: start state lowered/raised so its lowest foot corner touches z = 0 (|shift| <= 10 cm)
     #: bend each toe of the corrected motion up where its tip would be below the simulated floor (the humanoid has
     #: no toes: ``mapping.floor_toes``; False: the toes keep the source's local rotation, tips may pass the floor)
@@ -150,26 +137,35 @@ class MPCConfig:
         return alt
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The knobs as one flat dict: the actuation's fields, then the planner's."""
+        d = {f.name: copy.deepcopy(getattr(self, f.name)) for f in dataclasses.fields(self) if f.name != "actuation"}
+        return {**self.actuation.to_dict(), **d}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "MPCConfig":
+        """The config a dict describes (:meth:`to_dict`'s flat form, or an ``actuation`` table); unknown knobs and
+        values of the wrong type are refused."""
         from physaug.physics.knobs import REMOVED_MPC, drop_removed
 
         d = drop_removed(d, REMOVED_MPC, "MPCConfig")
-        names = {f.name for f in dataclasses.fields(cls)}
+        act, d = split_actuation(d, CORRECTOR_ACTUATION, "MPCConfig")
+        names = {f.name for f in dataclasses.fields(cls)} - {"actuation"}
         bad = [k for k in d if k not in names]
         if bad:
-            raise ValidationError(f"MPCConfig: unknown knobs {bad} (known: {sorted(names)})")
+            raise ValidationError(f"MPCConfig: unknown knobs {bad} (known: {sorted(names | set(act.to_dict()))})")
         from physaug.fields import check_field_types
 
         check_field_types(cls, d, "MPCConfig")
-        return cls(**d)
+        return cls(actuation=act, **d)
+
+    def replace(self, **knobs) -> "MPCConfig":
+        """This config with ``knobs`` changed, actuation fields included (``cfg.replace(kv_cap=0.0)``)."""
+        return MPCConfig.from_dict({**self.to_dict(), **knobs})
 
     def validate(self) -> None:
-        nsub = self.sim_hz / self.control_hz
-        if abs(nsub - round(nsub)) > 1e-9 or nsub < 1:
-            raise ValidationError(f"MPCConfig: sim_hz {self.sim_hz} must be a multiple of control_hz {self.control_hz}")
+        if not isinstance(self.actuation, ActuationConfig):
+            raise ValidationError(f"MPCConfig: actuation must be an ActuationConfig, got {self.actuation!r}")
+        self.actuation.validate("MPCConfig")
         if self.samples < 1 or self.horizon < 1 or self.knots < 1 or self.replan_every < 1:
             raise ValidationError("MPCConfig: samples, horizon, knots and replan_every must be >= 1")
         if self.replan_every > self.horizon:
@@ -178,8 +174,6 @@ class MPCConfig:
             raise ValidationError("MPCConfig: sigma must be >= 0")
         if self.w_local < 0:
             raise ValidationError("MPCConfig: w_local must be >= 0")
-        if not (np.isfinite(self.kv_cap) and self.kv_cap >= 0):
-            raise ValidationError(f"MPCConfig: kv_cap must be >= 0, got {self.kv_cap}")
         if isinstance(self.prune_steps, str) and self.prune_steps != "auto":
             raise ValidationError(f"MPCConfig: prune_steps must be a list of control steps or \"auto\", "
                                   f"got {self.prune_steps!r}")
@@ -211,12 +205,8 @@ class MPCConfig:
                     raise ValidationError(f"MPCConfig: fallback {self.fallback}: {e}") from None
         if self.retry_samples is not None and self.retry_samples < 1:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
-        if self.ff_support not in FF_SUPPORT_MODES:
-            raise ValidationError(f"MPCConfig: ff_support must be one of {FF_SUPPORT_MODES}, got {self.ff_support!r}")
         if not isinstance(self.toe_floor, (bool, np.bool_)):
             raise ValidationError(f"MPCConfig: toe_floor must be true or false, got {self.toe_floor!r}")
-        if self.reference_feet not in ("contact", "source"):
-            raise ValidationError(f"MPCConfig: reference_feet must be 'contact' or 'source', got {self.reference_feet!r}")
 
 
 @dataclass
@@ -239,181 +229,6 @@ class TrackResult:
     ctrl: np.ndarray | None = None
 
 
-#: how the feed-forward treats the root's residual (``MPCConfig.ff_support``, ``feedforward_targets(support=)``)
-FF_SUPPORT_MODES = ("off", "full", "feasible")
-
-#: m, the lever that weighs a contact moment against a contact force where two feet share the support
-#: (:func:`support_wrenches`)
-SUPPORT_LEVER = 0.1
-
-
-def support_wrenches(jacs: list[np.ndarray], weights, residual: np.ndarray) -> list[np.ndarray]:
-    """World wrenches ``[6]`` (force, moment) on the feet that supply a floating body's root residual.
-
-    ``jacs``: per foot its ``[6, nv]`` body Jacobian (``mj_jacBody``: translation of its origin, then rotation);
-    ``weights``: per foot its share of the support (the reference's contact weight; a foot at 0 carries nothing);
-    ``residual [6]``: the root's generalized force that inverse dynamics found no actuator for (free joint: world
-    force, then the moment in the root's frame). Returns the wrenches ``W_i`` with ``sum_i J_i[:, :6]^T W_i =
-    residual`` of least weighted norm (each foot's squared force plus squared moment over ``SUPPORT_LEVER^2``,
-    divided by its weight): one foot in contact carries it all, two share it by their weights."""
-    w = np.asarray(weights, dtype=float)
-    on = [i for i in range(len(jacs)) if w[i] > 0.0]
-    out = [np.zeros(6) for _ in jacs]
-    if not on:
-        return out
-    B = np.hstack([jacs[i][:, :6].T for i in on])  # [6, 6n]: foot wrenches -> the root's generalized force
-    D = np.concatenate([w[i] * np.r_[np.ones(3), np.full(3, SUPPORT_LEVER ** 2)] for i in on])
-    lam = np.linalg.solve((B * D) @ B.T, residual)
-    W = D * (B.T @ lam)
-    for k, i in enumerate(on):
-        out[i] = W[6 * k:6 * k + 6]
-    return out
-
-
-def feedforward_targets(mjmodel, ref: ReferenceTrajectory, kp: np.ndarray, kd: np.ndarray,
-                        clip: float = 0.5, lead: float | np.ndarray = 1.0, contact: np.ndarray | None = None,
-                        support: str = "off", feet=("l_foot", "r_foot")) -> np.ndarray:
-    """``[T, 45]`` servo-goal offsets that make the PD servos produce the reference's joint torques.
-
-    ``tau = mj_inverse(q^, w^, dw^/dt)`` (joint dofs; ``qacc`` by central differences
-    of the reference velocities), offset ``= (tau + kv w^) / kp`` clamped to ``+-clip``; ``kp`` and ``kd``
-    are per joint ``[15]`` or per frame and joint ``[T, 15]`` (gains that change with the contact phase).
-    The 6 root components of ``tau`` are the residual the actuators cannot supply: the floor's support, since the
-    reference's feet rest on the floor without pressing into it. ``support`` "off": they are ignored, so the
-    joints' torques hold the legs but not the body on them. "full": the residual is put on the feet the contact
-    labels ``contact [T, 2]`` (the reference's contact weights of ``feet``) have in contact
-    (:func:`support_wrenches`), and the joints get the torques that carry it, ``tau_joints - sum_i (J_i^T
-    W_i)_joints``; frames with no foot in contact keep the plain torques. "feasible": the same, each foot's wrench
-    first cut to what the floor can apply to it (:func:`feasible_wrench`: no pull, friction cone, centre of
-    pressure inside the sole)."""
-    import mujoco
-
-    T = ref.n_frames
-    qacc = np.zeros((T, NV))
-    if T >= 3:
-        qacc[1:-1] = (ref.qvel[2:] - ref.qvel[:-2]) * (ref.fps / 2.0)
-        qacc[0], qacc[-1] = qacc[1], qacc[-2]
-    d = mujoco.MjData(mjmodel)
-    tau = np.zeros((T, NV))
-    if support not in FF_SUPPORT_MODES:
-        raise ValidationError(f"feedforward_targets: support must be one of {FF_SUPPORT_MODES}, got {support!r}")
-    feasible = support == "feasible"
-    if support == "off":
-        contact = None
-    elif contact is None:
-        raise ValidationError(f"feedforward_targets: support {support!r} needs the reference's contact labels")
-    else:
-        contact = np.asarray(contact, dtype=float)
-        if contact.shape != (T, len(feet)):
-            raise ValidationError(f"feedforward_targets: contact shape {contact.shape}, expected {(T, len(feet))}")
-        bodies = [mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet]
-        jacs = [np.zeros((6, NV)) for _ in feet]
-        if feasible:
-            soles = [foot_sole(mjmodel, f) for f in feet]
-            mus = [float(mjmodel.geom_friction[mujoco.mj_name2id(mjmodel, mujoco.mjtObj.mjOBJ_GEOM, f), 0]) for f in feet]
-    for t in range(T):
-        d.qpos[:] = ref.qpos[t]
-        d.qvel[:] = ref.qvel[t]
-        d.qacc[:] = qacc[t]
-        mujoco.mj_inverse(mjmodel, d)
-        tau[t] = d.qfrc_inverse
-        if contact is not None and np.any(contact[t] > 0.0):
-            for b, J in zip(bodies, jacs):
-                mujoco.mj_jacBody(mjmodel, d, J[:3], J[3:], b)
-            for i, (J, Wf) in enumerate(zip(jacs, support_wrenches(jacs, contact[t], tau[t, :6]))):
-                if feasible and contact[t, i] > 0.0:
-                    Wf = feasible_wrench(Wf, d.xmat[bodies[i]].reshape(3, 3), soles[i], mus[i])
-                tau[t] -= J.T @ Wf
-    kp3 = np.repeat(kp, 3, axis=-1)
-    kd3 = np.repeat(kd, 3, axis=-1)
-    lead3 = np.repeat(np.broadcast_to(np.asarray(lead, dtype=float), kp.shape[-1:]), 3)
-    off = (tau[:, 6:] + lead3 * kd3 * ref.qvel[:, 6:]) / kp3
-    return np.clip(off, -clip, clip)
-
-
-def cap_servo_damping(model, kd: np.ndarray, cap: float) -> None:
-    """Cap, in place, the kv of every ball joint's three servos at ``cap * 2 I / dt`` (:func:`capped_damping`), in
-    ``model`` and in the gain array ``kd [15]``.
-
-    Why: a position servo's force is ``kp (u - q) - kv qdot``, clamped to ``forcerange``; MuJoCo's implicit step
-    keeps ``-kv`` in the mass matrix only while the force is unclamped. At the limit the step is explicit, and the
-    velocity jumps ``F dt / I``; if that exceeds the servo's linear band in velocity, ``2 F / kv``, the next
-    step is clamped at the other limit, and so on: the torque flips between its limits every step. The band holds
-    the jump while ``kv <= 2 I / dt``."""
-    new = capped_damping(model, kd, cap)
-    capped = new < kd
-    factor = np.ones(len(kd))
-    factor[capped] = new[capped] / kd[capped]
-    model.actuator_biasprm[:, 2] *= np.repeat(factor, 3)
-    kd[:] = new
-
-
-def capped_damping(model, kd: np.ndarray, cap: float) -> np.ndarray:
-    """``[15]`` the gains ``kd``, each at most ``cap * 2 I / dt`` (``I``: the smallest of the joint's diagonal
-    inertias ``dof_M0``, armature included; ``dt``: ``model.opt.timestep``); ``cap`` 0: unchanged. A new array;
-    ``model`` is not touched."""
-    kd = np.array(kd, dtype=float)
-    if cap <= 0:
-        return kd
-    n = len(kd)
-    lim = cap * 2.0 * model.dof_M0[6:6 + 3 * n].reshape(n, 3).min(axis=1) / float(model.opt.timestep)
-    return np.minimum(kd, lim)
-
-
-def _chord(poly: np.ndarray, axis: int) -> tuple[float, float]:
-    """The extent along the other axis of the convex polygon ``poly [n, 2]`` (vertices in order) on its line
-    through the origin where coordinate ``axis`` is 0 (None, None where the line misses it)."""
-    other, hits = 1 - axis, []
-    for p, q in zip(poly, np.roll(poly, -1, axis=0)):
-        if (p[axis] <= 0.0 <= q[axis] or q[axis] <= 0.0 <= p[axis]) and p[axis] != q[axis]:
-            hits.append(p[other] + (0.0 - p[axis]) * (q[other] - p[other]) / (q[axis] - p[axis]))
-    return (min(hits), max(hits)) if hits else (None, None)
-
-
-def foot_sole(model, name: str) -> tuple[float, float, float, float, float]:
-    """The sole of foot box geom ``name`` in its body's frame: ``(x0, x1, y0, y1, z)``, the ends of its chords
-    through the body's origin (the ankle) along x and along y (the box's outline seen from above) and the height of
-    its lowest corner."""
-    import mujoco
-    from scipy.spatial import ConvexHull
-
-    g = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    if g < 0 or model.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX:
-        raise ValidationError(f"foot_sole: the model has no foot box {name!r}")
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, model.geom_quat[g])
-    signs = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)], dtype=float)
-    corners = model.geom_pos[g] + (signs * model.geom_size[g]) @ rot.reshape(3, 3).T  # [8, 3] foot frame
-    xy = corners[:, :2]
-    sole = xy[ConvexHull(xy).vertices]
-    (y0, y1), (x0, x1) = _chord(sole, 0), _chord(sole, 1)
-    if None in (y0, x0) or not (y0 < 0 < y1 and x0 < 0 < x1):
-        raise ValidationError(f"foot_sole: the ankle of {name!r} is not above its foot box")
-    return float(x0), float(x1), float(y0), float(y1), float(corners[:, 2].min())
-
-
-def feasible_wrench(W: np.ndarray, R: np.ndarray, sole, mu: float) -> np.ndarray:
-    """The part of a world wrench ``W [6]`` (force, moment about the foot body's origin) that a floor can apply to a
-    flat foot: the normal force not negative, the horizontal force inside the friction cone (``mu``), the centre
-    of pressure inside the sole (``sole`` from :func:`foot_sole`; ``R [3, 3]`` the foot body's orientation, its z
-    taken as the floor's normal) and the moment about the foot's z axis through the ankle kept (the ankle's yaw
-    torque). Nothing where the floor would have to pull."""
-    x0, x1, y0, y1, zs = sole
-    F, M = R.T @ W[:3], R.T @ W[3:]  # foot frame
-    if F[2] <= 0.0:
-        return np.zeros(6)
-    # the centre of pressure r = (rx, ry, zs) of the force F with the moment M about the origin (M = r x F + a yaw
-    # moment), moved into the sole; then the horizontal force cut to the cone, at that centre of pressure
-    ry = float(np.clip((M[0] + zs * F[1]) / F[2], y0, y1))
-    rx = float(np.clip((zs * F[0] - M[1]) / F[2], x0, x1))
-    h = float(np.hypot(F[0], F[1]))
-    if h > mu * F[2]:
-        F[:2] *= mu * F[2] / h
-    Mf = np.cross(np.array([rx, ry, zs]), F)
-    Mf[2] = M[2]
-    return np.r_[R @ F, R @ Mf]
-
-
 def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """``log(q^ exp(a))``: ref joint quats ``[..., 15, 4]``, offsets ``[..., 45]`` -> servo goals ``[..., 45]``."""
     lead = offsets.shape[:-1]
@@ -433,14 +248,15 @@ class MPCTracker(RolloutPoolOwner):
         self._prune_plan = self.cfg.prune_plan()  # "auto" resolved once
         self.humanoid = humanoid
         self.m = humanoid.compile()
-        self.m.opt.timestep = 1.0 / self.cfg.sim_hz
-        self.nsub = int(round(self.cfg.sim_hz / self.cfg.control_hz))
+        act = self.cfg.actuation
+        self.m.opt.timestep = 1.0 / act.sim_hz
+        self.nsub = act.nsub
         self.kp = np.array(humanoid.kp, dtype=float)
         self.kd = np.array(humanoid.kd, dtype=float)
         # a rollout that blows up must stay non-finite (its cost inf, the executed step a "nan" failure), not be
         # reset silently to the model's rest pose by MuJoCo
         self.m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
-        cap_servo_damping(self.m, self.kd, float(self.cfg.kv_cap))
+        act.cap_damping(self.m, self.kd)
         self._mj = mujoco
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self.nstate = mujoco.mj_stateSize(self.m, self._spec)
@@ -486,14 +302,9 @@ class MPCTracker(RolloutPoolOwner):
 
     def substep_goals(self, ctrl: np.ndarray) -> np.ndarray:
         """``[T-1, nsub, 45]`` the servo goal of every physics substep of an executed trajectory whose per-step
-        goals are ``ctrl [T-1, 45]`` (``TrackResult.ctrl``): each step's goal held, or with ``ctrl_ramp`` moved
-        linearly from the previous step's goal (the first step's held), as the tracker simulated them."""
-        ctrl = np.asarray(ctrl, dtype=float)
-        if not self.cfg.ctrl_ramp:
-            return np.repeat(ctrl[:, None], self.nsub, axis=1)
-        start = np.concatenate([ctrl[:1], ctrl[:-1]])
-        w = (np.arange(1, self.nsub + 1) / self.nsub)[None, :, None]
-        return start[:, None] + w * (ctrl - start)[:, None]
+        goals are ``ctrl [T-1, 45]`` (``TrackResult.ctrl``), as the tracker simulated them
+        (:meth:`ActuationConfig.substep_goals`)."""
+        return self.cfg.actuation.substep_goals(ctrl)
 
     def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None, prev_ctrl=None):
         """Roll ``K`` plans out for ``H`` control steps into ``S_buf [K, H, nstate]`` (states at control steps).
@@ -507,7 +318,7 @@ class MPCTracker(RolloutPoolOwner):
         nsub = self.nsub
         st = np.ascontiguousarray(np.broadcast_to(state, (K, self.nstate)))
         alive = np.arange(K)
-        ramp = self.cfg.ctrl_ramp and prev_ctrl is not None
+        ramp = self.cfg.actuation.ctrl_ramp and prev_ctrl is not None
         ctrl = np.empty((K, nsub if ramp else 1, NU))
         if ramp:
             w_sub = (np.arange(1, nsub + 1) / nsub)[None, :, None]
@@ -581,8 +392,9 @@ class MPCTracker(RolloutPoolOwner):
         ``max_steps``: stop after this many control steps (the rest of ``ref`` is still the horizon's
         target; None: to the end). A stopped run is not a success."""
         c = self.cfg
-        if abs(ref.fps - c.control_hz) > 1e-6:
-            raise ValidationError(f"MPC: reference at {ref.fps} fps, expected control_hz {c.control_hz}")
+        act = c.actuation
+        if abs(ref.fps - act.control_hz) > 1e-6:
+            raise ValidationError(f"MPC: reference at {ref.fps} fps, expected control_hz {act.control_hz}")
         T = ref.n_frames
         if T < 2:
             raise ValidationError("MPC: reference has fewer than 2 frames")
@@ -597,17 +409,13 @@ class MPCTracker(RolloutPoolOwner):
                 "up": rxmat[pad, 0, :, 2]}
         ref_jq = ref.qpos[pad, 7:].reshape(-1, 15, 4)
         contact = ref.meta.get("contact") if isinstance(ref.meta, dict) or hasattr(ref.meta, "get") else None
-        if contact is None and c.ff_support != "off":
-            raise ValidationError(f"MPC: ff_support {c.ff_support!r} needs the reference's contact labels "
+        if contact is None and act.ff_support != "off":
+            raise ValidationError(f"MPC: ff_support {act.ff_support!r} needs the reference's contact labels "
                                   "(Retargeter.to_reference(feet=\"contact\")); this reference has none")
         contact = np.zeros((T, 2)) if contact is None else np.asarray(contact, dtype=float)
         refs["contact"] = contact[pad]
         fbr = {"root": ref.qpos[pad, 3:7], "contact": contact[pad]}
-        if c.feedforward:  # the servo offsets that give the reference's torques
-            ff = feedforward_targets(self.m, ref, self.kp, self.kd, c.ff_clip, contact=contact,
-                                     support=c.ff_support)[pad]
-        else:
-            ff = np.zeros((len(pad), NU))
+        ff = act.feedforward_offsets(self.m, ref, self.kp, self.kd, "MPC")[pad]  # the reference's torques
         qpos_out = np.zeros((T, NQ))
         qvel_out = np.zeros((T, NV))
         ctrl_out = np.zeros((max(T - 1, 0), NU))
@@ -629,7 +437,7 @@ class MPCTracker(RolloutPoolOwner):
         saved: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         retries, retry_until = 0, -1
         retry_log: list[dict] = []  # per retry: the failed frame, why, and the frame planned again from
-        back = max(1, int(round(c.backtrack_s * c.control_hz)))
+        back = max(1, int(round(c.backtrack_s * act.control_hz)))
         n_best = n_plans = 0  # replannings won by the nominal plan, in all
         t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
         while t < t_stop:

@@ -134,17 +134,16 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
         if policy is None:
             raise ValidationError("correct --method ppo needs --policy CKPT")
         bundle = policy if not isinstance(policy, (str, os.PathLike)) else load_policy(policy)
-        cfg = dataclasses.replace(cfg, control_hz=float(bundle.env["control_hz"]), sim_hz=float(bundle.env["sim_hz"]),
-                                  reference_feet=bundle.env.get("reference_feet", cfg.reference_feet))
+        cfg = dataclasses.replace(cfg, actuation=bundle.env.actuation)  # the rates and references it was trained on
         hum = humanoid or bundle.build_humanoid()
     else:
         hum = humanoid or build_humanoid(motion.skeleton)
     rt = Retargeter(hum, motion.skeleton)
-    src_ctrl = resample(motion, cfg.control_hz)  # the frames the humanoid tracks
-    ref = rt.to_reference(src_ctrl, feet=cfg.reference_feet)
+    src_ctrl = resample(motion, cfg.actuation.control_hz)  # the frames the humanoid tracks
+    ref = rt.to_reference(src_ctrl, feet=cfg.actuation.reference_feet)
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
-                              f"{cfg.control_hz:g} Hz)")
+                              f"{cfg.actuation.control_hz:g} Hz)")
     alt = None
     if bundle is None:
         cfg.validate()  # the fallback knobs are read before the tracker would validate them
@@ -301,7 +300,7 @@ def _policy_residual(policy) -> bool:
         raise ValidationError("correct --method ppo needs --policy CKPT")
     from physaug.physics.ppo.correct import load_policy
 
-    return bool(load_policy(policy).env.get("residual_force", False))
+    return bool(load_policy(policy).env.residual_force)
 
 
 def output_name(path: str | Path, fmt: str) -> str:

@@ -22,6 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from physaug.errors import FormatError, ValidationError
+from physaug.physics.ppo.stream import EnvSettings
 
 FORMAT = "physaug-ppo-1"
 
@@ -31,7 +32,7 @@ class PolicyBundle:
     """A trained policy and what it was trained on."""
 
     ac: Any  #: :class:`~physaug.physics.ppo.policy.ActorCritic`
-    env: dict  #: control_hz, sim_hz, fall_tol, drift_tol, residual_force, residual_scale
+    env: EnvSettings  #: the environment it was trained in (actuation, thresholds, residual force, reward reading)
     humanoid: dict  #: build_humanoid arguments (height, mass, skeleton)
     meta: dict = field(default_factory=dict)
     path: str | None = None
@@ -43,18 +44,19 @@ class PolicyBundle:
         return build_humanoid(None, height=h.get("height", 1.70), mass=h.get("mass", 70.0))
 
 
-def save_policy(path, ac, env: dict, humanoid: dict, meta: dict | None = None) -> Path:
+def save_policy(path, ac, env: EnvSettings, humanoid: dict, meta: dict | None = None) -> Path:
     import torch
 
     from physaug.io.atomic import atomic_write
 
-    obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": dict(env),
+    obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env.to_dict(),
            "humanoid": dict(humanoid), "meta": dict(meta or {})}
     return atomic_write(path, lambda p: torch.save(obj, p))
 
 
 def load_policy(path) -> PolicyBundle:
-    """A policy saved by :func:`save_policy` or a training checkpoint (``ckpt.pt``)."""
+    """A policy saved by :func:`save_policy` or a training checkpoint (``ckpt.pt``). Its environment settings are
+    read strictly (:meth:`EnvSettings.from_dict`; the flat form of older files maps onto the actuation)."""
     import torch
 
     from physaug.physics.ppo.policy import ActorCritic
@@ -68,11 +70,15 @@ def load_policy(path) -> PolicyBundle:
         raise FormatError(str(p), f"not a torch file: {e}") from e
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         raise FormatError(str(p), f"not a physaug PPO policy (format {FORMAT!r} expected)")
+    try:
+        env = EnvSettings.from_dict(obj.get("env"), "policy environment")
+    except ValidationError as e:
+        raise FormatError(str(p), str(e)) from None
     c = obj["ac_config"]
     ac = ActorCritic(c["obs_dim"], c["act_dim"], c["hidden"], obs_clip=c.get("obs_clip", 5.0))
     ac.load_state_dict(obj["state_dict"])
     ac.eval()
-    return PolicyBundle(ac=ac, env=obj["env"], humanoid=obj["humanoid"], meta=obj.get("meta", {}), path=str(p))
+    return PolicyBundle(ac=ac, env=env, humanoid=obj["humanoid"], meta=obj.get("meta", {}), path=str(p))
 
 
 @dataclass
@@ -98,9 +104,10 @@ class TrackResult:
                 **{f"mean_reward_{k}": round(v, 6) for k, v in self.readings.items()}}
 
 
-def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, threshold: float = 0.7,
+def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int = 2, threshold: float = 0.7,
           deterministic: bool = True, seed: int = 0) -> list[TrackResult]:
-    """Run ``ac`` on every reference from frame 0 to its last frame (one batch)."""
+    """Run ``ac`` on every reference from frame 0 to its last frame (one batch) in the environment ``settings``
+    describe."""
     import torch
 
     from physaug.physics.ppo.stream import StreamEnv
@@ -110,10 +117,9 @@ def track(ac, humanoid, refs: Sequence, env_cfg: dict, *, nthread: int = 2, thre
     if not refs:
         return []
     n = len(refs)
-    env = StreamEnv.from_config(humanoid, refs[0], n, env_cfg, nthread=nthread, random_start=False)
+    env = StreamEnv(humanoid, refs[0], n, settings=settings, nthread=nthread, random_start=False)
     if ac.obs_dim != env.obs_dim:
-        raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim} "
-                              f"(obs_future={list(env.obs_future)}, obs_phase={env.obs_phase})")
+        raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim}")
     if ac.act_dim != env.act_dim:
         raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
                               f"(residual_force={env.residual_force})")
@@ -213,20 +219,21 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     single = not isinstance(motions, (list, tuple))
     motions = [motions] if single else list(motions)
     hum = humanoid if humanoid is not None else policy.build_humanoid()
-    fps = float(policy.env.get("control_hz", 30.0))
+    act = policy.env.actuation
+    fps = float(act.control_hz)
     rts, refs, likes = [], [], []
     for m in motions:
         rt = Retargeter(hum, m.skeleton)
         rts.append(rt)
         likes.append(resample(m, fps) if abs(m.fps - fps) > 1e-9 else m)  # the frames the policy tracks
-        refs.append(rt.to_reference(likes[-1], feet=policy.env.get("reference_feet", "source")))
+        refs.append(rt.to_reference(likes[-1], feet=act.reference_feet))
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
     for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):
         mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source, like=like)
-        meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.get("residual_force")),
-                "feedforward": bool(policy.env.get("feedforward", False)),
-                "control_hz": fps, "sim_hz": float(policy.env.get("sim_hz", 120.0)), "threshold": threshold}
+        meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.residual_force),
+                "feedforward": bool(act.feedforward), "control_hz": fps, "sim_hz": float(act.sim_hz),
+                "threshold": threshold}
         out.append(PolicyCorrection(motion=mo, track=tr, reference=ref, meta=meta))
     return out[0] if single else out
 
@@ -252,9 +259,7 @@ class PPOTracker:
 
         self.policy = policy if isinstance(policy, PolicyBundle) else load_policy(policy)
         self.humanoid = humanoid if humanoid is not None else self.policy.build_humanoid()
-        env = self.policy.env
-        cfg = mpc_config or MPCConfig(control_hz=float(env.get("control_hz", 30.0)),
-                                      sim_hz=float(env.get("sim_hz", 120.0)), nthread=nthread)
+        cfg = mpc_config or MPCConfig(actuation=self.policy.env.actuation, nthread=nthread)
         self._scorer = MPCTracker(self.humanoid, cfg)
         self.nthread, self.threshold = int(nthread), float(threshold)
 
@@ -271,7 +276,7 @@ class PPOTracker:
         rew, err, fall_mask = self._scorer.evaluate(tr.qpos, tr.qvel, ref)
         bad = fall_mask | (err > self._scorer.cfg.error_limit)
         failed = int(np.argmax(bad)) if bad.any() else None
-        nsub = round(float(self.policy.env.get("sim_hz", 120.0)) / float(self.policy.env.get("control_hz", 30.0)))
+        nsub = self.policy.env.actuation.nsub
         return MPCTrackResult(qpos=tr.qpos, qvel=tr.qvel, reward=rew, body_error=err, fell=bool(fall_mask.any()),
                               failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
                               physics_steps=int((len(tr.qpos) - 1) * nsub), wall_s=time.perf_counter() - t0,
@@ -279,8 +284,8 @@ class PPOTracker:
                                     "failure": None if failed is None else ("fall" if fall_mask[failed] else "error"),
                                     "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
                                     "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
-                                    "residual_force": bool(self.policy.env.get("residual_force", False)),
-                                    "feedforward": bool(self.policy.env.get("feedforward", False))})
+                                    "residual_force": bool(self.policy.env.residual_force),
+                                    "feedforward": bool(self.policy.env.actuation.feedforward)})
 
     def close(self) -> None:
         self._scorer.close()

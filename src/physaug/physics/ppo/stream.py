@@ -16,6 +16,7 @@ physical; the correction's metadata records it.
 from __future__ import annotations
 
 import weakref
+from dataclasses import dataclass, fields
 from typing import Sequence
 
 import numpy as np
@@ -23,12 +24,59 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
+from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
 from physaug.physics.env import OBS_DIM, _Core
 from physaug.physics.sim import Simulator
 
 _HEAD = BODY_NAMES.index("head")
 _FF_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 RESIDUAL_DIM = 6
+
+
+@dataclass(frozen=True)
+class EnvSettings:
+    """A policy's environment, saved with it (:meth:`to_dict`) and read back strictly (:meth:`from_dict`)."""
+
+    actuation: ActuationConfig = PPO_ACTUATION  #: rates, feed-forward, servo damping cap, goal ramp, reference kind
+    fall_tol: float = 0.5  #: m, head-height deviation from the reference that ends an episode
+    drift_tol: float = 0.5  #: m, horizontal root deviation that ends an episode
+    residual_force: bool = False  #: 6 more action components: a root force and torque (see the module doc)
+    residual_scale: float = 100.0  #: N (and Nm) per unit of those components
+    reward_joints: str = "sum"  #: the reward's joint reading, "sum" or "mean" (physaug.physics.rewards)
+
+    def validate(self, where: str = "EnvSettings") -> None:
+        from physaug.physics.rewards import JOINT_READINGS
+
+        if not isinstance(self.actuation, ActuationConfig):
+            raise ValidationError(f"{where}: actuation must be an ActuationConfig, got {self.actuation!r}")
+        self.actuation.validate(where)
+        if self.reward_joints not in JOINT_READINGS:
+            raise ValidationError(f"{where}: reward_joints must be one of {JOINT_READINGS}, got {self.reward_joints!r}")
+
+    def to_dict(self) -> dict:
+        return {"actuation": self.actuation.to_dict(), **{f.name: getattr(self, f.name) for f in fields(self)
+                                                          if f.name != "actuation"}}
+
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "policy environment") -> "EnvSettings":
+        """The settings ``d`` records: :meth:`to_dict`'s form, or the flat form of older policy files (the
+        actuation's fields beside the others, missing ones at :data:`PPO_ACTUATION`'s values); unknown keys and
+        values of the wrong type are refused."""
+        from physaug.fields import check_field_types
+        from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
+
+        if not isinstance(d, dict):
+            raise ValidationError(f"{where}: expected a table of settings, got {type(d).__name__}")
+        d = drop_removed(d, REMOVED_TRAIN, where)
+        act, rest = split_actuation(d, PPO_ACTUATION, where)
+        names = {f.name for f in fields(cls)} - {"actuation"}
+        bad = sorted(set(rest) - names)
+        if bad:
+            raise ValidationError(f"{where}: unknown settings {bad} (known: {sorted(names)} and the actuation's)")
+        check_field_types(cls, rest, where)
+        out = cls(actuation=act, **rest)
+        out.validate(where)
+        return out
 
 
 
@@ -84,56 +132,38 @@ class StreamEnv(_Core):
         model: the humanoid.
         first: a reference to fill every slot with at the start.
         n: number of environments.
-        control_hz, sim_hz: control and physics rates (``sim_hz / control_hz`` substeps).
+        settings: the environment (:class:`EnvSettings`: the actuation, the termination thresholds, the residual
+            force, the reward's joint reading), as a policy file records it.
         nthread: physics threads (``mujoco.rollout``).
         random_start: start episodes at a random frame (reference state initialisation).
-        fall_tol, drift_tol: termination thresholds, as the imitation environment.
-        residual_force: add 6 action components, a root force/torque (see module doc).
-        residual_scale: N (and Nm) per unit of those components.
-        feedforward: add the inverse-dynamics feed-forward servo-goal offset of the reference
-            (:func:`physaug.physics.correct.mpc.feedforward_targets`: ``mj_inverse`` torques / kp
-            plus the servo velocity lead, clamped to ``ff_clip`` rad) to every PD target; the
-            policy's action is then a correction on top of it.
-        kv_cap: cap each servo's kv at ``kv_cap x 2 I / dt``, as the sampling corrector does
-            (:func:`physaug.physics.correct.mpc.cap_servo_damping`; 0, the default: the model's kv).
-        ctrl_ramp: move each servo goal linearly over the control step from the previous step's goal, as the
-            sampling corrector's ``MPCConfig.ctrl_ramp`` (its default); off (goals held) by default here.
-        ff_support: with ``feedforward``, put the inverse dynamics' root residual (the floor's support) on the
-            feet the reference has in contact, as the sampling corrector's ``MPCConfig.ff_support`` ("off", the
-            default; "full"; "feasible"); needs references with contact labels (``feet="contact"``).
-        reward_joints: the reward's joint reading, "sum" (the default) or "mean"
-            (:mod:`physaug.physics.rewards`).
+
+    The actuation (:class:`physaug.physics.actuation.ActuationConfig`): ``control_hz`` / ``sim_hz`` substeps;
+    with ``feedforward`` the reference's inverse-dynamics servo-goal offset is added to every PD target (the
+    policy's action is then a correction on top of it), its root residual put on the stance feet as
+    ``ff_support`` says (references with contact labels); ``kv_cap`` caps the servos' kv; with ``ctrl_ramp`` each
+    servo goal moves linearly over the control step from the previous step's goal.
     """
 
-    def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
-                 sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
-                 fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
-                 residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
-                 kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False, reward_joints: str = "sum"):
-        from physaug.physics.correct.mpc import FF_SUPPORT_MODES
-
-        if ff_support not in FF_SUPPORT_MODES:
-            raise ValidationError(f"StreamEnv: ff_support must be one of {FF_SUPPORT_MODES}, got {ff_support!r}")
-        self.ff_support = ff_support
-        if not (np.isfinite(kv_cap) and kv_cap >= 0):
-            raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
-        super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
-                         random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol,
-                         reward_joints=reward_joints)
-        self.residual_force = bool(residual_force)
-        self.residual_scale = float(residual_scale)
-        self.feedforward, self.ff_clip = bool(feedforward), float(ff_clip)
+    def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *,
+                 settings: "EnvSettings | None" = None, nthread: int = 2, backend: str = "auto",
+                 random_start: bool = True):
+        settings = EnvSettings() if settings is None else settings
+        settings.validate("StreamEnv")
+        self.settings = settings
+        act = self.actuation = settings.actuation
+        super().__init__(model, [first], n, control_hz=act.control_hz, sim_hz=act.sim_hz, nthread=nthread,
+                         backend=backend, random_start=random_start, fall_tol=settings.fall_tol,
+                         drift_tol=settings.drift_tol, reward_joints=settings.reward_joints)
+        self.residual_force = bool(settings.residual_force)
+        self.residual_scale = float(settings.residual_scale)
+        self.feedforward = bool(act.feedforward)
         if self.residual_force or self.feedforward:
             self.sim.close()
             cls = ResidualSimulator if self.residual_force else OffsetSimulator
-            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
-        from physaug.physics.correct.mpc import cap_servo_damping
-
-        self.kv_cap = float(kv_cap)
+            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / act.sim_hz)
         self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
-        cap_servo_damping(self.sim.mjmodel, self.kd, self.kv_cap)
-        self.ctrl_ramp = bool(ctrl_ramp)
-        self.sim.ctrl_ramp = self.ctrl_ramp  # the servo goals ramp over each control step (set_state: hold)
+        act.cap_damping(self.sim.mjmodel, self.kd)
+        self.sim.ctrl_ramp = bool(act.ctrl_ramp)  # the servo goals ramp over each control step (set_state: hold)
         L = first.n_frames
         self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
         self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)
@@ -143,18 +173,6 @@ class StreamEnv(_Core):
         self.lengths = np.full(n, L)
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
-
-    @classmethod
-    def from_config(cls, model: HumanoidModel, first: ReferenceTrajectory, n: int, env_cfg: dict, **kw) -> "StreamEnv":
-        """The environment a policy's settings describe (``TrainConfig.env_dict()``, a saved policy's ``env``; keys
-        it lacks take their defaults); ``kw``: the rest (``nthread``, ``random_start``, ...)."""
-        return cls(model, first, n, control_hz=env_cfg.get("control_hz", 30.0), sim_hz=env_cfg.get("sim_hz", 120.0),
-                   fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
-                   residual_force=env_cfg.get("residual_force", False),
-                   residual_scale=env_cfg.get("residual_scale", 100.0), feedforward=env_cfg.get("feedforward", False),
-                   ff_clip=env_cfg.get("ff_clip", 0.5), kv_cap=env_cfg.get("kv_cap", 0.0),
-                   ff_support=env_cfg.get("ff_support", "off"), ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)),
-                   reward_joints=env_cfg.get("reward_joints", "sum"), **kw)
 
     @property
     def act_dim(self) -> int:
@@ -203,19 +221,10 @@ class StreamEnv(_Core):
             self.slot_id[i] = -1 if ids is None else int(ids[k])
 
     def _ff(self, r: ReferenceTrajectory) -> np.ndarray:
-        key = (id(self.model), self.ff_clip, self.sim.dt, self.kv_cap, self.ff_support)
+        key = (id(self.model), self.actuation, self.sim.dt)
         per = _FF_CACHE.setdefault(r, {})  # a pooled motion is loaded many times: compute once
         if key not in per:
-            from physaug.physics.correct.mpc import feedforward_targets
-
-            contact = None
-            if self.ff_support != "off":
-                contact = r.meta.get("contact") if hasattr(r.meta, "get") else None
-                if contact is None:
-                    raise ValidationError(f"StreamEnv: ff_support {self.ff_support!r} needs references with contact "
-                                          "labels (reference_feet \"contact\")")
-            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip,
-                                           contact=contact, support=self.ff_support)
+            per[key] = self.actuation.feedforward_offsets(self.sim.mjmodel, r, self.model.kp, self.kd, "StreamEnv")
         return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:

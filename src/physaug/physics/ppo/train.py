@@ -28,7 +28,9 @@ import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.fields import check_field_types
+from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
 from physaug.physics.ppo.ppo import PPOConfig, gae, update
+from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.rewards import JOINT_READINGS
 
 log = logging.getLogger(__name__)
@@ -40,24 +42,13 @@ class TrainConfig:
     n_steps: int = 64
     nthread: int = 2
     torch_threads: int = 1  #: threads of the update (the rollout uses one); 2 pays only on an idle machine
-    control_hz: float = 30.0
-    sim_hz: float = 120.0
+    #: rates, feed-forward, servo damping cap, goal ramp, reference kind (a TOML config may give its fields flat,
+    #: ``sim_hz = 240.0``, or as an ``[actuation]`` table)
+    actuation: ActuationConfig = PPO_ACTUATION
     fall_tol: float = 0.5
     drift_tol: float = 0.5
     residual_force: bool = False
     residual_scale: float = 100.0
-    feedforward: bool = False  #: add the reference's inverse-dynamics feed-forward to the PD targets
-    ff_clip: float = 0.5
-    kv_cap: float = 0.0  #: the servos' kv capped at kv_cap x 2 I / dt (StreamEnv; 0: the model's)
-    #: servo goals ramp linearly over each control step from the previous one (StreamEnv; the sampling corrector's
-    #: default), instead of being held
-    ctrl_ramp: bool = False
-    #: with feedforward: the root residual put on the stance feet ("off", "full", "feasible"; StreamEnv; needs
-    #: reference_feet "contact")
-    ff_support: str = "off"
-    #: references the policy tracks: Retargeter.to_reference's feet mode, "source" (the round-trip map) or
-    #: "contact" (flat stance feet on the floor, the sampling corrector's default)
-    reference_feet: str = "source"
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
@@ -76,12 +67,11 @@ class TrainConfig:
     mass: float = 70.0
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
-    def env_dict(self) -> dict:
-        return {"control_hz": self.control_hz, "sim_hz": self.sim_hz, "fall_tol": self.fall_tol,
-                "drift_tol": self.drift_tol, "residual_force": self.residual_force,
-                "residual_scale": self.residual_scale, "feedforward": self.feedforward, "ff_clip": self.ff_clip,
-                "reference_feet": self.reference_feet, "kv_cap": self.kv_cap, "ff_support": self.ff_support,
-                "ctrl_ramp": self.ctrl_ramp, "reward_joints": self.reward_joints}
+    def env_settings(self) -> EnvSettings:
+        """The policy's environment (saved in its file)."""
+        return EnvSettings(actuation=self.actuation, fall_tol=self.fall_tol, drift_tol=self.drift_tol,
+                           residual_force=self.residual_force, residual_scale=self.residual_scale,
+                           reward_joints=self.reward_joints)
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -102,7 +92,8 @@ class TrainConfig:
         from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
 
         d = drop_removed(d, REMOVED_TRAIN, "PPO config")
-        names = {f.name for f in dataclasses.fields(cls)}
+        act, d = split_actuation(d, PPO_ACTUATION, "PPO config")
+        names = {f.name for f in dataclasses.fields(cls)} - {"actuation"}
         bad = set(d) - names
         if bad:
             raise ValidationError(f"PPO config: unknown keys {sorted(bad)}")
@@ -113,7 +104,7 @@ class TrainConfig:
         for k in ("hidden",):
             if k in d:
                 d[k] = tuple(d[k])
-        return cls(ppo=ppo, **d)
+        return cls(ppo=ppo, actuation=act, **d)
 
 
 def load_config(path) -> TrainConfig:
@@ -183,10 +174,11 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     from physaug.physics.ppo.sources import MotionPool
     from physaug.physics.ppo.stream import StreamEnv
 
-    feet = getattr(source, "feet", cfg.reference_feet)
-    if feet != cfg.reference_feet:
+    want = cfg.actuation.reference_feet
+    feet = getattr(source, "feet", want)
+    if feet != want:
         raise ValidationError(f"train-policy: the motion source makes {feet!r} references but the config says "
-                              f"reference_feet = {cfg.reference_feet!r} (the policy would be corrected with the other kind)")
+                              f"reference_feet = {want!r} (the policy would be corrected with the other kind)")
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -206,7 +198,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                          "resumed": ck is not None})
 
     pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
-    env = StreamEnv.from_config(hum, pool.refs[0], cfg.n_envs, cfg.env_dict(), nthread=cfg.nthread)
+    settings = cfg.env_settings()
+    env = StreamEnv(hum, pool.refs[0], cfg.n_envs, settings=settings, nthread=cfg.nthread)
     env.seed(cfg.seed)
     ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
     opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
@@ -264,11 +257,10 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         bar = tqdm(total=cfg.total_steps, initial=min(steps, cfg.total_steps), unit="step", desc="train-policy",
                    disable=not progress, smoothing=0.1)
         stack.callback(bar.close)
-        env_cfg = cfg.env_dict()
         meta = {"source": describe or {}, "train": cfg.to_dict()}
 
         def save_ckpt():
-            obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": env_cfg,
+            obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": settings.to_dict(),
                    "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
                    "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
                    "pool_rng": pool.rng.bit_generator.state,
@@ -276,7 +268,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                    "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
                    "reached": reached}
             atomic_write(ck_path, lambda p: torch.save(obj, p))
-            save_policy(out / "policy.pt", ac, env_cfg, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
+            save_policy(out / "policy.pt", ac, settings, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
 
         last_row: dict = {}
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
@@ -344,7 +336,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                         "eval/mean_reward_mean": float("nan"), "eval_s": 0.0})
             if eval_refs and (it % cfg.eval_every == 0):
                 te = time.perf_counter()
-                res = track(ac, hum, eval_refs, env_cfg, nthread=cfg.nthread, threshold=cfg.threshold)
+                res = track(ac, hum, eval_refs, settings, nthread=cfg.nthread, threshold=cfg.threshold)
                 mr = float(np.mean([r.mean_reward for r in res]))
                 row.update({"eval/mean_reward": mr, "eval/success": float(np.mean([r.success for r in res])),
                             "eval/mpjpe_mm": float(np.mean([r.mpjpe_mm for r in res])),
@@ -354,11 +346,11 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                             "eval_s": time.perf_counter() - te})
                 if mr > best:
                     best = mr
-                    save_policy(out / "best.pt", ac, env_cfg, humanoid_desc,
+                    save_policy(out / "best.pt", ac, settings, humanoid_desc,
                                 {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
                 if reached is None and mr >= cfg.threshold:
                     reached = {"iteration": it, "env_steps": steps, "wall_s": elapsed, "eval_mean_reward": mr}
-                    save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, env_cfg, humanoid_desc,
+                    save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, settings, humanoid_desc,
                                 {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
             row["sim_warnings"] = warns.count - warn0  # MuJoCo's unstable-simulation resets in this iteration
             logger.write(row, steps)
