@@ -44,7 +44,7 @@ def main(argv=None) -> int:
 
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.physics.correct import MPCConfig
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
     from physaug.physics.correct.runner import load_input
 
     kicks = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/*.amc"))) or [str(SAMPLE)]

@@ -18,7 +18,7 @@ from physaug.physics.env import pd_targets
 
 
 def test_the_two_default_actuations():
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
     from physaug.physics.ppo.train import TrainConfig
 
     assert MPCConfig().actuation == CORRECTOR_ACTUATION == ActuationConfig()
@@ -32,7 +32,7 @@ def test_the_two_default_actuations():
 
 
 def test_flat_keys_map_onto_the_actuation_and_conflicts_are_refused():
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
     from physaug.physics.ppo.train import TrainConfig
 
     cfg = MPCConfig.from_dict({"sim_hz": 480.0, "samples": 4})
@@ -83,7 +83,7 @@ def test_the_environment_replays_the_corrector_on_the_same_actuation(kick_ref, f
     given the actions that reach the corrector's executed servo goals from its start state, must retrace it (with
     and without the feed-forward, the servos' kv capped, the goals ramped: the two trackers' servo code is
     separate, serial and mujoco.rollout backends)."""
-    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
+    from physaug.physics.mpc import MPCConfig, MPCTracker
     from physaug.physics.ppo.stream import EnvSettings, StreamEnv
 
     hum, ref = kick_ref
@@ -115,3 +115,30 @@ def test_the_environment_replays_the_corrector_on_the_same_actuation(kick_ref, f
         assert max(err) < 1e-6, nthread
     # and a wrong convention (the goals taken as actions) does not
     assert np.abs(pd_targets(ref.qpos[1:n + 1], tr.ctrl) - tr.ctrl).max() > 1e-3
+
+
+def test_ppo_tracker_scores_by_the_same_failure_criteria_as_the_mpc(kick_ref, tmp_path):
+    """Oracle: MPCTracker.evaluate with the same criteria. The policy tracker's result is the tracking result type,
+    its reward, body error and failed frame those of the sampling corrector's scoring of the same states."""
+    import torch  # noqa: F401 - a policy file is a torch file
+
+    from physaug.physics.mpc import MPCConfig, MPCTracker
+    from physaug.physics.ppo.correct import PPOTracker, save_policy
+    from physaug.physics.ppo.policy import ActorCritic
+    from physaug.physics.ppo.stream import EnvSettings
+    from physaug.physics.tracking import FailureCriteria, TrackResult
+
+    hum, ref = kick_ref
+    save_policy(tmp_path / "p.pt", ActorCritic(237, 45, (8,)), EnvSettings(), {"height": 1.70, "mass": 70.0})
+    crit = FailureCriteria(error_limit=0.05)  # tight: the untrained policy fails somewhere
+    pt = PPOTracker(tmp_path / "p.pt", hum, criteria=crit, nthread=1)
+    r = pt.track(ref)
+    pt.close()
+    assert isinstance(r, TrackResult)
+    mpc = MPCTracker(hum, MPCConfig(actuation=PPO_ACTUATION, error_limit=0.05))
+    rew, err, fall = mpc.evaluate(r.qpos, r.qvel, ref)
+    mpc.close()
+    np.testing.assert_array_equal(r.reward, rew)
+    np.testing.assert_array_equal(r.body_error, err)
+    bad = fall | (err > 0.05)
+    assert r.failed_frame == (int(np.argmax(bad)) if bad.any() else None) and not r.success

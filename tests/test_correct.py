@@ -503,7 +503,7 @@ def test_removed_knobs_are_refused_by_name():
 def test_pruning_survivors_by_hand():
     """Oracle: the survivors of a pruning step picked by hand (lowest costs, the nominal kept, NaN last)."""
     from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     tk = MPCTracker(build_humanoid(None), MPCConfig(samples=8, horizon=4, prune_steps=(2,), prune_keep=0.4))
     try:
@@ -534,7 +534,7 @@ def test_pruned_rollout_matches_the_full_rollout_of_its_survivors():
     """Oracle: each sample's physics does not depend on the batch, so the survivors of a pruned rollout have
     exactly the states of the unpruned rollout; the pruning callback sees the states so far; steps counted."""
     from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import NU, MPCTracker
+    from physaug.physics.mpc import NU, MPCTracker
 
     K, H = 8, 5
     tk = MPCTracker(build_humanoid(None), MPCConfig(samples=K, horizon=H, prune_steps=(2, 4), prune_keep=0.5))
@@ -766,7 +766,7 @@ def test_a_rollout_that_blows_up_stays_non_finite():
     the tracker turns that off, so a diverged sample's states stay non-finite: its cost becomes inf and an executed
     step that diverged is a "nan" failure."""
     from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import NQ, NV, MPCTracker
+    from physaug.physics.mpc import NQ, NV, MPCTracker
 
     K, H = 2, 3
     tk = MPCTracker(build_humanoid(None), MPCConfig(samples=K, horizon=H))
@@ -793,7 +793,7 @@ def test_feedforward_with_per_frame_gains_matches_each_frames_own_gains():
     clip (gains that change with the contact phase)."""
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.physics.actuation import feedforward_targets
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     m = _short()
     hum = build_humanoid(m.skeleton)
@@ -823,7 +823,7 @@ def test_kv_cap_bounds_each_servos_damping_and_nothing_else():
     import mujoco
 
     from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     hum = build_humanoid(None)
     plain = MPCTracker(hum, MPCConfig.from_dict({"samples": 2, "kv_cap": 0.0}))
@@ -867,7 +867,7 @@ def test_a_capped_servo_does_not_chatter_at_its_torque_limit():
 
     from physaug.humanoid import build_humanoid
     from physaug.humanoid.mjcf import JOINT_BODIES
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     hum = build_humanoid(None)
     flips, err = {}, {}
@@ -920,7 +920,7 @@ def test_ctrl_ramp_moves_each_servo_goal_linearly_over_its_control_step():
     from the goal executed before the back-up point); the hold does not give them."""
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.kinematics.fk import resample
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     m = load_motion(SAMPLE)
     hum = build_humanoid(m.skeleton)
@@ -1069,7 +1069,7 @@ def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
     from physaug.humanoid import Retargeter
     from physaug.kinematics.fk import resample
     from physaug.physics.actuation import feedforward_targets
-    from physaug.physics.correct.mpc import MPCTracker
+    from physaug.physics.mpc import MPCTracker
 
     hum, ref = _kick_reference()
     m = load_motion(SAMPLE)

@@ -468,7 +468,7 @@ def test_feedforward_support_offsets(setup, hdm_kick):
 
 def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
     hum, ref = setup
-    from physaug.physics.correct.mpc import TrackResult as MPCTrackResult
+    from physaug.physics.tracking import TrackResult as MPCTrackResult
     from physaug.physics.ppo import PPOTracker
 
     train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, feedforward=True), progress=False, tensorboard=False)

@@ -410,7 +410,7 @@ def stage_correct(ctx: Context) -> None:
 
 
 def _correct_files(cfg: PipelineConfig, files: list[Path], out: Path, progress: bool) -> None:
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
     opts = dict(cfg.correct.options)

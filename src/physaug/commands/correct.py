@@ -64,7 +64,7 @@ def parse_knobs(items) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
     kw = {"control_hz": args.fps, "sim_hz": args.sim_hz, "reference_feet": args.reference_feet}

@@ -1,10 +1,10 @@
-"""Physics correction with no training: a sampling-based tracking MPC (docs/correct.md).
-
-``correct_motion(motion)`` -> :class:`~physaug.physics.correct.runner.Correction`;
-``correct_files(files, out)`` runs a resumable batch (local processes or Ray).
+"""Physics correction of motion files: one clip (:func:`correct_motion`) or a resumable batch
+(:func:`correct_files`, local processes or Ray), with either tracker (the sampling MPC, :mod:`physaug.physics.mpc`,
+or a trained policy, :mod:`physaug.physics.ppo`); docs/correct.md.
 """
-from physaug.physics.correct.mpc import MPCConfig, MPCTracker, TrackResult, feedforward_targets
 from physaug.physics.correct.runner import METHODS, Correction, correct_files, correct_motion, load_input, seed_for
+from physaug.physics.mpc import MPCConfig, MPCTracker
+from physaug.physics.tracking import TrackResult
 
-__all__ = ["MPCConfig", "MPCTracker", "TrackResult", "feedforward_targets", "Correction", "correct_motion",
-           "correct_files", "load_input", "seed_for", "METHODS"]
+__all__ = ["MPCConfig", "MPCTracker", "TrackResult", "Correction", "correct_motion", "correct_files", "load_input",
+           "seed_for", "METHODS"]

@@ -29,7 +29,7 @@ from physaug.errors import PhysaugError, ValidationError
 
 log = logging.getLogger("physaug.correct")
 
-METHODS = ("mpc", "ppo")  #: pluggable: a method maps (humanoid, reference, config, seed) -> TrackResult
+METHODS = ("mpc", "ppo")  #: the trackers: the sampling MPC and a trained policy (physaug.physics.tracking.Tracker)
 
 
 @dataclass
@@ -38,7 +38,7 @@ class Correction:
 
     motion: Any  #: corrected Motion on the source skeleton (3-dof where the source joint had fewer)
     reference: Any  #: the ReferenceTrajectory tracked
-    track: Any  #: mpc.TrackResult
+    track: Any  #: physaug.physics.tracking.TrackResult
     mpjpe: np.ndarray  #: [T] m, root-aligned mean per-body position error
     before: dict  #: plausibility of the input (at the control rate)
     after: dict  #: plausibility of the corrected motion
@@ -109,23 +109,69 @@ def _input_floor(value) -> float | None:
 
 def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
                    humanoid=None, policy=None, input_floor: float | None = None) -> Correction:
-    """Correct one Motion by physics (see docs/correct.md).
+    """Correct one Motion by physics (see docs/correct.md): track it (:func:`track_motion`), map the simulated
+    humanoid back onto its skeleton (:func:`map_back`) and score both (``physaug.evaluate.correction``).
 
     ``input_floor``: the height (m, physaug Y) of the floor the input was captured on, where it is known (0 for
     HDM05 and CMU: their lab floor is the capture volume's y = 0, checked against the C3D markers). With it the row
     also scores both motions against the floor each stands on: ``before_real_floor`` (the input against that
     floor) and ``after_real_floor`` (the corrected motion against the simulated plane, ``floor_plane_m``), so a
     skeleton joint below either counts as penetration. ``before`` / ``after`` stay on the estimated floors."""
-    from physaug.evaluate.plausibility import estimate_floor, plausibility
-    from physaug.humanoid import Retargeter, build_humanoid
-    from physaug.humanoid.mapping import floor_toes
+    from physaug.evaluate.correction import score_correction
     from physaug.kinematics.fk import resample
-    from physaug.physics.correct.mpc import MPCConfig, MPCTracker
-    from physaug.types import Motion
+
+    input_floor = _input_floor(input_floor)
+    t = track_motion(motion, config=config, seed=seed, method=method, progress=progress, humanoid=humanoid,
+                     policy=policy)
+    back = map_back(motion, t)
+    xpos, _ = t.humanoid.fk_mat(t.track.qpos)
+    contact = t.reference.meta.get("contact") if hasattr(t.reference.meta, "get") else None
+    contact = None if contact is None else np.asarray(contact, dtype=float)
+    scores = score_correction(motion, t.source_ctrl, back.motion, xpos=xpos, ref_xpos=t.reference.xpos,
+                              floor_sim=back.floor_sim, contact=contact, input_floor=input_floor,
+                              floor_plane=None if input_floor is None else back.floor_plane)
+    row = _row(t, back, scores, method, seed)
+    out = back.motion
+    # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
+    if abs(out.fps - motion.fps) > 1e-9:
+        out = resample(out, motion.fps)
+        if t.config.toe_floor:  # interpolated frames between two bent toes may dip again
+            from physaug.humanoid.mapping import floor_toes
+
+            out, _ = floor_toes(out, back.floor_sim)
+    row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames)})
+    if t.bundle is not None:
+        tr = t.track
+        row.update({"policy": t.bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
+                    "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
+    return Correction(motion=out, reference=t.reference, track=t.track, mpjpe=scores.mpjpe, before=scores.before,
+                      after=scores.after, floor=scores.floor, row=row, floor_sim=back.floor_sim)
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """One motion tracked by a corrector (:func:`track_motion`)."""
+
+    track: Any  #: :class:`physaug.physics.tracking.TrackResult`
+    reference: Any  #: the ReferenceTrajectory tracked
+    source_ctrl: Any  #: the input Motion at the control rate (the frames tracked)
+    retargeter: Any  #: the Retargeter between the input's skeleton and the humanoid
+    humanoid: Any  #: the HumanoidModel simulated
+    config: Any  #: the MPCConfig in effect (with a policy: its actuation)
+    bundle: Any = None  #: the PolicyBundle (method "ppo"), else None
+
+
+def track_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
+                 humanoid=None, policy=None) -> Tracked:
+    """Retarget ``motion`` to the humanoid at the control rate and track it with ``method``'s tracker: the sampling
+    corrector (:func:`physaug.physics.mpc.make_tracker`, its fallback attempt included) or a trained policy
+    (:class:`physaug.physics.ppo.correct.PPOTracker`, on the policy's own humanoid and actuation)."""
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.kinematics.fk import resample
+    from physaug.physics.mpc import MPCConfig, make_tracker
 
     if method not in METHODS:
         raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
-    input_floor = _input_floor(input_floor)
     cfg = config or MPCConfig()
     bundle = None
     if method == "ppo":  # a trained policy (physaug train-policy): its own humanoid and rates
@@ -144,105 +190,86 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     if ref.n_frames < 3:
         raise ValidationError(f"correct: {motion.source or 'motion'} is too short ({ref.n_frames} frames at "
                               f"{cfg.actuation.control_hz:g} Hz)")
-    alt = None
-    if bundle is None:
-        cfg.validate()  # the fallback knobs are read before the tracker would validate them
-        alt = cfg.fallback_config()
+    cfg.validate()  # the fallback knobs are read before a tracker would validate them
     if bundle is not None:
         from physaug.physics.ppo.correct import PPOTracker
 
-        tracker = PPOTracker(bundle, hum, mpc_config=cfg, nthread=cfg.nthread)
+        tracker = PPOTracker(bundle, hum, criteria=cfg.criteria(), nthread=cfg.nthread)
     else:
-        first_cfg = cfg  # with a fallback, the first attempt gives up after `fallback_after` retries
-        if alt is not None and cfg.fallback_after is not None:
-            first_cfg = dataclasses.replace(cfg, retries=min(cfg.retries, cfg.fallback_after))
-        tracker = MPCTracker(hum, first_cfg)
+        tracker = make_tracker(hum, cfg)
     try:
         tr = tracker.track(ref, seed=seed, progress=progress)
     finally:
         tracker.close()
-    if alt is not None and not tr.success:  # one more attempt from the start with the fallback knobs
-        first = tr
-        if progress is not None:  # the frames of the first attempt are done again
-            progress(-(len(first.qpos) - 1))
-        tracker = MPCTracker(hum, alt)
-        try:
-            second = tracker.track(ref, seed=seed, progress=progress)
-        finally:
-            tracker.close()
-        used = len(second.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
-        tr, other = (second, first) if used else (first, second)
-        tr.physics_steps += other.physics_steps  # the cost of both attempts
-        tr.wall_s += other.wall_s
-        tr.info["fallback"] = {"knobs": dict(cfg.fallback), "used": used,
-                               "other_failed_frame": other.failed_frame, "other_failure": other.info.get("failure"),
-                               "other_retries": int(other.info.get("retries", 0)),
-                               "other_physics_steps": int(other.physics_steps)}
-    # joints the humanoid lacks (clavicles, second spine bone, toes, fingers) keep the source's motion
+    return Tracked(track=tr, reference=ref, source_ctrl=src_ctrl, retargeter=rt, humanoid=hum, config=cfg,
+                   bundle=bundle)
+
+
+@dataclass(frozen=True)
+class MappedBack:
+    """A tracked motion on the input's skeleton (:func:`map_back`), at the control rate."""
+
+    motion: Any  #: the corrected Motion (3-dof where the source joint had fewer)
+    skeleton: Any  #: its skeleton
+    floor_sim: float  #: the simulated floor in source units, at the skeleton's lowest joint
+    floor_plane: float  #: the simulated plane z = 0 in source units
+    toe_frames: int  #: (control frame, toe) pairs whose toe was bent up onto the floor
+
+
+def map_back(motion, t: Tracked, method: str | None = None) -> MappedBack:
+    """The simulated humanoid of ``t`` on ``motion``'s skeleton: joints the humanoid lacks (clavicles, second spine
+    bone, toes, fingers) keep the source's motion; with ``toe_floor`` the toes are bent up where their tips would
+    pass the simulated floor."""
+    from physaug.humanoid.mapping import floor_toes
+    from physaug.types import Motion
+
+    rt, ref, tr = t.retargeter, t.reference, t.track
+    method = method or ("ppo" if t.bundle is not None else "mpc")
     back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
-                        like=src_ctrl)
+                        like=t.source_ctrl)
     sk3 = full_dof_skeleton(motion.skeleton, sorted(rt.primary))
     meta = dict(back.meta)
     meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
     out = Motion(sk3, back.fps, back.root_pos, back.rotations, label=motion.label, source=motion.source, meta=meta)
     floor_sim = simulated_floor(rt, ref)
     toe_frames = 0
-    if cfg.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
+    if t.config.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
         out, toe_frames = floor_toes(out, floor_sim)
-    # root-aligned per-body error (MPJPE): the pelvis translated onto the reference's
-    xpos, xmat = hum.fk_mat(tr.qpos)
-    rx = ref.xpos[:len(tr.qpos)]
-    mpjpe = np.mean(np.linalg.norm((xpos - xpos[:, :1]) - (rx - rx[:, :1]), axis=-1), axis=-1)
-    floor = float(estimate_floor(motion))
-    # skating on the reference's contact labels scores input and output on the same frames and joints
-    contact = ref.meta.get("contact") if hasattr(ref.meta, "get") else None
-    contact = None if contact is None else np.asarray(contact, dtype=float)
-    before = plausibility(src_ctrl, floor, contact=contact)  # the input against its own estimated floor
-    after = plausibility(out, floor_sim,  # the corrected motion against the floor it was simulated on
-                         contact=None if contact is None else contact[:out.n_frames])
-    real = {}
-    if input_floor is not None:  # each motion against the floor it stands on: joints below it are in the floor
-        plane = simulated_plane(rt, ref)
-        real = {"input_floor_m": float(input_floor), "floor_plane_m": plane,
-                "before_real_floor": {k: float(v) for k, v in plausibility(src_ctrl, input_floor).items()},
-                "after_real_floor": {k: float(v) for k, v in plausibility(out, plane).items()}}
+    return MappedBack(motion=out, skeleton=sk3, floor_sim=floor_sim, floor_plane=simulated_plane(rt, ref),
+                      toe_frames=int(toe_frames))
+
+
+def _row(t: Tracked, back: MappedBack, scores, method: str, seed: int) -> dict:
+    """The manifest row of a correction (before the output's frame rate and the policy's fields)."""
+    from physaug.physics.rewards import humanoid_reward
+
+    tr, ref, hum = t.track, t.reference, t.humanoid
     succ = np.asarray(tr.body_error)
     # the same frames' reward with DeepMimic's normalised joint weights (physaug.physics.rewards, "mean"), the
     # reading MotionAug's 0.7 threshold is on
-    from physaug.physics.rewards import humanoid_reward
-
     nf = len(tr.qpos)
+    xpos, xmat = hum.fk_mat(tr.qpos)
     rew_m, _ = humanoid_reward(tr.qpos, tr.qvel, hum.com(tr.qpos, xpos, xmat), ref.qpos[:nf], ref.qvel[:nf],
                                ref.com[:nf], joints="mean")
-    row = {
+    s = scores.row()
+    return {
         "method": method, "success": bool(tr.success), "fell": bool(tr.fell), "failed_frame": tr.failed_frame,
         "failure": tr.info.get("failure"), "retries": int(tr.info.get("retries", 0)),
         "retry_log": list(tr.info.get("retry_log", [])),  # per retry: failed frame, why, frame replanned from
         "fallback": tr.info.get("fallback"),  # the second attempt of a clip that failed (None: not needed)
-        "frames": int(ref.n_frames), "simulated_frames": int(len(tr.qpos)), "fps": float(ref.fps),
+        "frames": int(ref.n_frames), "simulated_frames": int(nf), "fps": float(ref.fps),
         "duration_s": (ref.n_frames - 1) / ref.fps,
         "reward_mean": float(np.mean(tr.reward[1:])) if len(tr.reward) > 1 else float(tr.reward[0]),
         "reward_mean_mean_reading": float(np.mean(rew_m[1:])) if nf > 1 else float(rew_m[0]),
         "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
-        "mpjpe_m": float(mpjpe.mean()), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
-        "realtime_factor": ((len(tr.qpos) - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
-        "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": floor, "floor_sim_m": floor_sim,
-        "before": {k: float(v) for k, v in before.items()}, "after": {k: float(v) for k, v in after.items()},
-        "full_dof_joints": list(sk3.meta.get("physics_full_dofs", [])),
-        "toe_floor_frames": int(toe_frames),  # (control frame, toe) pairs whose toe was bent up onto the floor
-        **real,
+        "mpjpe_m": s.pop("mpjpe_m"), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
+        "realtime_factor": ((nf - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
+        "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": s.pop("floor_m"),
+        "floor_sim_m": back.floor_sim, "before": s.pop("before"), "after": s.pop("after"),
+        "full_dof_joints": list(back.skeleton.meta.get("physics_full_dofs", [])),
+        "toe_floor_frames": back.toe_frames,  # (control frame, toe) pairs whose toe was bent up onto the floor
+        **s,  # the scores on the real floors, where the capture floor is known
     }
-    # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
-    if abs(out.fps - motion.fps) > 1e-9:
-        out = resample(out, motion.fps)
-        if cfg.toe_floor:  # interpolated frames between two bent toes may dip again
-            out, _ = floor_toes(out, floor_sim)
-    row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames)})
-    if bundle is not None:
-        row.update({"policy": bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
-                    "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
-    return Correction(motion=out, reference=ref, track=tr, mpjpe=mpjpe, before=before, after=after, floor=floor,
-                      row=row, floor_sim=floor_sim)
 
 
 def simulated_plane(rt, ref) -> float:
@@ -272,7 +299,7 @@ def simulated_floor(rt, ref) -> float:
 # ---------------------------------------------------------------------------
 def _compute(task: dict) -> dict:
     """Worker: correct one file; returns arrays + row (the driver writes). Never raises for bad input."""
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
 
     path = task["path"]
     t0 = time.perf_counter()
@@ -373,7 +400,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     from tqdm import tqdm
 
     from physaug.io.manifest import Manifest, write_run_info
-    from physaug.physics.correct.mpc import MPCConfig
+    from physaug.physics.mpc import MPCConfig
 
     cfg = config or MPCConfig()
     cfg.validate()

@@ -23,6 +23,7 @@ import numpy as np
 
 from physaug.errors import FormatError, ValidationError
 from physaug.physics.ppo.stream import EnvSettings
+from physaug.physics.tracking import FailureCriteria, TrackResult
 
 FORMAT = "physaug-ppo-1"
 
@@ -82,7 +83,7 @@ def load_policy(path) -> PolicyBundle:
 
 
 @dataclass
-class TrackResult:
+class PolicyTrack:
     """One reference tracked by the policy (arrays at the control rate)."""
 
     qpos: np.ndarray  #: [T', 67] simulated states, frame 0 = the reference's first state (T' = T, or fewer after a fall)
@@ -105,7 +106,7 @@ class TrackResult:
 
 
 def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int = 2, threshold: float = 0.7,
-          deterministic: bool = True, seed: int = 0) -> list[TrackResult]:
+          deterministic: bool = True, seed: int = 0) -> list[PolicyTrack]:
     """Run ``ac`` on every reference from frame 0 to its last frame (one batch) in the environment ``settings``
     describe."""
     import torch
@@ -175,7 +176,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
             steps = T - 1
             m = float(rew[i, :steps].sum() / steps)
             nfr = T if fell[i] < 0 else int(fell[i]) + 1
-            out.append(TrackResult(qpos=qpos[i, :nfr].copy(), qvel=qvel[i, :nfr].copy(), rewards=rew[i, :nfr - 1].copy(), mean_reward=m,
+            out.append(PolicyTrack(qpos=qpos[i, :nfr].copy(), qvel=qvel[i, :nfr].copy(), rewards=rew[i, :nfr - 1].copy(), mean_reward=m,
                                    success=bool(fell[i] < 0 and m >= threshold),
                                    fell_at=None if fell[i] < 0 else int(fell[i]),
                                    mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
@@ -191,7 +192,7 @@ class PolicyCorrection:
     """A motion corrected by a policy: the simulated motion on the source skeleton, and its scores."""
 
     motion: Any  #: physaug Motion at the control rate, on the input motion's skeleton
-    track: TrackResult
+    track: PolicyTrack
     reference: Any  #: the ReferenceTrajectory the humanoid tracked
     meta: dict
 
@@ -239,53 +240,45 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
 
 
 class PPOTracker:
-    """A trained policy behind the sampling corrector's tracker interface
-    (``track(ref, seed=0, progress=None) -> physaug.physics.correct.mpc.TrackResult``, ``close()``),
-    so that ``physaug.physics.correct.runner.correct_motion`` can use it in place of ``MPCTracker``:
-    the same output files, manifest row and metrics (reward, body error, fall and success by the
-    MPC's criteria, :meth:`MPCTracker.evaluate`). ``info`` adds the policy's own scores (mean
-    per-step reward over the clip, success at ``threshold``) and ``residual_force``.
+    """A trained policy as a :class:`physaug.physics.tracking.Tracker` (``track(ref, seed=0, progress=None) ->
+    TrackResult``, ``close()``), the sampling corrector's interface, so that the correction runner uses either: the
+    same output files, manifest row and metrics (reward, body error, fall and success by the same
+    :class:`~physaug.physics.tracking.FailureCriteria`). ``info`` adds the policy's own scores (mean per-step
+    reward over the clip, success at ``threshold``) and ``residual_force``.
 
     Args:
         policy: a :class:`PolicyBundle` or a path to one.
-        humanoid: the humanoid (default: the one the policy was trained on; pass the same one
-            to ``correct_motion(humanoid=...)``).
-        mpc_config: the :class:`~physaug.physics.correct.mpc.MPCConfig` whose failure criteria
-            score the result (default: its defaults at the policy's rates).
+        humanoid: the humanoid (default: the one the policy was trained on).
+        criteria: what counts as a failed frame (default: :class:`FailureCriteria`'s defaults, the sampling
+            corrector's).
     """
 
-    def __init__(self, policy, humanoid=None, *, mpc_config=None, nthread: int = 2, threshold: float = 0.7):
-        from physaug.physics.correct.mpc import MPCConfig, MPCTracker
-
+    def __init__(self, policy, humanoid=None, *, criteria: FailureCriteria | None = None, nthread: int = 2,
+                 threshold: float = 0.7):
         self.policy = policy if isinstance(policy, PolicyBundle) else load_policy(policy)
         self.humanoid = humanoid if humanoid is not None else self.policy.build_humanoid()
-        cfg = mpc_config or MPCConfig(actuation=self.policy.env.actuation, nthread=nthread)
-        self._scorer = MPCTracker(self.humanoid, cfg)
+        self.criteria = criteria or FailureCriteria()
         self.nthread, self.threshold = int(nthread), float(threshold)
 
-    def track(self, ref, seed: int = 0, progress=None):
+    def track(self, ref, seed: int = 0, progress=None) -> TrackResult:
         import time
-
-        from physaug.physics.correct.mpc import TrackResult as MPCTrackResult
 
         t0 = time.perf_counter()
         tr = track(self.policy.ac, self.humanoid, [ref], self.policy.env, nthread=self.nthread,
                    threshold=self.threshold, seed=seed)[0]
         if progress is not None:
             progress(len(tr.qpos) - 1)
-        rew, err, fall_mask = self._scorer.evaluate(tr.qpos, tr.qvel, ref)
-        bad = fall_mask | (err > self._scorer.cfg.error_limit)
-        failed = int(np.argmax(bad)) if bad.any() else None
-        nsub = self.policy.env.actuation.nsub
-        return MPCTrackResult(qpos=tr.qpos, qvel=tr.qvel, reward=rew, body_error=err, fell=bool(fall_mask.any()),
-                              failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
-                              physics_steps=int((len(tr.qpos) - 1) * nsub), wall_s=time.perf_counter() - t0,
-                              info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
-                                    "failure": None if failed is None else ("fall" if fall_mask[failed] else "error"),
-                                    "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
-                                    "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
-                                    "residual_force": bool(self.policy.env.residual_force),
-                                    "feedforward": bool(self.policy.env.actuation.feedforward)})
+        rew, err, fall_mask = self.criteria.evaluate(self.humanoid, tr.qpos, tr.qvel, ref)
+        failed, kind = self.criteria.first_failure(err, fall_mask)
+        env = self.policy.env
+        return TrackResult(qpos=tr.qpos, qvel=tr.qvel, reward=rew, body_error=err, fell=bool(fall_mask.any()),
+                           failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
+                           physics_steps=int((len(tr.qpos) - 1) * env.actuation.nsub), wall_s=time.perf_counter() - t0,
+                           info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
+                                 "failure": kind, "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
+                                 "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
+                                 "residual_force": bool(env.residual_force),
+                                 "feedforward": bool(env.actuation.feedforward)})
 
     def close(self) -> None:
-        self._scorer.close()
+        pass

@@ -43,8 +43,9 @@ from physaug.humanoid.mjcf import JOINT_BODIES, NQ, NU, NV, HumanoidModel
 from physaug.physics.actuation import (CORRECTOR_ACTUATION, FF_SUPPORT_MODES, SUPPORT_LEVER,  # noqa: F401
                                        ActuationConfig, cap_servo_damping, capped_damping, feasible_wrench,
                                        feedforward_targets, foot_sole, split_actuation, support_wrenches)
-from physaug.physics.sim import RolloutPoolOwner
 from physaug.physics.rewards import humanoid_reward
+from physaug.physics.sim import RolloutPoolOwner
+from physaug.physics.tracking import FailureCriteria, FallbackTracker, TrackResult  # noqa: F401
 
 _GROUP = {"abdomen": "torso", "chest": "torso", "head": "head", "upper_arm": "arm", "forearm": "arm",
           "hand": "hand", "thigh": "leg", "shin": "leg", "foot": "foot"}
@@ -115,6 +116,11 @@ class MPCConfig:
     def __post_init__(self):
         if isinstance(self.prune_steps, (list, np.ndarray)):  # JSON / TOML give lists
             object.__setattr__(self, "prune_steps", tuple(self.prune_steps))
+
+    def criteria(self) -> FailureCriteria:
+        """The failure criteria (``fall_height``, ``fall_angle_deg``, ``error_limit``)."""
+        return FailureCriteria(fall_height=self.fall_height, fall_angle_deg=self.fall_angle_deg,
+                               error_limit=self.error_limit)
 
     def prune_plan(self) -> tuple:
         """The control steps pruned before: ``prune_steps`` with ``"auto"`` resolved for this horizon."""
@@ -207,26 +213,6 @@ class MPCConfig:
             raise ValidationError("MPCConfig: retry_samples must be >= 1")
         if not isinstance(self.toe_floor, (bool, np.bool_)):
             raise ValidationError(f"MPCConfig: toe_floor must be true or false, got {self.toe_floor!r}")
-
-
-@dataclass
-class TrackResult:
-    """What the controller produced for one reference (MuJoCo frame, control rate)."""
-
-    qpos: np.ndarray  #: [T, 67] simulated states (frame 0 = the reference's start state)
-    qvel: np.ndarray  #: [T, 51]
-    reward: np.ndarray  #: [T] paper reward per frame (frame 0 included)
-    body_error: np.ndarray  #: [T] m, mean over the 16 bodies of |x - x^| (world frame, no alignment)
-    fell: bool
-    failed_frame: int | None  #: first frame that fell or exceeded the error limit
-    success: bool
-    physics_steps: int
-    wall_s: float
-    info: dict = field(default_factory=dict)
-    #: [T-1, 45] the servo goals executed on each transition t -> t+1 (feed-forward and feedback included): the
-    #: goal reached at the transition's end; with ``ctrl_ramp`` the servos move to it from ``ctrl[t-1]`` over the
-    #: substeps (``ctrl[0]`` held)
-    ctrl: np.ndarray | None = None
 
 
 def _ctrl_from_offsets(ref_quats: np.ndarray, offsets: np.ndarray) -> np.ndarray:
@@ -507,10 +493,8 @@ class MPCTracker(RolloutPoolOwner):
         qpos_out, qvel_out = qpos_out[:Tn], qvel_out[:Tn]
         rew, err, fall_mask = self.evaluate(qpos_out, qvel_out, ref)
         fell = bool(fall_mask.any())
-        bad = fall_mask | (err > c.error_limit)
-        failed = int(np.argmax(bad)) if bad.any() else None
+        failed, kind = c.criteria().first_failure(err, fall_mask)
         success = failed is None and Tn == T
-        kind = None if failed is None else ("fall" if fall_mask[failed] else "error")
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
@@ -540,15 +524,18 @@ class MPCTracker(RolloutPoolOwner):
         return None
 
     def evaluate(self, qpos, qvel, ref: ReferenceTrajectory):
-        """Per-frame reward, body-position error (m) and fall mask of a simulated trajectory against ``ref``."""
-        Tn = qpos.shape[0]
-        hm = self.humanoid
-        xpos, xmat = hm.fk_mat(qpos)
-        com = hm.com(qpos, xpos, xmat)
-        rew, _ = humanoid_reward(qpos, qvel, com, ref.qpos[:Tn], ref.qvel[:Tn], ref.com[:Tn])
-        err = np.mean(np.linalg.norm(xpos - ref.xpos[:Tn], axis=-1), axis=-1)
-        _, rxmat = hm.fk_mat(ref.qpos[:Tn])
-        cosang = np.sum(xmat[:, 0, :, 2] * rxmat[:, 0, :, 2], axis=-1)
-        fall = (np.abs(qpos[:, 2] - ref.qpos[:Tn, 2]) > self.cfg.fall_height) | (
-            cosang < np.cos(np.deg2rad(self.cfg.fall_angle_deg))) | ~np.all(np.isfinite(qpos), axis=-1)
-        return rew, err, fall
+        """Per-frame reward, body-position error (m) and fall mask of a simulated trajectory against ``ref``
+        (:meth:`FailureCriteria.evaluate` with the config's criteria)."""
+        return self.cfg.criteria().evaluate(self.humanoid, qpos, qvel, ref)
+
+
+def make_tracker(humanoid: HumanoidModel, cfg: MPCConfig):
+    """The sampling corrector for ``cfg``: an :class:`MPCTracker`, or with a fallback (``cfg.fallback_config()``)
+    a :class:`FallbackTracker` whose first attempt gives up after ``fallback_after`` retries and whose second
+    tracks the clip once more with the fallback knobs."""
+    cfg.validate()
+    alt = cfg.fallback_config()
+    if alt is None:
+        return MPCTracker(humanoid, cfg)
+    first = cfg if cfg.fallback_after is None else dataclasses.replace(cfg, retries=min(cfg.retries, cfg.fallback_after))
+    return FallbackTracker(MPCTracker(humanoid, first), lambda: MPCTracker(humanoid, alt), knobs=cfg.fallback)

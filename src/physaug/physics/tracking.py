@@ -1,0 +1,111 @@
+"""What a tracker is, for both correctors (the sampling MPC, :mod:`physaug.physics.mpc`, and a trained policy,
+:class:`physaug.physics.ppo.correct.PPOTracker`): :class:`Tracker` runs the humanoid along a reference and
+returns a :class:`TrackResult`, scored by the same :class:`FailureCriteria`; :class:`FallbackTracker` is a
+tracker that tries a second one where the first fails.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol
+
+import numpy as np
+
+from physaug.humanoid.mapping import ReferenceTrajectory
+from physaug.physics.rewards import humanoid_reward
+
+
+@dataclass
+class TrackResult:
+    """What a tracker produced for one reference (MuJoCo frame, control rate)."""
+
+    qpos: np.ndarray  #: [T, 67] simulated states (frame 0 = the reference's start state)
+    qvel: np.ndarray  #: [T, 51]
+    reward: np.ndarray  #: [T] paper reward per frame (frame 0 included)
+    body_error: np.ndarray  #: [T] m, mean over the 16 bodies of |x - x^| (world frame, no alignment)
+    fell: bool
+    failed_frame: int | None  #: first frame that fell or exceeded the error limit
+    success: bool
+    physics_steps: int
+    wall_s: float
+    info: dict = field(default_factory=dict)
+    #: [T-1, 45] the servo goals executed on each transition t -> t+1 (feed-forward and feedback included): the
+    #: goal reached at the transition's end; with ``ctrl_ramp`` the servos move to it from ``ctrl[t-1]`` over the
+    #: substeps (``ctrl[0]`` held). None where the tracker does not record them
+    ctrl: np.ndarray | None = None
+
+
+class Tracker(Protocol):
+    """Runs the humanoid along a reference at its control rate, from its first frame."""
+
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None) -> TrackResult:
+        """``progress(n)``: called with the control steps done (negative: steps undone, to be done again)."""
+
+    def close(self) -> None:
+        """Free the tracker's threads."""
+
+
+@dataclass(frozen=True)
+class FailureCriteria:
+    """When a simulated frame counts as failed (a fall, or too far from the reference)."""
+
+    fall_height: float = 0.35  #: m, pelvis height deviation from the reference that counts as a fall
+    fall_angle_deg: float = 60.0  #: pelvis up-vector deviation from the reference's that counts as a fall
+    error_limit: float = 0.5  #: m, mean body-position error above which the clip fails
+
+    def evaluate(self, humanoid, qpos: np.ndarray, qvel: np.ndarray, ref: ReferenceTrajectory):
+        """Per-frame reward ``[T]``, body-position error ``[T]`` (m) and fall mask ``[T]`` of a simulated
+        trajectory ``qpos [T, 67]``, ``qvel [T, 51]`` against the first ``T`` frames of ``ref``."""
+        Tn = qpos.shape[0]
+        xpos, xmat = humanoid.fk_mat(qpos)
+        com = humanoid.com(qpos, xpos, xmat)
+        rew, _ = humanoid_reward(qpos, qvel, com, ref.qpos[:Tn], ref.qvel[:Tn], ref.com[:Tn])
+        err = np.mean(np.linalg.norm(xpos - ref.xpos[:Tn], axis=-1), axis=-1)
+        _, rxmat = humanoid.fk_mat(ref.qpos[:Tn])
+        cosang = np.sum(xmat[:, 0, :, 2] * rxmat[:, 0, :, 2], axis=-1)
+        fall = (np.abs(qpos[:, 2] - ref.qpos[:Tn, 2]) > self.fall_height) | (
+            cosang < np.cos(np.deg2rad(self.fall_angle_deg))) | ~np.all(np.isfinite(qpos), axis=-1)
+        return rew, err, fall
+
+    def first_failure(self, err: np.ndarray, fall: np.ndarray) -> tuple[int | None, str | None]:
+        """The first failed frame of a trajectory (:meth:`evaluate`'s ``err`` and ``fall``) and why ("fall" or
+        "error"), or (None, None)."""
+        bad = fall | (err > self.error_limit)
+        if not bad.any():
+            return None, None
+        k = int(np.argmax(bad))
+        return k, ("fall" if fall[k] else "error")
+
+
+class FallbackTracker:
+    """``first``, and where its result fails, a second tracker (made by ``make_second()`` when first needed) from
+    the start of the clip once more: the attempt that got further is kept (the second on a tie), the physics steps
+    and wall time of both counted, and ``info["fallback"]`` records the other attempt (``knobs``: what the second
+    changes)."""
+
+    def __init__(self, first: Tracker, make_second: Callable[[], Tracker], knobs: dict | None = None):
+        self.first, self.make_second, self.knobs = first, make_second, dict(knobs or {})
+        self.second: Tracker | None = None
+
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None) -> TrackResult:
+        first = self.first.track(ref, seed=seed, progress=progress)
+        if first.success:
+            return first
+        if progress is not None:  # the frames of the first attempt are done again
+            progress(-(len(first.qpos) - 1))
+        if self.second is None:
+            self.second = self.make_second()
+        second = self.second.track(ref, seed=seed, progress=progress)
+        used = len(second.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
+        tr, other = (second, first) if used else (first, second)
+        tr.physics_steps += other.physics_steps  # the cost of both attempts
+        tr.wall_s += other.wall_s
+        tr.info["fallback"] = {"knobs": dict(self.knobs), "used": used,
+                               "other_failed_frame": other.failed_frame, "other_failure": other.info.get("failure"),
+                               "other_retries": int(other.info.get("retries", 0)),
+                               "other_physics_steps": int(other.physics_steps)}
+        return tr
+
+    def close(self) -> None:
+        self.first.close()
+        if self.second is not None:
+            self.second.close()
