@@ -228,7 +228,7 @@ def main(argv=None) -> int:
         print(f"{name}_mpjpe_cm: {100 * np.mean(mp):.2f}" if mp else f"{name}_mpjpe_cm: nan")
         print(f"{name}_body_err_cm: {100 * np.mean([r['body_error_mean_m'] for r in rows]):.2f}")
         print(f"{name}_reward_mean: {np.mean([r['reward_mean'] for r in rows]):.3f}")
-        if all("reward_mean_mean_reading" in r for r in rows):  # rows written since 2026-12-20
+        if all("reward_mean_mean_reading" in r for r in rows):  # rows of older runs lack it
             print(f"{name}_reward_mean_mean_reading: {np.mean([r['reward_mean_mean_reading'] for r in rows]):.3f}")
         print(f"{name}_realtime_factor: {dur / max(wall, 1e-9):.3f}")
         # the machine-independent part of the speed: physics steps per second of motion simulated

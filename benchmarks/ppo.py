@@ -161,7 +161,7 @@ def report_run(run: Path, held_refs_for, hum) -> None:
     ev = curve("eval/mean_reward")
     info = json.loads((run / "run.json").read_text()).get("config", {}).get("train", {})
     print(f"run_reward_joints: {info.get('reward_joints', 'sum')}")
-    # the run's own reading (what it trains on), then each reading of the same evaluations (runs since 2026-12-20)
+    # the run's own reading (what it trains on), then each reading of the same evaluations (older runs lack them)
     hours_to("eval/mean_reward", "hours_to_reward_0_7")
     hours_to("eval/mean_reward_sum", "hours_to_reward_0_7_sum_reading")
     hours_to("eval/mean_reward_mean", "hours_to_reward_0_7_mean_reading")

@@ -577,7 +577,7 @@ def test_pruned_tracking_counts_its_steps_and_is_deterministic():
     plain = correct_motion(m, config=dataclasses.replace(FAST, prune_steps=()), seed=3)  # unpruned
     assert plain.track.physics_steps == 8 * 4 * 8 * plain.track.info["replannings"]
     # (the two may track alike: pruning only skips samples that rank low early, and the winner can survive every
-    # replanning, as with the eleventh session's reference)
+    # replanning)
 
 
 @pytest.mark.parametrize("bad", [{"prune_steps": (0,)}, {"prune_steps": (4,)}, {"prune_steps": (3, 2)},
@@ -702,9 +702,9 @@ def test_swing_clearance_lifts_a_dipping_foot_smoothly():
 def test_contact_reference_feet_turn_no_faster_than_the_sources(clip, sample_dir):
     """Oracle: the source-feet reference of the same clip (each foot turned by the source's own foot joint).
     From one 30 Hz frame to the next, the contact reference's feet may turn faster than the source's only
-    where they are flattened onto the floor or lifted off it, by at most 40 degrees. Before the eleventh
-    session's fix the largest excess was 95, 150 and 53 degrees (a toe pointing steeply down, whose heading
-    swings, in HDM_bd_..._002 and the walk; a toe turned past 90 degrees from the pelvis's heading in 11_01)."""
+    where they are flattened onto the floor or lifted off it, by at most 40 degrees. The clips hold the hard cases:
+    a toe pointing steeply down, whose heading swings (HDM_bd_..._002 and the walk), and a toe turned past 90
+    degrees from the pelvis's heading (11_01)."""
     from physaug.humanoid import Retargeter, build_humanoid
     from physaug.humanoid.mjcf import BODY_NAMES
     from physaug import rotations as R

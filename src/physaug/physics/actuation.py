@@ -148,7 +148,7 @@ def split_actuation(d: dict[str, Any], base: ActuationConfig, where: str) -> tup
     return ActuationConfig.from_dict({**table, **flat}, where, base=base), d
 
 
-#: how the feed-forward treats the root's residual (``MPCConfig.ff_support``, ``feedforward_targets(support=)``)
+#: how the feed-forward treats the root's residual (``ActuationConfig.ff_support``, ``feedforward_targets(support=)``)
 FF_SUPPORT_MODES = ("off", "full", "feasible")
 
 #: m, the lever that weighs a contact moment against a contact force where two feet share the support

@@ -6,7 +6,8 @@ frame (exactly the imitation environment's action convention,
 :func:`physaug.physics.env.pd_targets`), an offset ``a`` that the planner
 chooses, and an optional feed-forward term ``f`` from inverse dynamics of the
 reference (``mj_inverse``: the joint torques the reference needs, divided by the
-servo gain, plus the servo's velocity lead ``kv/kp * omega^``).
+servo gain, plus the servo's velocity lead ``kv/kp * omega^``); the rates, the feed-forward, the servo
+damping cap and the goal ramp are the config's :class:`~physaug.physics.actuation.ActuationConfig`.
 
 Planner (predictive sampling, Howell et al. 2022, as in MuJoCo MPC): the plan is
 the offset sequence ``U [H, 45]`` over ``H`` control steps, parameterised by a
@@ -17,8 +18,8 @@ physics state with one ``mujoco.rollout`` call (``nthread`` threads, no Python
 inside the physics loop), scores them with the paper's reward plus balance
 terms, and executes the first ``replan_every`` control steps of the best one.
 With ``prune_steps`` the samples are cut in half (``prune_keep``) at the listed horizon steps by their cost so
-far (successive halving, on by default; with ``fallback``, ``correct_motion`` corrects a clip that still fails
-once more unpruned).
+far (successive halving, on by default; with ``fallback``, :func:`make_tracker` corrects a clip that still
+fails once more unpruned).
 The executed states are read from a rollout (no second simulation of the executed plan), so the
 result is a function of the start state, the reference, the config and the seed
 only: bit for bit reproducible.
@@ -40,12 +41,10 @@ from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import JOINT_BODIES, NQ, NU, NV, HumanoidModel
-from physaug.physics.actuation import (CORRECTOR_ACTUATION, FF_SUPPORT_MODES, SUPPORT_LEVER,  # noqa: F401
-                                       ActuationConfig, cap_servo_damping, capped_damping, feasible_wrench,
-                                       feedforward_targets, foot_sole, split_actuation, support_wrenches)
+from physaug.physics.actuation import CORRECTOR_ACTUATION, ActuationConfig, split_actuation
 from physaug.physics.rewards import humanoid_reward
 from physaug.physics.sim import RolloutPoolOwner
-from physaug.physics.tracking import FailureCriteria, FallbackTracker, TrackResult  # noqa: F401
+from physaug.physics.tracking import FailureCriteria, FallbackTracker, TrackResult
 
 _GROUP = {"abdomen": "torso", "chest": "torso", "head": "head", "upper_arm": "arm", "forearm": "arm",
           "hand": "hand", "thigh": "leg", "shin": "leg", "foot": "foot"}

@@ -77,7 +77,7 @@ class Simulator(RolloutPoolOwner):
         timestep: override of the physics step (s).
         ctrl_ramp: over the ``nsub`` physics steps of a :meth:`step` the control moves linearly from the previous
             step's control to the new one (reaching it at the last substep), as the sampling corrector's
-            ``MPCConfig.ctrl_ramp``; the first step after :meth:`set_state` holds its control. Default: held.
+            ``ActuationConfig.ctrl_ramp``; the first step after :meth:`set_state` holds its control. Default: held.
     """
 
     def __init__(self, model, n: int = 1, *, nthread: int = 1, backend: str = "auto", timestep: float | None = None,

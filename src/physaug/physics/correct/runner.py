@@ -120,6 +120,7 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     from physaug.evaluate.correction import score_correction
     from physaug.kinematics.fk import resample
 
+    _check_method(method)
     input_floor = _input_floor(input_floor)
     t = track_motion(motion, config=config, seed=seed, method=method, progress=progress, humanoid=humanoid,
                      policy=policy)
@@ -148,6 +149,11 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
                       after=scores.after, floor=scores.floor, row=row, floor_sim=back.floor_sim)
 
 
+def _check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
+
+
 @dataclass(frozen=True)
 class Tracked:
     """One motion tracked by a corrector (:func:`track_motion`)."""
@@ -170,8 +176,7 @@ def track_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", pro
     from physaug.kinematics.fk import resample
     from physaug.physics.mpc import MPCConfig, make_tracker
 
-    if method not in METHODS:
-        raise ValidationError(f"correct: unknown method {method!r} (available: {', '.join(METHODS)})")
+    _check_method(method)
     cfg = config or MPCConfig()
     bundle = None
     if method == "ppo":  # a trained policy (physaug train-policy): its own humanoid and rates
