@@ -58,10 +58,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 
-#: imports that break the rule and are being removed elsewhere (issue 43: physics must not import evaluate;
-#: the plausibility scoring moves out of physics/correct/runner.py). Empty this when they are gone.
+#: imports that break the rule. correct_motion (physaug.physics.correct.runner) composes the tracking (physics)
+#: with the scoring (physaug.evaluate.correction): the one place physics reaches evaluate, until the runner that
+#: composes them sits above both (the batch runner's module). Empty this when it is gone.
 KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset({
-    ("physaug.physics.correct.runner", "physaug.evaluate.plausibility"),
+    ("physaug.physics.correct.runner", "physaug.evaluate.correction"),
 })
 
 

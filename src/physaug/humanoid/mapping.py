@@ -64,7 +64,7 @@ def _lateral_axes(level: np.ndarray, body: np.ndarray, trust: np.ndarray) -> np.
     pelvis's axis would flip the foot by up to 172 degrees in a frame where the toe turns past 90 degrees
     from the pelvis's heading (a foot swinging back with its toe down and behind: CMU 11_01's right foot);
     the sign that turns the foot's upper side towards the shin, and the sign nearer the sum of the previous
-    axis and the pelvis's, flip more feet in the kicks and cartwheels (``benchmarks/reference_foot_turn.py``)."""
+    axis and the pelvis's, flip more feet in the kicks and cartwheels."""
     lt = np.empty_like(level)
     prev = body[0]
     for t in range(len(level)):
