@@ -20,10 +20,11 @@ two names in one layer may not import each other):
  8    ``evaluate``                                plausibility, recognition, prediction
  9    ``viz``                                     pictures and animations
 10    ``report``                                  HTML reports
-11    ``pipeline``                                the whole chain
-12    ``commands``                                one module per subcommand
-13    ``cli``
-14    ``__main__``
+11    ``batch``                                   the IK and CVAE batch jobs
+12    ``pipeline``                                the whole chain
+13    ``commands``                                one module per subcommand
+14    ``cli``
+15    ``__main__``
 ====  =========================================  ===================================================
 
 ``physics`` sits below ``evaluate``: the simulation and the correctors track motions, and the scoring of what
@@ -51,6 +52,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("evaluate",),
     ("viz",),
     ("report",),
+    ("batch",),
     ("pipeline",),
     ("commands",),
     ("cli",),
