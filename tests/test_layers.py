@@ -20,10 +20,11 @@ two names in one layer may not import each other):
  8    ``evaluate``                                plausibility, recognition, prediction
  9    ``viz``                                     pictures and animations
 10    ``report``                                  HTML reports
-11    ``pipeline``                                the whole chain
-12    ``commands``                                one module per subcommand
-13    ``cli``
-14    ``__main__``
+11    ``batch``                                   the IK and CVAE batch jobs
+12    ``pipeline``                                the whole chain
+13    ``commands``                                one module per subcommand
+14    ``cli``
+15    ``__main__``
 ====  =========================================  ===================================================
 
 ``physics`` sits below ``evaluate``: the simulation and the correctors track motions, and the scoring of what
@@ -59,10 +60,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 
-#: imports that break the rule and are being removed elsewhere (issue 43: physics must not import evaluate;
-#: the plausibility scoring moves out of physics/correct/runner.py). Empty this when they are gone.
+#: imports that break the rule. correct_motion (physaug.physics.correct.runner) composes the tracking (physics)
+#: with the scoring (physaug.evaluate.correction): the one place physics reaches evaluate, until the runner that
+#: composes them sits above both (the batch runner's module). Empty this when it is gone.
 KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset({
-    ("physaug.physics.correct.runner", "physaug.evaluate.plausibility"),
+    ("physaug.physics.correct.runner", "physaug.evaluate.correction"),
 })
 
 

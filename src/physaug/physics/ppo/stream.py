@@ -5,35 +5,27 @@ observation and termination code as :class:`~physaug.physics.env.BatchedImitatio
 bit for bit) with one *slot* per environment: each environment holds its own
 reference, swapped at reset without rebuilding the MuJoCo model
 (:meth:`StreamEnv.load`). The observation keeps its fixed size (237) whatever the
-clip length; the phase is ``frame / (T - 1)`` of the clip in the slot. Optionally
-(``obs_future``, ``obs_phase``) it also sees reference frames further ahead, 120
-numbers each (:func:`lookahead_observation`), and not the phase. With ``obs_error``
-each reference frame's state features are given as their difference from the
-humanoid's own (the same information, a tracking error for the network to read).
+clip length; the phase is ``frame / (T - 1)`` of the clip in the slot.
 
 Residual root force (MotionAug's option, off by default): with
 ``residual_force=True`` the action has 6 more components, a force (N) and torque
 (Nm) on the free root joint, ``scale * a``, applied through ``qfrc_applied`` in
 ``mujoco.rollout`` (control spec ``CTRL | QFRC_APPLIED``). It makes motions less
 physical; the correction's metadata records it.
-
-Random pushes (a training-only option, off by default): with ``push_force > 0`` each
-environment is pushed now and then, a horizontal force on the root (``qfrc_applied``,
-the same path as the residual force), so that the policy meets states off its
-references and learns to recover from them. Pushes are drawn from their own random
-stream (:meth:`StreamEnv.seed`), so with them off every other draw is unchanged.
 """
 from __future__ import annotations
 
 import weakref
-from typing import Iterable, Sequence
+from dataclasses import dataclass, fields
+from typing import Sequence
 
 import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
-from physaug.physics.env import OBS_DIM, _Core, _yaw, observation, reference_features
+from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
+from physaug.physics.env import OBS_DIM, _Core
 from physaug.physics.sim import Simulator
 
 _HEAD = BODY_NAMES.index("head")
@@ -41,73 +33,51 @@ _FF_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 RESIDUAL_DIM = 6
 
 
-#: numbers per extra reference frame in the observation: the frame's heading-invariant state features (116),
-#: its root position relative to the humanoid in the heading frame (2), cos and sin of its heading offset (2)
-FUTURE_DIM = 120
-_SF = 116  #: state features of one humanoid or reference frame (physaug.physics.env.state_features)
+@dataclass(frozen=True)
+class EnvSettings:
+    """A policy's environment, saved with it (:meth:`to_dict`) and read back strictly (:meth:`from_dict`)."""
 
+    actuation: ActuationConfig = PPO_ACTUATION  #: rates, feed-forward, servo damping cap, goal ramp, reference kind
+    fall_tol: float = 0.5  #: m, head-height deviation from the reference that ends an episode
+    drift_tol: float = 0.5  #: m, horizontal root deviation that ends an episode
+    residual_force: bool = False  #: 6 more action components: a root force and torque (see the module doc)
+    residual_scale: float = 100.0  #: N (and Nm) per unit of those components
+    reward_joints: str = "sum"  #: the reward's joint reading, "sum" or "mean" (physaug.physics.rewards)
 
-def check_obs(future: Sequence[int], phase: bool) -> tuple[tuple[int, ...], bool]:
-    """The observation options, checked: ``future`` distinct frame offsets > 1 (the next frame, offset 1, is
-    always there), in increasing order."""
-    whole = (int, np.integer)
-    if isinstance(future, (str, bytes)) or not isinstance(future, Iterable) or not all(
-            isinstance(k, whole) and not isinstance(k, bool) for k in future):
-        raise ValidationError(f"StreamEnv: obs_future must be a list of whole frame offsets, got {future!r}")
-    fut = tuple(int(k) for k in future)
-    if any(k <= 1 for k in fut) or list(fut) != sorted(set(fut)):
-        raise ValidationError(f"StreamEnv: obs_future must be increasing frame offsets > 1 (the next frame is "
-                              f"always observed), got {list(fut)}")
-    return fut, bool(phase)
+    def validate(self, where: str = "EnvSettings") -> None:
+        from physaug.physics.rewards import JOINT_READINGS
 
+        if not isinstance(self.actuation, ActuationConfig):
+            raise ValidationError(f"{where}: actuation must be an ActuationConfig, got {self.actuation!r}")
+        self.actuation.validate(where)
+        if self.reward_joints not in JOINT_READINGS:
+            raise ValidationError(f"{where}: reward_joints must be one of {JOINT_READINGS}, got {self.reward_joints!r}")
 
-def obs_dim(future: Sequence[int] = (), phase: bool = True) -> int:
-    return OBS_DIM - (0 if phase else 1) + FUTURE_DIM * len(tuple(future))
+    def to_dict(self) -> dict:
+        return {"actuation": self.actuation.to_dict(), **{f.name: getattr(self, f.name) for f in fields(self)
+                                                          if f.name != "actuation"}}
 
+    @classmethod
+    def from_dict(cls, d: dict, where: str = "policy environment") -> "EnvSettings":
+        """The settings ``d`` records: :meth:`to_dict`'s form, or the flat form of older policy files (the
+        actuation's fields beside the others, missing ones at :data:`PPO_ACTUATION`'s values); unknown keys and
+        values of the wrong type are refused."""
+        from physaug.fields import check_field_types
+        from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
 
-def check_push(push_force, push_rate, push_s, where: str) -> None:
-    """Refuse random-push settings that are not numbers >= 0, or a force with no rate; errors start with ``where``."""
-    for name, v in (("push_force", push_force), ("push_rate", push_rate), ("push_s", push_s)):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-            raise ValidationError(f"{where}: {name} must be a number >= 0, got {v!r}")
-    if push_force > 0 and push_rate <= 0:
-        raise ValidationError(f"{where}: push_force {push_force} N needs push_rate > 0 (pushes per second)")
+        if not isinstance(d, dict):
+            raise ValidationError(f"{where}: expected a table of settings, got {type(d).__name__}")
+        d = drop_removed(d, REMOVED_TRAIN, where)
+        act, rest = split_actuation(d, PPO_ACTUATION, where)
+        names = {f.name for f in fields(cls)} - {"actuation"}
+        bad = sorted(set(rest) - names)
+        if bad:
+            raise ValidationError(f"{where}: unknown settings {bad} (known: {sorted(names)} and the actuation's)")
+        check_field_types(cls, rest, where)
+        out = cls(actuation=act, **rest)
+        out.validate(where)
+        return out
 
-
-def error_observation(obs: np.ndarray, n_future: int = 0, phase: bool = True) -> np.ndarray:
-    """``obs`` (laid out as :func:`lookahead_observation`'s, ``n_future`` frames ahead, with or without the phase)
-    with each reference frame's state features (116 numbers each: the next frame's, then those further ahead)
-    replaced by their difference from the humanoid's own (the first 116)."""
-    o = np.array(obs, dtype=np.float64, copy=True)
-    want = obs_dim(range(2, 2 + n_future), phase)
-    if o.shape[-1] != want:
-        raise ValidationError(f"error_observation: {o.shape[-1]} numbers, expected {want} ({n_future} frames ahead, "
-                              f"phase {phase})")
-    own = o[..., :_SF].copy()
-    head = OBS_DIM - (0 if phase else 1)
-    starts = [_SF] + [head + FUTURE_DIM * k for k in range(n_future)]
-    for s0 in starts:
-        o[..., s0:s0 + _SF] -= own
-    return o
-
-
-def lookahead_observation(qpos, qvel, ref_qpos, ref_qvel, frame, length, *, future: Sequence[int] = (),
-                          phase: bool = True) -> np.ndarray:
-    """``[n, obs_dim(future, phase)]`` the observation of ``n`` humanoids (``qpos [n, 67]``, ``qvel [n, 51]``)
-    at ``frame [n]`` of their references (``ref_qpos [n, T, 67]``, ``ref_qvel [n, T, 51]``, ``length [n]``
-    frames each): :func:`physaug.physics.env.observation` of the next frame (without its last entry, the phase,
-    if ``phase`` is False), then for each offset ``k`` in ``future`` the reference part of the same observation
-    for frame ``frame + k`` (clamped at the clip's last frame; :func:`physaug.physics.env.reference_features`)."""
-    frame, length = np.asarray(frame, dtype=int), np.asarray(length, dtype=int)
-    rows = np.arange(len(frame))
-    nxt = np.minimum(frame + 1, length - 1)
-    base = observation(qpos, qvel, ref_qpos[rows, nxt], ref_qvel[rows, nxt], frame / (length - 1))
-    parts = [base if phase else base[:, :-1]]
-    yaw = _yaw(qpos[..., 3:7]) if future else None  # the humanoid's heading, once for every frame ahead
-    for k in future:
-        j = np.minimum(frame + k, length - 1)
-        parts.append(reference_features(qpos, ref_qpos[rows, j], ref_qvel[rows, j], yaw))
-    return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=-1)
 
 
 class OffsetSimulator(Simulator):
@@ -162,77 +132,38 @@ class StreamEnv(_Core):
         model: the humanoid.
         first: a reference to fill every slot with at the start.
         n: number of environments.
-        control_hz, sim_hz: control and physics rates (``sim_hz / control_hz`` substeps).
+        settings: the environment (:class:`EnvSettings`: the actuation, the termination thresholds, the residual
+            force, the reward's joint reading), as a policy file records it.
         nthread: physics threads (``mujoco.rollout``).
         random_start: start episodes at a random frame (reference state initialisation).
-        fall_tol, drift_tol: termination thresholds, as the imitation environment.
-        residual_force: add 6 action components, a root force/torque (see module doc).
-        residual_scale: N (and Nm) per unit of those components.
-        feedforward: add the inverse-dynamics feed-forward servo-goal offset of the reference
-            (:func:`physaug.physics.correct.mpc.feedforward_targets`: ``mj_inverse`` torques / kp
-            plus the servo velocity lead, clamped to ``ff_clip`` rad) to every PD target; the
-            policy's action is then a correction on top of it.
-        kv_cap: cap each servo's kv at ``kv_cap x 2 I / dt``, as the sampling corrector does
-            (:func:`physaug.physics.correct.mpc.cap_servo_damping`; 0, the default: the model's kv).
-        ctrl_ramp: move each servo goal linearly over the control step from the previous step's goal, as the
-            sampling corrector's ``MPCConfig.ctrl_ramp`` (its default); off (goals held) by default here.
-        ff_support: with ``feedforward``, put the inverse dynamics' root residual (the floor's support) on the
-            feet the reference has in contact, as the sampling corrector's ``MPCConfig.ff_support`` ("off", the
-            default; "full"; "feasible"); needs references with contact labels (``feet="contact"``).
-        obs_future: reference frames further ahead in the observation, as offsets from the current frame (> 1;
-            e.g. ``(3, 6, 10)``); none by default (the next frame only).
-        obs_phase: keep the phase in the observation (the default).
-        obs_error: give each observed reference frame's 116 state features minus the humanoid's own (the tracking
-            error) instead of the features themselves: the same numbers, a linear map of them; off by default.
-        reward_joints: the reward's joint reading, "sum" (the default) or "mean"
-            (:mod:`physaug.physics.rewards`).
-        push_force, push_rate, push_s: random pushes, for training only (0 N, the default: none). At each control
-            step an environment not already being pushed starts a push with probability ``push_rate /
-            control_hz``: a horizontal force on the root, direction uniform, magnitude uniform in
-            ``[0, push_force]`` N, held for ``round(push_s * control_hz)`` control steps (at least one). A reset
-            ends a push. Not part of a policy's environment settings: corrections never push.
+
+    The actuation (:class:`physaug.physics.actuation.ActuationConfig`): ``control_hz`` / ``sim_hz`` substeps;
+    with ``feedforward`` the reference's inverse-dynamics servo-goal offset is added to every PD target (the
+    policy's action is then a correction on top of it), its root residual put on the stance feet as
+    ``ff_support`` says (references with contact labels); ``kv_cap`` caps the servos' kv; with ``ctrl_ramp`` each
+    servo goal moves linearly over the control step from the previous step's goal.
     """
 
-    def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *, control_hz: float = 30.0,
-                 sim_hz: float = 120.0, nthread: int = 2, backend: str = "auto", random_start: bool = True,
-                 fall_tol: float = 0.5, drift_tol: float = 0.5, residual_force: bool = False,
-                 residual_scale: float = 100.0, feedforward: bool = False, ff_clip: float = 0.5,
-                 kv_cap: float = 0.0, ff_support: str = "off", ctrl_ramp: bool = False,
-                 obs_future: Sequence[int] = (), obs_phase: bool = True, reward_joints: str = "sum",
-                 push_force: float = 0.0, push_rate: float = 0.0, push_s: float = 0.1, obs_error: bool = False):
-        from physaug.physics.correct.mpc import FF_SUPPORT_MODES
-
-        check_push(push_force, push_rate, push_s, "StreamEnv")
-        self.push_force, self.push_rate = float(push_force), float(push_rate)
-        self.push_steps = max(1, int(round(float(push_s) * control_hz)))
-
-        self.obs_future, self.obs_phase = check_obs(obs_future, obs_phase)
-        if not isinstance(obs_error, (bool, np.bool_)):
-            raise ValidationError(f"StreamEnv: obs_error must be true or false, got {obs_error!r}")
-        self.obs_error = bool(obs_error)
-
-        if ff_support not in FF_SUPPORT_MODES:
-            raise ValidationError(f"StreamEnv: ff_support must be one of {FF_SUPPORT_MODES}, got {ff_support!r}")
-        self.ff_support = ff_support
-        if not (np.isfinite(kv_cap) and kv_cap >= 0):
-            raise ValidationError(f"StreamEnv: kv_cap must be >= 0, got {kv_cap}")
-        super().__init__(model, [first], n, control_hz=control_hz, sim_hz=sim_hz, nthread=nthread, backend=backend,
-                         random_start=random_start, fall_tol=fall_tol, drift_tol=drift_tol,
-                         reward_joints=reward_joints)
-        self.residual_force = bool(residual_force)
-        self.residual_scale = float(residual_scale)
-        self.feedforward, self.ff_clip = bool(feedforward), float(ff_clip)
-        if self.residual_force or self.feedforward or self.pushes:
+    def __init__(self, model: HumanoidModel, first: ReferenceTrajectory, n: int, *,
+                 settings: "EnvSettings | None" = None, nthread: int = 2, backend: str = "auto",
+                 random_start: bool = True):
+        settings = EnvSettings() if settings is None else settings
+        settings.validate("StreamEnv")
+        self.settings = settings
+        act = self.actuation = settings.actuation
+        super().__init__(model, [first], n, control_hz=act.control_hz, sim_hz=act.sim_hz, nthread=nthread,
+                         backend=backend, random_start=random_start, fall_tol=settings.fall_tol,
+                         drift_tol=settings.drift_tol, reward_joints=settings.reward_joints)
+        self.residual_force = bool(settings.residual_force)
+        self.residual_scale = float(settings.residual_scale)
+        self.feedforward = bool(act.feedforward)
+        if self.residual_force or self.feedforward:
             self.sim.close()
-            cls = ResidualSimulator if (self.residual_force or self.pushes) else OffsetSimulator
-            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
-        from physaug.physics.correct.mpc import cap_servo_damping
-
-        self.kv_cap = float(kv_cap)
+            cls = ResidualSimulator if self.residual_force else OffsetSimulator
+            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / act.sim_hz)
         self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
-        cap_servo_damping(self.sim.mjmodel, self.kd, self.kv_cap)
-        self.ctrl_ramp = bool(ctrl_ramp)
-        self.sim.ctrl_ramp = self.ctrl_ramp  # the servo goals ramp over each control step (set_state: hold)
+        act.cap_damping(self.sim.mjmodel, self.kd)
+        self.sim.ctrl_ramp = bool(act.ctrl_ramp)  # the servo goals ramp over each control step (set_state: hold)
         L = first.n_frames
         self.ref_qpos = np.repeat(self.ref_qpos[:1], n, axis=0)
         self.ref_qvel = np.repeat(self.ref_qvel[:1], n, axis=0)
@@ -242,32 +173,6 @@ class StreamEnv(_Core):
         self.lengths = np.full(n, L)
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
-        self.push_left = np.zeros(n, dtype=int)  # control steps left of each environment's push
-        self.push_vec = np.zeros((n, 2))  # its horizontal force, N
-        self.pushes_started = 0
-        self.push_rng = np.random.default_rng()
-
-    @property
-    def pushes(self) -> bool:
-        return self.push_force > 0
-
-    def seed(self, seed) -> None:
-        super().seed(seed)
-        self.push_rng = np.random.default_rng([int(seed), 0x9051])  # its own stream: pushes off leave the rest as is
-
-    @classmethod
-    def from_config(cls, model: HumanoidModel, first: ReferenceTrajectory, n: int, env_cfg: dict, **kw) -> "StreamEnv":
-        """The environment a policy's settings describe (``TrainConfig.env_dict()``, a saved policy's ``env``; keys
-        it lacks take their defaults); ``kw``: the rest (``nthread``, ``random_start``, ...)."""
-        return cls(model, first, n, control_hz=env_cfg.get("control_hz", 30.0), sim_hz=env_cfg.get("sim_hz", 120.0),
-                   fall_tol=env_cfg.get("fall_tol", 0.5), drift_tol=env_cfg.get("drift_tol", 0.5),
-                   residual_force=env_cfg.get("residual_force", False),
-                   residual_scale=env_cfg.get("residual_scale", 100.0), feedforward=env_cfg.get("feedforward", False),
-                   ff_clip=env_cfg.get("ff_clip", 0.5), kv_cap=env_cfg.get("kv_cap", 0.0),
-                   ff_support=env_cfg.get("ff_support", "off"), ctrl_ramp=bool(env_cfg.get("ctrl_ramp", False)),
-                   obs_future=tuple(env_cfg.get("obs_future", ())), obs_phase=bool(env_cfg.get("obs_phase", True)),
-                   reward_joints=env_cfg.get("reward_joints", "sum"), obs_error=bool(env_cfg.get("obs_error", False)),
-                   **kw)
 
     @property
     def act_dim(self) -> int:
@@ -275,17 +180,7 @@ class StreamEnv(_Core):
 
     @property
     def obs_dim(self) -> int:
-        return obs_dim(self.obs_future, self.obs_phase)
-
-    def obs(self) -> np.ndarray:
-        if not self.obs_future and self.obs_phase:
-            o = super().obs()  # the imitation environment's own, bit for bit
-        else:
-            o = lookahead_observation(self.sim.qpos, self.sim.qvel, self.ref_qpos, self.ref_qvel, self.frame,
-                                      self.lengths, future=self.obs_future, phase=self.obs_phase)
-        if self.obs_error:
-            o = error_observation(o, len(self.obs_future), self.obs_phase)
-        return o
+        return OBS_DIM
 
     def _grow(self, L: int) -> None:
         cur = self.ref_qpos.shape[1]
@@ -326,19 +221,10 @@ class StreamEnv(_Core):
             self.slot_id[i] = -1 if ids is None else int(ids[k])
 
     def _ff(self, r: ReferenceTrajectory) -> np.ndarray:
-        key = (id(self.model), self.ff_clip, self.sim.dt, self.kv_cap, self.ff_support)
+        key = (id(self.model), self.actuation, self.sim.dt)
         per = _FF_CACHE.setdefault(r, {})  # a pooled motion is loaded many times: compute once
         if key not in per:
-            from physaug.physics.correct.mpc import feedforward_targets
-
-            contact = None
-            if self.ff_support != "off":
-                contact = r.meta.get("contact") if hasattr(r.meta, "get") else None
-                if contact is None:
-                    raise ValidationError(f"StreamEnv: ff_support {self.ff_support!r} needs references with contact "
-                                          "labels (reference_feet \"contact\")")
-            per[key] = feedforward_targets(self.sim.mjmodel, r, self.model.kp, self.kd, self.ff_clip,
-                                           contact=contact, support=self.ff_support)
+            per[key] = self.actuation.feedforward_offsets(self.sim.mjmodel, r, self.model.kp, self.kd, "StreamEnv")
         return per[key]
 
     def reset_idx(self, idx: np.ndarray, start: np.ndarray | None = None) -> None:
@@ -354,7 +240,6 @@ class StreamEnv(_Core):
                 start = np.zeros(k, dtype=int)
         start = np.asarray(start, dtype=int)
         self.frame[idx], self.steps[idx] = start, 0
-        self.push_left[idx] = 0
         self.sim.set_state(self.ref_qpos[idx, start], self.ref_qvel[idx, start], idx)
 
     def step(self, action: np.ndarray):
@@ -366,29 +251,10 @@ class StreamEnv(_Core):
                 raise ValidationError("StreamEnv: non-finite action")
             self.sim.qfrc_root[:] = self.residual_scale * action[:, NU:]
             action = action[:, :NU]
-        elif self.pushes:
-            self.sim.qfrc_root[:] = 0.0
-        if self.pushes:
-            self._push()
         if self.feedforward:
             nxt = np.minimum(self.frame + 1, self.lengths - 1)
             self.sim.ctrl_offset[:] = self.ref_ff[np.arange(self.n), nxt]
         return super().step(action)
-
-    def _push(self) -> None:
-        """Start new pushes and add the running ones to the root's applied force."""
-        free = self.push_left == 0
-        u = self.push_rng.random((self.n, 3))  # drawn for every environment each step: the stream's use is fixed
-        new = free & (u[:, 0] < self.push_rate / self.control_hz)
-        if np.any(new):
-            ang = 2 * np.pi * u[new, 1]
-            mag = self.push_force * u[new, 2]
-            self.push_vec[new] = mag[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
-            self.push_left[new] = self.push_steps
-            self.pushes_started += int(new.sum())
-        on = self.push_left > 0
-        self.sim.qfrc_root[on, :2] += self.push_vec[on]
-        self.push_left[on] -= 1
 
     def close(self) -> None:
         self.sim.close()
