@@ -12,17 +12,22 @@ as `physaug correct` runs), physics_steps_per_motion_s (MuJoCo steps per simulat
 and fallback attempts included: the part of the speed that does not depend on the machine's load),
 physics_steps_per_s and physics_steps_per_s_clip_range (the physics steps per wall second the machine ran them at,
 over the set and the lowest and highest clip; realtime_factor is about physics_steps_per_s / physics_steps_per_motion_s),
-fallback_clips (clips that failed and were corrected once more with MPCConfig.fallback), and skate/penetration/floating in -> out and their reduction (%):
-"in" is the input at the control rate against its own estimated floor (estimate_floor), "out" the corrected
-motion against the simulated floor plane (runner.simulated_floor), over successful clips (all if none).
+fallback_clips (clips that failed and were corrected once more with MPCConfig.fallback).
+
+Motion quality, with the reference judge's definitions (``../shared/tools/judge.py``: the written motion in the
+world frame at the source's frame rate, each motion on its own floor, no alignment): g_mpjpe_cm (global MPJPE of
+the output against its input, every clip with an output; _successes: on successes), skate_mm_in / _out (foot
+skating, mm/frame), skate_ratio_in / _out, jerk_ratio (the output's jerk over the input's, mean over clips),
+penetration_mm and floating_mm in / out, on successful clips (all if none) for the last three. Lower is better for
+every one. With ../shared/tools/judge.py present, ``judge_*`` lines repeat them from the judge itself, reading both
+motions written to files in their source's format (AMC with its ASF, or BVH) with its own readers.
 skate_contact_mm (in -> out, reduction): skating on the reference's contact labels instead of a height test
 (plausibility.contact_skating: the foot joints' horizontal displacement per frame while the reference has that
 foot in contact), so that input and output are scored on the same frames and joints.
 penetration_real_mm / floating_real_mm (in -> out, reduction): each motion against the floor it stands on: the
 input against its capture floor (``--input-floor``, default 0: the lab floor of HDM05 and CMU, which every set here
 comes from; tests/test_c3d_alignment.py checks it against the C3D markers), the output against the simulated plane
-itself (runner.simulated_plane), so a skeleton joint below either floor counts as penetration. The estimated
-floor of "in" puts the input's lowest joint on its floor by construction; these lines do not.
+itself (runner.simulated_plane), so a skeleton joint below either floor counts as penetration.
 
 --against JSON corrects every clip a second time with another set of overrides, back to back with the first
 (alternating which goes first), and prints per set ``against_success_rate``, ``against_mpjpe_cm``,
@@ -123,6 +128,44 @@ def _batch(name, motions, cfg, seed=0, input_floor=None):
     return rows, wall
 
 
+def _judge_module():
+    """``../shared/tools/judge.py`` (the reference judge, its own readers) as a module, or None without it."""
+    import importlib.util
+
+    from physaug.io.datasets import shared_data_dir
+
+    path = shared_data_dir().parent / "tools" / "judge.py"
+    if not path.exists():
+        return None
+    spec = importlib.util.spec_from_file_location("judge", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _judged(judge, m_in, m_out) -> dict:
+    """The judge's figures of one clip: both motions written in their source's format (AMC with its ASF, or BVH)
+    and read back by the judge's own readers; global MPJPE, skate, skate ratio, jerk, penetration, floating."""
+    import tempfile
+
+    from physaug.io import save_motion
+
+    asf = (m_in.skeleton.meta or {}).get("format") == "asf"
+    ext = ".amc" if asf else ".bvh"
+    with tempfile.TemporaryDirectory() as tmp:
+        loaded = []
+        for tag, m in (("in", m_in), ("out", m_out)):
+            f = Path(tmp) / f"{tag}{ext}"
+            save_motion(m.replace(meta={}), f)
+            loaded.append(judge.load(str(f), str(f.with_suffix(".asf")) if asf else None))
+    e, _ = judge.errors(*loaded)
+    a, b = (judge.metrics(x) for x in loaded)
+    return {"g_mpjpe_cm": float(e.mean() * 100), "skate_mm_in": a["skate_mm"], "skate_mm_out": b["skate_mm"],
+            "skate_ratio_in": a["skate_ratio"], "skate_ratio_out": b["skate_ratio"],
+            "jerk_ratio": b["jerk"] / max(a["jerk"], 1e-9), "penetration_mm_out": b["penetrate_mm"],
+            "floating_mm_in": a["float_mm"], "floating_mm_out": b["float_mm"]}
+
+
 def _fallback_note(r: dict) -> str:
     """`` fallback=...``: what the fallback attempt of a clip that failed did (empty when none was made)."""
     fb = r.get("fallback")
@@ -175,6 +218,7 @@ def main(argv=None) -> int:
           f"knots={cfg.knots} nthread={cfg.nthread}")
     print(f"config_overrides: {kw}")
     want = set(args.sets.split(",")) if args.sets else None
+    judge = _judge_module()
     for name, motions in sets(args.quick, seconds).items():
         if want is not None and name not in want:
             continue
@@ -187,7 +231,7 @@ def main(argv=None) -> int:
             dur += _corrected_s(r)
             if r["success"]:
                 mp.append(r["mpjpe_m"])
-        rows_b = []
+        rows_b, judged = [], []
         for i, m in enumerate(motions):
             if cfg_b is not None and i % 2:  # the against-config first on odd clips: no order bias
                 rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
@@ -196,6 +240,8 @@ def main(argv=None) -> int:
                 rows_b.append(correct_motion(m, config=cfg_b, seed=args.seed * 1000 + i).row)
             r = c.row
             rows.append(r)
+            if judge is not None:
+                judged.append(_judged(judge, m, c.motion))
             dur += _corrected_s(r)
             wall += r["wall_s"]
             if r["success"]:
@@ -241,6 +287,19 @@ def main(argv=None) -> int:
         print(f"{name}_physics_steps_per_s: {sum(r['physics_steps'] for r in rows) / max(wall, 1e-9):.0f}")
         if rate:
             print(f"{name}_physics_steps_per_s_clip_range: {min(rate):.0f}-{max(rate):.0f}")
+        # the judge's figures (world frame, source rate, each motion on its own floor): from the rows, whose before /
+        # after are physaug's plausibility with the judge's definitions, over every clip with an output ...
+        g = [r["g_mpjpe_m"] for r in rows if "g_mpjpe_m" in r]
+        if g:
+            print(f"{name}_g_mpjpe_cm: {100 * np.mean(g):.2f}")
+            print(f"{name}_g_mpjpe_cm_successes: {100 * np.mean([r['g_mpjpe_m'] for r in ok]):.2f}" if ok
+                  else f"{name}_g_mpjpe_cm_successes: nan")
+            print(f"{name}_skate_ratio_in: {np.mean([r['before']['skate_ratio'] for r in rows]):.3f}")
+            print(f"{name}_skate_ratio_out: {np.mean([r['after']['skate_ratio'] for r in rows]):.3f}")
+            print(f"{name}_jerk_ratio: {np.mean([r['jerk_ratio'] for r in rows]):.2f}")
+        # ... and the judge itself on the written files (../shared/tools/judge.py, its own readers), clip by clip
+        for key in (judged[0] if judged else {}):
+            print(f"{name}_judge_{key}: {np.mean([d[key] for d in judged]):.3f}")
         real = ("before_real_floor", "after_real_floor")  # --input-floor: each motion on the floor it stands on
         for key, lab, sides in (("skate_mm_per_frame", "skate_mm", ("before", "after")),
                                 ("skate_contact_mm_per_frame", "skate_contact_mm", ("before", "after")),

@@ -62,11 +62,16 @@ def test_short_clip_succeeds_and_is_deterministic():
     assert a.motion.skeleton.joint_names == m.skeleton.joint_names
     assert a.motion.fps == m.fps == 120.0 and a.motion.n_frames == m.n_frames == 49
     assert a.row["output_fps"] == 120.0 and a.row["output_frames"] == 49
-    # at the control steps it is the simulated (back-mapped) pose: every 4th frame
+    # every frame is the simulated (back-mapped) pose at its time: the physics state of its step (240 Hz physics)
     from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.physics.tracking import states_at
 
     rt = Retargeter(build_humanoid(m.skeleton), m.skeleton)
-    sim = rt.to_motion(a.track.qpos, 30.0, offset=a.reference.offset, like=m.slice(0, None, 4))
+    q = states_at(a.track.qpos_sim, a.track.sim_hz, m.fps)
+    assert len(q) == 49 and a.row["output_simulated"]
+    np.testing.assert_array_equal(q, a.track.qpos_sim[::2])
+    np.testing.assert_array_equal(q[::4], a.track.qpos)  # the control steps are physics steps too
+    sim = rt.to_motion(q, m.fps, offset=a.reference.offset, like=m)
     # ... except the toe tips, which the toe floor (on by default) lifts onto the simulated floor
     from physaug.conventions import UP_AXIS
     from physaug.humanoid import detect_convention
@@ -74,7 +79,7 @@ def test_short_clip_succeeds_and_is_deterministic():
     conv = detect_convention(m.skeleton)
     tips = [m.skeleton.index(conv.keypoints[f"toe_end_{s}"]) for s in "lr"]
     rest = [j for j in range(m.skeleton.n_joints) if j not in tips]
-    got, want = a.motion.positions()[::4], sim.positions()
+    got, want = a.motion.positions(), sim.positions()
     np.testing.assert_allclose(got[:, rest], want[:, rest], atol=1e-9)
     lifted = ~np.isclose(got[:, tips], want[:, tips], atol=1e-9).all(axis=-1)
     assert a.row["toe_floor_frames"] >= lifted.sum()
@@ -82,9 +87,8 @@ def test_short_clip_succeeds_and_is_deterministic():
     assert np.all(want[:, tips, UP_AXIS][lifted] < a.floor_sim)  # and only tips that were below it
     off = correct_motion(m, config=dataclasses.replace(FAST, toe_floor=False), seed=3)
     np.testing.assert_array_equal(off.track.qpos, a.track.qpos)  # the toe floor does not touch the physics
-    np.testing.assert_allclose(off.motion.positions()[::4], want, atol=1e-9)
+    np.testing.assert_allclose(off.motion.positions(), want, atol=1e-9)
     assert off.row["toe_floor_frames"] == 0
-    # at the output's 120 Hz too (the frames between control steps are interpolated, then lifted again)
     assert (a.motion.positions()[:, tips, UP_AXIS] - a.floor_sim).min() > -1e-9
     assert (off.motion.positions()[:, tips, UP_AXIS] - a.floor_sim).min() < -1e-3
     assert a.after["penetration_mm"] < off.after["penetration_mm"]
@@ -93,10 +97,12 @@ def test_short_clip_succeeds_and_is_deterministic():
     # skating on the reference's contact labels: the input's and the output's on the same frames and joints
     from physaug.evaluate.plausibility import contact_skating, foot_joints
 
-    lab = np.asarray(a.reference.meta["contact"])
+    from physaug.evaluate.correction import contact_at
+
+    lab = contact_at(np.asarray(a.reference.meta["contact"]), 30.0, m.fps, m.n_frames)  # at the 120 Hz frames
     fj = foot_joints(m.skeleton)
     assert a.before["skate_contact_mm_per_frame"] == pytest.approx(
-        contact_skating(m.slice(0, None, 4).positions()[:, fj], lab, [0, 0, 0, 1, 1, 1]))
+        contact_skating(m.positions()[:, fj], lab, [0, 0, 0, 1, 1, 1]))
     assert a.after["skate_contact_mm_per_frame"] == pytest.approx(
         contact_skating(got[:, fj], lab[:len(got)], [0, 0, 0, 1, 1, 1]))
     assert a.row["residual_forces"] is False
@@ -238,23 +244,20 @@ def test_input_floor_scores_each_motion_on_the_floor_it_stands_on():
     score; the plane lies the lowest joint's height below the raised floor the row's ``after`` uses, so the
     output's penetration on it is no more than on that floor, and its mean signed height more by exactly that."""
     from physaug.evaluate.plausibility import plausibility
-    from physaug.kinematics.fk import resample
 
     m = _short()
     a = correct_motion(m, config=FAST, seed=3, input_floor=0.0)
     assert a.row["success"] and a.row["input_floor_m"] == 0.0
-    want = plausibility(resample(m, 30.0), 0.0)
+    want = plausibility(m, 0.0)  # the input at its own rate against the lab floor
     for k in ("penetration_mm", "penetration_max_mm", "floating_mm"):
         assert a.row["before_real_floor"][k] == pytest.approx(want[k], abs=1e-9)
     # HDM05 actor bd's toe tips reach below the lab floor (the input's own floor estimate hides that)
     assert a.row["before_real_floor"]["penetration_max_mm"] > 5.0 > a.row["before"]["penetration_max_mm"]
     plane, raised = a.row["floor_plane_m"], a.row["floor_sim_m"]
     assert 0.005 < raised - plane < 0.05  # the toe tip above the sole, standing
-    ar, af = a.row["after_real_floor"], a.row["after"]
-    assert ar["penetration_mm"] <= af["penetration_mm"] + 1e-12
-    # floating - penetration is the lowest joint's mean signed height: the two floors differ by exactly the raise
-    assert (ar["floating_mm"] - ar["penetration_mm"]) - (af["floating_mm"] - af["penetration_mm"]) == pytest.approx(
-        1000 * (raised - plane), abs=1e-6)
+    ar = a.row["after_real_floor"]
+    assert ar == {k: float(v) for k, v in plausibility(a.motion, plane).items()}
+    assert ar["penetration_mm"] < 1.0  # the written feet do not pass through the simulated plane
     # the same clip 0.3 m up, on a floor 0.3 m up: the same scores, and the same physics (the reference is placed on
     # the floor frame by frame)
     from physaug.conventions import UP_AXIS

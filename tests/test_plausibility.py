@@ -33,7 +33,7 @@ def test_still_pose_is_clean(still):
 def test_floating_and_sinking_known_heights(still):
     m, floor = still
     up = _translated(m, m.root_pos + np.array([0, 0.12, 0]))
-    assert plausibility(up, floor)["floating_mm"] == pytest.approx(120.0)
+    assert plausibility(up, floor)["floating_mm"] == pytest.approx(115.0)  # 120 mm up, 5 mm tolerance
     assert plausibility(up, floor)["penetration_mm"] == 0
     down = _translated(m, m.root_pos - np.array([0, 0.035, 0]))
     r = plausibility(down, floor)

@@ -291,7 +291,7 @@ class MPCTracker(RolloutPoolOwner):
         (:meth:`ActuationConfig.substep_goals`)."""
         return self.cfg.actuation.substep_goals(ctrl)
 
-    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None, prev_ctrl=None):
+    def _rollout(self, state, base_q, ff, fb, S_buf, C_buf=None, prune=None, prev_ctrl=None, Q_buf=None):
         """Roll ``K`` plans out for ``H`` control steps into ``S_buf [K, H, nstate]`` (states at control steps).
 
         ``base_q [K, H, 15, 4]`` joint targets (reference * exp(offset)), ``ff [H, 45]``,
@@ -333,6 +333,8 @@ class MPCTracker(RolloutPoolOwner):
             st = out[:k, -1].copy()
             st[:, 0] = 0.0
             S_buf[alive, h] = st
+            if Q_buf is not None:  # the state after every substep, for the written motion
+                Q_buf[alive, h] = out[:k, :, 1:1 + NQ]
             steps += k * nsub
         return alive, steps
 
@@ -371,7 +373,26 @@ class MPCTracker(RolloutPoolOwner):
         cost[..., -1] *= 1.0 + c.w_terminal
         return cost
 
+    #: a state whose joint or root speed exceeds this (rad/s or m/s) has blown up (with MuJoCo's warnings)
+    UNSTABLE_SPEED = 1e3
+
     def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None) -> TrackResult:
+        """:meth:`_track` with MuJoCo's warnings counted instead of printed (``info["mujoco_warnings"]``; the
+        sampled rollouts that diverge raise them too). Where the executed motion itself blew up (a non-finite
+        state, or a speed above :attr:`UNSTABLE_SPEED`), the failure reads ``unstable: N MuJoCo warnings``."""
+        from physaug.physics.sim import MujocoWarnings
+
+        with MujocoWarnings() as w:
+            tr = self._track(ref, seed=seed, progress=progress, max_steps=max_steps)
+        tr.info["mujoco_warnings"] = int(w.count)
+        blown = (not np.all(np.isfinite(tr.qpos_sim)) or not np.all(np.isfinite(tr.qvel))
+                 or float(np.abs(tr.qvel).max(initial=0.0)) > self.UNSTABLE_SPEED)
+        if blown:
+            tr.success = False
+            tr.info["failure"] = f"unstable: {w.count} MuJoCo warnings"
+        return tr
+
+    def _track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None) -> TrackResult:
         """Run the controller along ``ref`` (at ``control_hz``) from its first frame.
 
         ``max_steps``: stop after this many control steps (the rest of ``ref`` is still the horizon's
@@ -409,6 +430,8 @@ class MPCTracker(RolloutPoolOwner):
         if c.start_on_floor:
             q0[2] -= float(np.clip(hm.foot_corners(q0)[..., 2].min(), -0.1, 0.1))
         qpos_out[0] = q0
+        fine = np.zeros(((T - 1) * nsub + 1, NQ))  # the executed physics state after every physics step
+        fine[0] = q0
         state = self._state(q0, ref.qvel[0])
         plan = np.zeros((H, NU))
         last_ctrl = None  # the servo goal of the last executed control step (the ramp's start; ctrl_ramp)
@@ -430,8 +453,8 @@ class MPCTracker(RolloutPoolOwner):
             n_plans += 1
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
             if K not in bufs:
-                bufs[K] = (np.empty((K, H, self.nstate)), np.empty((K, H, NU)))
-            S_buf, C_buf = bufs[K]
+                bufs[K] = (np.empty((K, H, self.nstate)), np.empty((K, H, NU)), np.empty((K, H, nsub, NQ)))
+            S_buf, C_buf, Q_buf = bufs[K]
             # samples: nominal + perturbed knots
             noise = self.sample_noise(rng, samples=K)
             U = plan[None] + np.einsum("hk,nku->nhu", self.interp, noise)  # [K, H, 45]
@@ -442,7 +465,7 @@ class MPCTracker(RolloutPoolOwner):
             if self._prune_plan:
                 def prune(alive, h, S=S_buf, U=U, tf=tf):
                     return self._survivors(alive, self._plan_cost(S[alive, :h], U[alive, :h], tf[:h], refs))
-            alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune, last_ctrl)
+            alive, n_steps = self._rollout(state, base_q, ff[tf], fbt, S_buf, C_buf, prune, last_ctrl, Q_buf)
             steps += n_steps
             S = S_buf
             rows = alive if len(alive) < K else slice(None)  # no copy of the states when nothing was pruned
@@ -453,6 +476,7 @@ class MPCTracker(RolloutPoolOwner):
             n_best += best == 0
             S_sel, C_sel, U_sel = S[best], C_buf[best], U[best]  # the executed plan: the best sample
             n_exec = min(c.replan_every, t_stop - t)
+            fine[t * nsub + 1:(t + n_exec) * nsub + 1] = Q_buf[best, :n_exec].reshape(-1, NQ)
             qpos_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1:1 + NQ]
             qvel_out[t + 1:t + 1 + n_exec] = S_sel[:n_exec, 1 + NQ:1 + NQ + NV]
             ctrl_out[t:t + n_exec] = C_sel[:n_exec]
@@ -498,7 +522,8 @@ class MPCTracker(RolloutPoolOwner):
                            success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
                                  "retry_log": retry_log, "replannings": n_plans, "nominal_best": n_best},
-                           ctrl=ctrl_out[:Tn - 1])
+                           ctrl=ctrl_out[:Tn - 1], qpos_sim=fine[:(Tn - 1) * nsub + 1],
+                           sim_hz=float(c.actuation.sim_hz))
 
     def _survivors(self, alive: np.ndarray, j: np.ndarray) -> np.ndarray:
         """The samples (indices, ascending) that stay after a pruning step: the ``ceil(prune_keep * n)`` lowest

@@ -10,6 +10,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from physaug import rotations as R
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.physics.rewards import humanoid_reward
 
@@ -32,6 +33,10 @@ class TrackResult:
     #: goal reached at the transition's end; with ``ctrl_ramp`` the servos move to it from ``ctrl[t-1]`` over the
     #: substeps (``ctrl[0]`` held). None where the tracker does not record them
     ctrl: np.ndarray | None = None
+    #: [S, 67] the executed physics state after every physics step, ``S = (T - 1) * sim_hz / control_hz + 1``
+    #: (the written motion is sampled from it: :func:`states_at`); None where the tracker does not record them
+    qpos_sim: np.ndarray | None = None
+    sim_hz: float = float("nan")  #: the rate of ``qpos_sim`` (Hz)
 
 
 class Tracker(Protocol):
@@ -109,3 +114,27 @@ class FallbackTracker:
         self.first.close()
         if self.second is not None:
             self.second.close()
+
+
+def states_at(qpos_sim: np.ndarray, sim_hz: float, fps: float) -> np.ndarray:
+    """``[F, 67]`` the simulated states at a clip's frame times ``f / fps`` from the states ``qpos_sim [S, 67]`` at
+    the physics steps ``s / sim_hz``: a frame within 1e-6 step of a physics step is that step's state, any other is
+    interpolated between its two adjacent steps (positions linearly, the root's and every ball joint's quaternion by
+    slerp), never between control samples. ``F = floor((S - 1) fps / sim_hz) + 1``."""
+    q = np.asarray(qpos_sim, dtype=float)
+    S = q.shape[0]
+    F = int(np.floor((S - 1) * fps / sim_hz + 1e-9)) + 1
+    x = np.arange(F) * (sim_hz / fps)
+    i0 = np.clip(np.floor(x + 1e-6).astype(int), 0, S - 1)
+    a = x - i0
+    a = np.where(np.abs(a) < 1e-6, 0.0, a)
+    i1 = np.minimum(i0 + 1, S - 1)
+    out = q[i0].copy()
+    mid = a > 0
+    if np.any(mid):
+        w = a[mid]
+        A, B = q[i0[mid]], q[i1[mid]]
+        out[mid, :3] = A[:, :3] * (1 - w)[:, None] + B[:, :3] * w[:, None]
+        qa, qb = A[:, 3:].reshape(-1, 16, 4), B[:, 3:].reshape(-1, 16, 4)
+        out[mid, 3:] = R.slerp(qa, qb, np.broadcast_to(w[:, None], qa.shape[:2])).reshape(-1, 64)
+    return out

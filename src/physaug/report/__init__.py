@@ -207,9 +207,12 @@ def write_report(ctx: Any) -> Path:
                 # a reduction is only meaningful against a clearly non-zero input
                 meaningful = np.isfinite(a) and np.isfinite(b) and b > (0.5 if key.endswith("mm") else 1e-3)
                 red = f"{100 * (a / b - 1):+.0f}%" if meaningful else "n/a (input ~0)"
-                metric_rows.append([method, name, b, a, red])
-    metrics = _table(["input", "metric", "before", "after", "change"], metric_rows) if metric_rows else \
-        "<p class=small>no corrections yet</p>"
+                tol = max(0.05 * abs(b), 0.02 if key == "skate_ratio" else 0.2) if np.isfinite(b) else np.nan
+                verdict = ("-" if not (np.isfinite(a) and np.isfinite(b)) else "same" if abs(a - b) <= tol
+                           else "better" if a < b else "worse")
+                metric_rows.append([method, name, b, a, red, "lower", verdict])
+    metrics = _table(["input", "metric", "before", "after", "change", "better is", "verdict"], metric_rows) \
+        if metric_rows else "<p class=small>no corrections yet</p>"
     reasons = ctx.stats.get("dataset", {}).get("reasons", {})
     reason_html = _table(["rejected because", "motions"], sorted(reasons.items())) if reasons else ""
     imgs = _plots(out, cor, ctx.cfg.filter.min_reward)
@@ -230,7 +233,11 @@ def write_report(ctx: Any) -> Path:
         "<p class=small>kept = corrected without a fall or drift (success), mean reward &ge; "
         f"{ctx.cfg.filter.min_reward}" + (", and recognised as its class" if ctx.cfg.filter.recogniser else "")
         + ".</p>", reason_html,
-        "<h2>Physical plausibility before and after correction</h2>", metrics,
+        "<h2>Physical plausibility before and after correction</h2>",
+        "<p class=small>Each figure of the generated motions (before) and of their physics-corrected versions (after), "
+        "at the source's frame rate, each motion on its own floor (the reference judge's definitions). Lower is "
+        "better for every figure: a verdict \"worse\" means the correction made that figure worse, \"same\" is "
+        "within 5 %.</p>", metrics,
         "".join(f'<img src="{i}" alt="{i}">' for i in imgs),
         "<h2>Examples</h2><p><span class=g>original</span> &middot; <span class=b>generated</span> &middot; "
         "<span class=r>physics-corrected</span></p>",

@@ -49,6 +49,27 @@ def _retries(row: dict) -> str:
     return n
 
 
+def _summary(rows: list[dict]) -> list[str]:
+    """The mean of each plausibility figure over ``rows``, input against output, with the direction that is better
+    and a plain verdict (:func:`physaug.evaluate.correction.verdicts`)."""
+    from physaug.evaluate.correction import verdicts
+
+    def mean(side):
+        keys = set.intersection(*(set(r[side]) for r in rows))
+        return {k: float(np.mean([r[side][k] for r in rows])) for k in keys}
+
+    g = [r["g_mpjpe_m"] for r in rows if "g_mpjpe_m" in r]
+    out = ["## Plausibility, input against output", "",
+           "Means over the corrected clips. Lower is better for every figure; \"same\" is within 5 % (or 0.2 "
+           "in the figure's unit, 0.02 for the ratio).", "",
+           "| figure | input | output | verdict |", "|---|---|---|---|"]
+    out += [f"| {label} | {b:.2f} | {a:.2f} | {v} |" for label, b, a, v in verdicts(mean("before"), mean("after"))]
+    if g:
+        out += ["", f"Global MPJPE of the output against its input (world frame, no alignment): "
+                    f"{100 * float(np.mean(g)):.1f} cm mean (lower is better)."]
+    return out + [""]
+
+
 def write_report(out: str | Path) -> Path:
     """(Re)write ``out/report.md`` from the manifest and the curves."""
     from physaug.io.atomic import atomic_write_text
@@ -67,10 +88,14 @@ def write_report(out: str | Path) -> Path:
                   f"{len(rej)} rejected; {dur:.1f} s of motion in {wall:.1f} s of tracking "
                   f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: none", ""]
         real = any("before_real_floor" in r for r in ok)  # --input-floor: each motion on the floor it stands on
-        lines += ["| clip | success | failed at (s) | retries | reward | body err mean / max (cm) | MPJPE (cm) | "
-                  "skate mm/frame in -> out | pen. mm in -> out | float mm in -> out | "
-                  + ("pen. mm in -> out, real floors | " if real else "") + "wall s |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "")]
+        lines += _summary(ok)
+        lines += ["## Clips", "",
+                  "Each figure is the input's -> the written output's, at the source's frame rate, each motion on its "
+                  "own floor (the reference judge's definitions); lower is better for all of them.", "",
+                  "| clip | success | failed at (s) | retries | reward | global MPJPE (cm) | MPJPE root-aligned (cm) | "
+                  "skate mm/frame | skate ratio | jerk ratio | pen. mm | float mm | "
+                  + ("pen. mm, real floors | " if real else "") + "wall s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "") + "---|"]
         for r in ok:
             b, a = r["before"], r["after"]
             rf = ""
@@ -78,9 +103,11 @@ def write_report(out: str | Path) -> Path:
                 br, ar = r.get("before_real_floor"), r.get("after_real_floor")
                 rf = f"{br['penetration_mm']:.2f} -> {ar['penetration_mm']:.2f} | " if br and ar else "- | "
             ff = "-" if r["failed_frame"] is None else f"{r['failed_frame'] / r['fps']:.2f}"
-            lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no'} | {ff} | {_retries(r)} | {r['reward_mean']:.3f} | "
-                         f"{100 * r['body_error_mean_m']:.1f} / {100 * r['body_error_max_m']:.1f} | "
-                         f"{100 * r['mpjpe_m']:.1f} | {b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
+            g = r.get("g_mpjpe_m", float("nan"))
+            lines.append(f"| {r['output']} | {'yes' if r['success'] else 'no: ' + str(r.get('why', ''))} | {ff} | "
+                         f"{_retries(r)} | {r['reward_mean']:.3f} | {100 * g:.1f} | {100 * r['mpjpe_m']:.1f} | "
+                         f"{b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
+                         f"{b['skate_ratio']:.2f} -> {a['skate_ratio']:.2f} | {r.get('jerk_ratio', float('nan')):.2f} | "
                          f"{b['penetration_mm']:.2f} -> {a['penetration_mm']:.2f} | "
                          f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {rf}{r['wall_s']:.1f} |")
         lines += ["", "## Error curves", ""]

@@ -41,12 +41,16 @@ class Correction:
     motion: Any  #: corrected Motion on the source skeleton (3-dof where the source joint had fewer)
     reference: Any  #: the ReferenceTrajectory tracked
     track: Any  #: physaug.physics.tracking.TrackResult
-    mpjpe: np.ndarray  #: [T] m, root-aligned mean per-body position error
-    before: dict  #: plausibility of the input (at the control rate)
-    after: dict  #: plausibility of the corrected motion
-    floor: float  #: the input's estimated floor (source units, physaug Y): ``before`` is scored on it
+    mpjpe: np.ndarray  #: [T] m, root-aligned mean per-body position error (control rate)
+    before: dict  #: plausibility of the input at its frame rate, on its own floor (the judge's figures)
+    after: dict  #: plausibility of the corrected motion at the same rate, on its own floor
+    floor: float  #: the input's own floor (source units, physaug Y): ``before`` is scored on it
     row: dict = field(default_factory=dict)
-    floor_sim: float = float("nan")  #: the simulated floor plane in source units: ``after`` is scored on it
+    floor_sim: float = float("nan")  #: the simulated floor in source units, at the skeleton's lowest joint
+    #: the simulated humanoid at the written frames, for rendering (``physaug render-sim``): ``qpos [F, 67]``
+    #: (MuJoCo frame), ``fps``, ``model_xml``, ``offset [3]`` and ``scale`` (the retarget's: source root =
+    #: ``M^T (pelvis - offset) / scale``), ``source``; None where the frames are not simulated states
+    sim: dict | None = None
 
 
 def load_input(path: str | Path, *, skeleton: str | Path | None = None, drop_first: bool | None = None):
@@ -116,7 +120,6 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     floor) and ``after_real_floor`` (the corrected motion against the simulated plane, ``floor_plane_m``), so a
     skeleton joint below either counts as penetration. ``before`` / ``after`` stay on the estimated floors."""
     from physaug.evaluate.correction import score_correction
-    from physaug.kinematics.fk import resample
 
     _check_method(method)
     input_floor = _input_floor(input_floor)
@@ -126,25 +129,24 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     xpos, _ = t.humanoid.fk_mat(t.track.qpos)
     contact = t.reference.meta.get("contact") if hasattr(t.reference.meta, "get") else None
     contact = None if contact is None else np.asarray(contact, dtype=float)
-    scores = score_correction(motion, t.source_ctrl, back.motion, xpos=xpos, ref_xpos=t.reference.xpos,
-                              floor_sim=back.floor_sim, contact=contact, input_floor=input_floor,
+    scores = score_correction(motion, back.motion, xpos=xpos, ref_xpos=t.reference.xpos, contact=contact,
+                              contact_fps=t.reference.fps, input_floor=input_floor,
                               floor_plane=None if input_floor is None else back.floor_plane)
     row = _row(t, back, scores, method, seed)
     out = back.motion
-    # the output at the source's frame rate (AMC stores none: a 30 Hz clip would be read as 120 Hz)
-    if abs(out.fps - motion.fps) > 1e-9:
-        out = resample(out, motion.fps)
-        if t.config.toe_floor:  # interpolated frames between two bent toes may dip again
-            from physaug.humanoid.mapping import floor_toes
-
-            out, _ = floor_toes(out, back.floor_sim)
-    row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames)})
+    row.update({"output_fps": float(out.fps), "output_frames": int(out.n_frames),
+                "output_simulated": bool(back.simulated)})
     if t.bundle is not None:
         tr = t.track
         row.update({"policy": t.bundle.path, "ppo_mean_reward": float(tr.info["ppo_mean_reward"]),
                     "ppo_success": bool(tr.info["ppo_success"]), "feedforward": bool(tr.info["feedforward"])})
+    sim = None
+    if back.simulated:
+        sim = {"qpos": back.qpos, "fps": float(out.fps), "model_xml": t.humanoid.xml,
+               "offset": np.asarray(t.reference.offset, dtype=float), "scale": float(t.retargeter.scale),
+               "source": Path(str(motion.source or "")).name}  # the name only: the file stays the same wherever it runs
     return Correction(motion=out, reference=t.reference, track=t.track, mpjpe=scores.mpjpe, before=scores.before,
-                      after=scores.after, floor=scores.floor, row=row, floor_sim=back.floor_sim)
+                      after=scores.after, floor=scores.floor, row=row, floor_sim=back.floor_sim, sim=sim)
 
 
 def _check_method(method: str) -> None:
@@ -210,36 +212,53 @@ def track_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", pro
 
 @dataclass(frozen=True)
 class MappedBack:
-    """A tracked motion on the input's skeleton (:func:`map_back`), at the control rate."""
+    """A tracked motion on the input's skeleton (:func:`map_back`), at the input's frame rate."""
 
     motion: Any  #: the corrected Motion (3-dof where the source joint had fewer)
     skeleton: Any  #: its skeleton
     floor_sim: float  #: the simulated floor in source units, at the skeleton's lowest joint
     floor_plane: float  #: the simulated plane z = 0 in source units
-    toe_frames: int  #: (control frame, toe) pairs whose toe was bent up onto the floor
+    toe_frames: int  #: (frame, toe) pairs whose toe was bent up onto the floor
+    #: [F, 67] the humanoid's state at each frame of ``motion`` (MuJoCo frame)
+    qpos: Any = None
+    #: True: every frame is a simulated physics state (the tracker recorded its physics steps); False: the frames
+    #: between control samples are interpolated (a tracker that records only its control steps)
+    simulated: bool = True
 
 
 def map_back(motion, t: Tracked, method: str | None = None) -> MappedBack:
-    """The simulated humanoid of ``t`` on ``motion``'s skeleton: joints the humanoid lacks (clavicles, second spine
-    bone, toes, fingers) keep the source's motion; with ``toe_floor`` the toes are bent up where their tips would
-    pass the simulated floor."""
+    """The simulated humanoid of ``t`` on ``motion``'s skeleton at ``motion``'s frame rate: each frame the physics
+    state at its time (:func:`physaug.physics.tracking.states_at`); joints the humanoid lacks (clavicles, second
+    spine bone, toes, fingers) keep the source's motion; with ``toe_floor`` the toes are bent up where their tips
+    would pass the simulated floor. A tracker without physics-step states (a policy) is mapped at its control
+    rate and resampled to the source's (``simulated`` False)."""
     from physaug.humanoid.mapping import floor_toes
+    from physaug.kinematics.fk import resample
+    from physaug.physics.tracking import states_at
     from physaug.types import Motion
 
     rt, ref, tr = t.retargeter, t.reference, t.track
     method = method or ("ppo" if t.bundle is not None else "mpc")
-    back = rt.to_motion(tr.qpos, ref.fps, offset=ref.offset, label=motion.label, source=motion.source,
-                        like=t.source_ctrl)
+    simulated = getattr(tr, "qpos_sim", None) is not None
+    if simulated:
+        q = states_at(tr.qpos_sim, tr.sim_hz, motion.fps)
+        q = q[:min(len(q), motion.n_frames)]
+        fps, like = motion.fps, motion.slice(0, len(q))
+    else:
+        q, fps, like = tr.qpos, ref.fps, t.source_ctrl
+    back = rt.to_motion(q, fps, offset=ref.offset, label=motion.label, source=motion.source, like=like)
     sk3 = full_dof_skeleton(motion.skeleton, sorted(rt.primary))
     meta = dict(back.meta)
     meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
     out = Motion(sk3, back.fps, back.root_pos, back.rotations, label=motion.label, source=motion.source, meta=meta)
+    if not simulated and abs(out.fps - motion.fps) > 1e-9:
+        out = resample(out, motion.fps)
     floor_sim = simulated_floor(rt, ref)
     toe_frames = 0
     if t.config.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
         out, toe_frames = floor_toes(out, floor_sim)
     return MappedBack(motion=out, skeleton=sk3, floor_sim=floor_sim, floor_plane=simulated_plane(rt, ref),
-                      toe_frames=int(toe_frames))
+                      toe_frames=int(toe_frames), qpos=q if simulated else None, simulated=simulated)
 
 
 def _row(t: Tracked, back: MappedBack, scores, method: str, seed: int) -> dict:
@@ -267,10 +286,11 @@ def _row(t: Tracked, back: MappedBack, scores, method: str, seed: int) -> dict:
         "body_error_mean_m": float(succ.mean()), "body_error_max_m": float(succ.max()),
         "mpjpe_m": s.pop("mpjpe_m"), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
         "realtime_factor": ((nf - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
+        "mujoco_warnings": int(tr.info.get("mujoco_warnings", 0)),
         "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": s.pop("floor_m"),
         "floor_sim_m": back.floor_sim, "before": s.pop("before"), "after": s.pop("after"),
         "full_dof_joints": list(back.skeleton.meta.get("physics_full_dofs", [])),
-        "toe_floor_frames": back.toe_frames,  # (control frame, toe) pairs whose toe was bent up onto the floor
+        "toe_floor_frames": back.toe_frames,  # (frame, toe) pairs whose toe was bent up onto the floor
         **s,  # the scores on the real floors, where the capture floor is known
     }
 
@@ -330,7 +350,8 @@ def _compute(task: dict) -> dict:
             "motion": {"skeleton": mo.skeleton, "fps": mo.fps, "root_pos": mo.root_pos, "rotations": mo.rotations,
                        "label": mo.label, "source": mo.source, "meta": dict(mo.meta)},
             "curves": {"reward": c.track.reward, "body_error": c.track.body_error, "mpjpe": c.mpjpe,
-                       "qpos": c.track.qpos, "ref_qpos": c.reference.qpos}}
+                       "qpos": c.track.qpos, "ref_qpos": c.reference.qpos},
+            "sim": c.sim}
 
 
 def _compute_ray(task: dict) -> dict:  # pragma: no cover - wrapped by ray.remote
@@ -376,9 +397,19 @@ def _write(out: Path, item, res: dict, batch, *, drop_failed: bool = False) -> d
             np.savez(f, **res["curves"])
 
     atomic_write(curves, w)
+    sim = None
+    if name is not None and res.get("sim") is not None:  # the simulated humanoid beside the clip (render-sim)
+        sim = out / "sim" / Path(name).with_suffix(".npz")
+
+        def ws(p):
+            with open(p, "wb") as f:
+                np.savez(f, **{k: np.asarray(v) for k, v in res["sim"].items()})
+
+        atomic_write(sim, ws)
     if name is not None:
         save_motion(mo, out / name)  # atomic per file (the ASF first, then the AMC)
-    row = {"output": name, "status": "ok", "curves": curves.relative_to(out).as_posix(), **res["row"]}
+    row = {"output": name, "status": "ok", "curves": curves.relative_to(out).as_posix(),
+           "sim": None if sim is None else sim.relative_to(out).as_posix(), **res["row"]}
     if not ok:
         row["why"] = why_failed(res["row"])
     return batch.record(item, row)
