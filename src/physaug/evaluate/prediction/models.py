@@ -110,7 +110,7 @@ class SiMLPe(_Normalised):
 
 
 PREDICTORS = {"gru": "residual seq2seq GRU (Martinez 2017)", "mlp": "siMLPe-style DCT + MLP (Guo 2023)",
-              "zero": "zero velocity (last observed frame)"}
+              "zero": "zero velocity (last observed frame)", "gcn": "LTD-style DCT + graph convolutions (Mao 2019)"}
 
 
 def make_model(kind: str, dim: int, *, hidden: int = 256, blocks: int = 8) -> nn.Module:
@@ -120,6 +120,10 @@ def make_model(kind: str, dim: int, *, hidden: int = 256, blocks: int = 8) -> nn
         return SiMLPe(dim, blocks)
     if kind == "zero":
         return ZeroVelocity(dim)
+    if kind == "gcn":
+        from physaug.evaluate.prediction.gcn import LTDGCN
+
+        return LTDGCN(dim)
     from physaug.errors import ValidationError
 
     raise ValidationError(f"unknown predictor {kind!r} (choose from {', '.join(PREDICTORS)})")
