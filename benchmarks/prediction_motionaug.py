@@ -85,7 +85,7 @@ class Volumes:
 
 @dataclass(frozen=True)
 class TrainSettings:
-    steps: int = 3000  #: optimiser steps of every run of a class
+    steps: int = 600  #: optimiser steps of every run of a class (about 38 epochs of kick's real windows)
     batch: int = 64
     lr: float = 1e-3
     lr_final: float = 0.05
@@ -219,15 +219,8 @@ def correct_all(s: Settings, pairs: Sequence[tuple[Path, Path]]) -> dict[str, di
     todo = [(str(a), str(b), dict(s.mpc), _stem_seed(Path(b).stem)) for a, b in pairs
             if not (b.is_file() and b.with_suffix(".json").is_file())]
     t0 = time.perf_counter()
-    if todo and s.jobs > 1:
-        import concurrent.futures as cf
-        import multiprocessing as mp
-
-        with cf.ProcessPoolExecutor(min(s.jobs, len(todo)), mp_context=mp.get_context("spawn")) as ex:
-            list(ex.map(_correct_task, todo))
-    else:
-        for t in todo:
-            _correct_task(t)
+    for _ in _map(_correct_task, todo, s.jobs):
+        pass
     if todo:
         print(f"  corrected {len(todo)} motions in {time.perf_counter() - t0:.0f} s", flush=True)
     return {str(b): json.loads(b.with_suffix(".json").read_text()) for _, b in pairs}
@@ -478,6 +471,45 @@ def fingerprint(s: Settings, cls: str, heldout: str, set_name: str, kind: str, s
     return hashlib.sha1(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
+def _save_array(path: Path, a: np.ndarray) -> None:
+    from physaug.io.atomic import atomic_write
+
+    def w(q):
+        with open(q, "wb") as f:
+            np.save(f, a)
+
+    atomic_write(path, w)
+
+
+def _run_task(task: tuple) -> dict:
+    """One run from the fold's window files: train, score, write its JSON (atomically)."""
+    from physaug.io.atomic import atomic_write_json
+
+    wdir, name, kind, seed, train, fp, path, ids = task
+    load = lambda k: np.load(Path(wdir) / f"{k}.npy", mmap_mode="r")  # noqa: E731
+    tr = load(f"set_{name}")
+    curve, log = train_and_score(kind, tr, load("real"), np.asarray(load("test")), train, seed,
+                                 noise=(name == "noise"))
+    r = {"fingerprint": fp, **ids, "set": name, "predictor": kind, "seed": seed, "mpjpe_mm": curve, **log}
+    atomic_write_json(path, r)
+    return r
+
+
+def _map(fn, tasks: Sequence, jobs: int):
+    """``fn`` over ``tasks`` in order of completion: ``jobs`` spawned processes (one thread each), or here."""
+    if jobs > 1 and len(tasks) > 1:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        with cf.ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=mp.get_context("spawn")) as ex:
+            futs = [ex.submit(fn, t) for t in tasks]
+            for f in cf.as_completed(futs):
+                yield f.result()
+    else:
+        for t in tasks:
+            yield fn(t)
+
+
 def run_class(s: Settings, cls: str) -> list[dict]:
     from physaug.io.atomic import atomic_write_json
 
@@ -496,24 +528,26 @@ def run_class(s: Settings, cls: str) -> list[dict]:
         atomic_write_json(out / "runs" / cls / heldout / "fold.json", info)
         print(f"  fold {heldout}: {info['motions']}, windows {info['windows']} ({info['prepare_seconds']} s)",
               flush=True)
+        wdir = Path(s.cache) / cls / f"windows_{heldout}"
+        arrays = {"real": real_w, "test": test, **{f"set_{k}": v for k, v in sets.items()}}
+        for k, v in arrays.items():
+            _save_array(wdir / f"{k}.npy", v)
+        todo = []
         for name in s.sets:
             for kind in s.predictors:
                 for seed in s.seeds:
                     path = out / "runs" / cls / heldout / name / f"{kind}_s{seed}.json"
                     fp = fingerprint(s, cls, heldout, name, kind, seed, info)
-                    if path.is_file():
-                        r = json.loads(path.read_text())
-                        if r.get("fingerprint") == fp:
-                            runs.append(r)
-                            continue
-                    curve, log = train_and_score(kind, sets[name], real_w, test, s.train, seed,
-                                                 noise=(name == "noise"))
-                    r = {"fingerprint": fp, "class": cls, "fold": heldout, "set": name, "predictor": kind,
-                         "seed": seed, "mpjpe_mm": curve, **log}
-                    atomic_write_json(path, r)
-                    runs.append(r)
-                    print(f"    {name:32s} {kind} s{seed}: {curve[-1]:.1f} mm at 400 ms "
-                          f"({log['train_seconds']:.1f} s)", flush=True)
+                    r = json.loads(path.read_text()) if path.is_file() else {}
+                    if r.get("fingerprint") == fp:
+                        runs.append(r)
+                        continue
+                    todo.append((str(wdir), name, kind, seed, s.train, fp, str(path),
+                                 {"class": cls, "fold": heldout}))
+        for r in _map(_run_task, todo, s.jobs):
+            runs.append(r)
+            print(f"    {r['set']:32s} {r['predictor']} s{r['seed']}: {r['mpjpe_mm'][-1]:.1f} mm at 400 ms "
+                  f"({r['train_seconds']:.1f} s)", flush=True)
     write_class(s, cls, runs, fold_info, cd)
     return runs
 
@@ -661,11 +695,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--sets", default=",".join(SETS))
     ap.add_argument("--predictors", default="gru,gcn", help=f"from {', '.join(PREDICTORS)}")
     ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--steps", type=int, help="optimiser steps per run (default 3000)")
+    ap.add_argument("--steps", type=int, help="optimiser steps per run (default 600)")
     ap.add_argument("--ik-per-take", type=int)
     ap.add_argument("--vae-per-fold", type=int)
     ap.add_argument("--reward-thres", type=float, default=0.7)
-    ap.add_argument("--jobs", type=int, default=1, help="processes for the physics corrections")
+    ap.add_argument("--jobs", type=int, default=1, help="processes for the physics corrections and the runs")
     a = ap.parse_args(argv)
     if a.summary:
         lines = summary_lines(a.summary)
