@@ -488,7 +488,7 @@ def _run_task(task: tuple) -> dict:
     wdir, name, kind, seed, train, fp, path, ids = task
     load = lambda k: np.load(Path(wdir) / f"{k}.npy", mmap_mode="r")  # noqa: E731
     tr = load(f"set_{name}")
-    curve, log = train_and_score(kind, tr, load("real"), np.asarray(load("test")), train, seed,
+    curve, log = train_and_score(kind, tr, load("real"), np.array(load("test")), train, seed,
                                  noise=(name == "noise"))
     r = {"fingerprint": fp, **ids, "set": name, "predictor": kind, "seed": seed, "mpjpe_mm": curve, **log}
     atomic_write_json(path, r)
