@@ -678,6 +678,41 @@ def summary_lines(folder: str | Path) -> list[str]:
     return lines
 
 
+def estimate(t: TrainSettings, predictors: Sequence[str], jobs: int, dim: int = 93, seconds: float = 3.0
+             ) -> list[str]:
+    """``name: value`` lines: each predictor's optimiser steps per second (one thread, ``t``'s sizes and batch,
+    random windows of ``dim`` coordinates), its seconds per run of ``t.steps`` steps, and the hours of kick's
+    matrix (14 sets x 5 folds x 3 seeds x the predictors) on ``jobs`` cores."""
+    import torch
+
+    torch.set_num_threads(1)
+    w = np.random.default_rng(0).standard_normal((4096, WINDOW, dim)).astype(np.float32) * 0.1
+    out, total = [], 0.0
+    for kind in predictors:
+        torch.manual_seed(0)
+        model = build_model(kind, dim, t)
+        opt = torch.optim.Adam(model.parameters(), lr=t.lr)
+        n, t0 = 0, None
+        while True:
+            x = torch.from_numpy(w[np.random.default_rng(n).integers(0, len(w), t.batch)])
+            loss = (model(x[:, :N_OBS]) - x[:, N_OBS:]).pow(2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            n += 1
+            if n == 3:
+                t0 = time.perf_counter()
+            elif n > 3 and time.perf_counter() - t0 > seconds:
+                break
+        rate = (n - 3) / (time.perf_counter() - t0)
+        total += t.steps / rate
+        out += [f"steps_per_s_{kind}: {rate:.2f}", f"seconds_per_run_{kind}: {t.steps / rate:.1f}"]
+    runs = len(SETS) * len(ACTORS) * 3
+    out.append(f"kick_matrix_runs: {runs * len(predictors)}")
+    out.append(f"kick_matrix_training_hours_on_{jobs}_cores: {runs * total / 3600 / max(jobs, 1):.2f}")
+    return out
+
+
 # ---------------------------------------------------------------------------
 def _csv(v: str) -> tuple[str, ...]:
     return tuple(x.strip() for x in v.split(",") if x.strip())
@@ -700,6 +735,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--vae-per-fold", type=int)
     ap.add_argument("--reward-thres", type=float, default=0.7)
     ap.add_argument("--jobs", type=int, default=1, help="processes for the physics corrections and the runs")
+    ap.add_argument("--estimate", action="store_true",
+                    help="time each predictor's training step and print the seconds per run and kick's hours")
     a = ap.parse_args(argv)
     if a.summary:
         lines = summary_lines(a.summary)
@@ -728,6 +765,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if a.vae_per_fold is not None:
         vol = replace(vol, vae_per_fold=a.vae_per_fold)
     s = replace(s, volumes=vol, train=replace(s.train, steps=a.steps) if a.steps else s.train)
+    if a.estimate:
+        print("\n".join(estimate(s.train, s.predictors, max(1, s.jobs), seconds=1.0 if s.quick else 3.0)))
+        return 0
     if not (Path(s.data) / "hdm05" / "cut").is_dir():
         print(f"skipped_no_data: {s.data}")
         return 0
