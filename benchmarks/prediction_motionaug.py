@@ -27,8 +27,9 @@ The protocol:
 
 Physics: every real training take is corrected too (the bias the debiasers remove); a corrected motion is kept
 when its ``reward_mean_mean_reading`` (DeepMimic's normalised reward, MotionAug's 0.7 threshold) reaches
-``--reward-thres``; one that stopped early is kept as far as it was simulated (its success is recorded). The corrector's config, the kept counts and the commit go to
-``config.json``. The IK motions and corrections of a take do not depend on the fold and are made once per class
+``--reward-thres``; one that stopped early is kept as far as it was simulated (its success is recorded).
+The corrector's config, the kept counts and the commit go to ``<class>.json``
+and ``config.json``. The IK motions and corrections of a take do not depend on the fold and are made once per class
 (cached below ``--cache``); the CVAE is trained per fold on the training actors' takes.
 
 Resumable: each finished run is one JSON under ``OUT/runs/``; every augmented motion and correction one file
@@ -177,6 +178,7 @@ def _load_or(path: Path, make):
 def ik_motions(s: Settings, cls: str, takes: dict[str, Any]) -> dict[str, list[Any]]:
     """``{take stem: [IK motions]}``; empty when the class has no IK spec."""
     from physaug.augment import augment, load_spec
+    from physaug.io import load_motion
 
     spec_path = ROOT / "configs" / "ik" / f"hdm05_{CLASSES[cls]}.toml"
     if not spec_path.is_file() or s.volumes.ik_per_take < 1:
@@ -190,9 +192,9 @@ def ik_motions(s: Settings, cls: str, takes: dict[str, Any]) -> dict[str, list[A
             res = augment(m, spec, n=s.volumes.ik_per_take, seed=_stem_seed(stem))
             for p, r in zip(paths, res):
                 meta = dict(r.motion.meta, source_take=stem)
-                _load_or(p, lambda r=r, meta=meta: r.motion.replace(label=m.label, actor=m.actor, meta=meta,
-                                                                     source=str(p)))
-        out[stem] = [_load_or(p, None) for p in paths]
+                _load_or(p, lambda r=r, p=p, meta=meta: r.motion.replace(label=m.label, actor=m.actor, meta=meta,
+                                                                          source=str(p)))
+        out[stem] = [load_motion(p) for p in paths]
     return out
 
 
@@ -224,14 +226,6 @@ def correct_all(s: Settings, pairs: Sequence[tuple[Path, Path]]) -> dict[str, di
     if todo:
         print(f"  corrected {len(todo)} motions in {time.perf_counter() - t0:.0f} s", flush=True)
     return {str(b): json.loads(b.with_suffix(".json").read_text()) for _, b in pairs}
-
-
-def _save_source(m, path: Path):
-    from physaug.io import save_motion
-
-    if not path.is_file():
-        save_motion(m, path)
-    return path
 
 
 def kept(s: Settings, row: dict) -> bool:
@@ -392,7 +386,8 @@ def fold_sets(s: Settings, cls: str, cd: ClassData, heldout: str
     test = windows([cd.takes[t] for t in test_stems], joints, s.train.test_stride)
     info = {"train_takes": train_stems, "test_takes": test_stems, "joints": len(joints),
             "real_windows": int(len(real_w)), "test_windows": int(len(test)),
-            "motions": {"ik": len(ik), "ik_physical_kept": len(ik_kept), "vae": len(vae), "vae_physical_kept": len(vae_kept)},
+            "motions": {"ik": len(ik), "ik_physical_kept": len(ik_kept), "vae": len(vae),
+                        "vae_physical_kept": len(vae_kept)},
             "windows": {k: int(len(v)) for k, v in sets.items()},
             "nn_debiaser": None if nn is None else {k: v for k, v in nn.log.items() if k != "takes"}}
     return sets, real_w, test, info
@@ -751,7 +746,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         [p for p in _csv(a.predictors) if p not in PREDICTORS] + [f for f in _csv(a.folds) if f not in ACTORS]
     if bad:
         raise ValidationError(f"unknown class, set, predictor or fold: {bad}")
-    s = Settings(out=a.out or str(ROOT / ("out/prediction_motionaug_quick" if a.quick else "results/prediction_motionaug")),
+    default_out = "out/prediction_motionaug_quick" if a.quick else "results/prediction_motionaug"
+    s = Settings(out=a.out or str(ROOT / default_out),
                  cache=a.cache or str(ROOT / ("out/prediction_motionaug_quick_cache" if a.quick
                                               else "out/prediction_motionaug_cache")),
                  data=a.data, classes=_csv(a.classes), folds=_csv(a.folds), sets=_csv(a.sets),

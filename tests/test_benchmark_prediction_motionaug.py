@@ -110,7 +110,9 @@ def test_estimate_lines_are_consistent():
     t = B.TrainSettings(steps=50, batch=4, gru_hidden=8, gcn_hidden=8, gcn_stages=1, mlp_blocks=1)
     lines = dict(ln.split(": ") for ln in B.estimate(t, ["gru", "gcn"], jobs=2, dim=6, seconds=0.05))
     for k in ("gru", "gcn"):
-        assert float(lines[f"seconds_per_run_{k}"]) == pytest.approx(50 / float(lines[f"steps_per_s_{k}"]), rel=0.01, abs=0.06)
+        rate = float(lines[f"steps_per_s_{k}"])
+        assert float(lines[f"seconds_per_run_{k}"]) == pytest.approx(50 / rate, rel=0.01, abs=0.06)
     per_run = sum(float(lines[f"seconds_per_run_{k}"]) for k in ("gru", "gcn"))
     assert lines["kick_matrix_runs"] == "420"
-    assert float(lines["kick_matrix_training_hours_on_2_cores"]) == pytest.approx(210 * per_run / 3600 / 2, rel=0.02, abs=0.01)
+    hours = float(lines["kick_matrix_training_hours_on_2_cores"])
+    assert hours == pytest.approx(210 * per_run / 3600 / 2, rel=0.02, abs=0.01)
