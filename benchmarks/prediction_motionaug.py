@@ -571,7 +571,8 @@ def summarise(runs: Sequence[dict]) -> dict[str, Any]:
     for r in runs:
         by.setdefault((r["predictor"], r["set"]), {})[(r["fold"], int(r["seed"]))] = np.asarray(r["mpjpe_mm"])
     out: dict[str, Any] = {}
-    for (p, name), d in sorted(by.items()):
+    order = {n: i for i, n in enumerate(SETS)}
+    for (p, name), d in sorted(by.items(), key=lambda kv: (kv[0][0], order.get(kv[0][1], len(order)), kv[0][1])):
         curves = np.stack(list(d.values()))
         row = {"n": len(d), "folds": sorted({f for f, _ in d}), "mean_mm": curves.mean(0).tolist(),
                "mm_400": float(curves[:, -1].mean())}
@@ -590,6 +591,14 @@ def summarise(runs: Sequence[dict]) -> dict[str, Any]:
     return out
 
 
+def _pct(r: dict, base: str) -> str:
+    """``-3.2 ± 1.1 %`` (the change and its standard error; no error with one pair), or empty."""
+    if f"vs_{base}_pct" not in r:
+        return ""
+    se = r[f"vs_{base}_se_pct"]
+    return f"{r[f'vs_{base}_pct']:+.1f}" + ("" if not np.isfinite(se) else f" ± {se:.1f}") + " %"
+
+
 def markdown(cls: str, summary: dict[str, Any], n_folds: int) -> str:
     cols = [3, 6, 9, 12]  # 100, 200, 300, 400 ms
     head = ["predictor", "set", "runs"] + [f"{1000 * k / FPS:.0f} ms" for k in cols] + ["vs noaug", "vs noise"]
@@ -597,8 +606,7 @@ def markdown(cls: str, summary: dict[str, Any], n_folds: int) -> str:
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for key, r in summary.items():
         p, name = key.split("/")
-        vs = [f"{r[f'vs_{b}_pct']:+.1f} ± {r[f'vs_{b}_se_pct']:.1f} %" if f"vs_{b}_pct" in r else "" for b in
-              ("noaug", "noise")]
+        vs = [_pct(r, b) for b in ("noaug", "noise")]
         lines.append("| " + " | ".join([p, name, str(r["n"])] + [f"{r['mean_mm'][k - 1]:.1f}" for k in cols] + vs)
                      + " |")
     return "\n".join(lines) + "\n"
