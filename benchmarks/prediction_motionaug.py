@@ -125,7 +125,7 @@ def quick_settings(s: Settings) -> Settings:
                    volumes=Volumes(ik_per_take=1, vae_per_fold=4, max_takes_per_actor=1),
                    train=replace(s.train, steps=150, batch=32, gru_hidden=64, gcn_hidden=32, gcn_stages=1,
                                  mlp_blocks=2),
-                   cvae_preset="tiny", mpc={"samples": 8, "horizon": 4, "retries": 0, "fallback": None})
+                   cvae_preset="tiny")
 
 
 def mpc_config(s: Settings):
@@ -218,7 +218,8 @@ def _correct_task(task: tuple[str, str, dict, int]) -> tuple[str, dict]:
 
 def correct_all(s: Settings, pairs: Sequence[tuple[Path, Path]]) -> dict[str, dict]:
     """Correct every ``(source file, output file)`` not yet done (``--jobs`` processes); ``{output: row}``."""
-    todo = [(str(a), str(b), dict(s.mpc), _stem_seed(Path(b).stem)) for a, b in pairs
+    mpc = dict(s.mpc, nthread=1) if s.jobs > 1 else dict(s.mpc)  # the thread count does not change a correction
+    todo = [(str(a), str(b), mpc, _stem_seed(Path(b).stem)) for a, b in pairs
             if not (b.is_file() and b.with_suffix(".json").is_file())]
     t0 = time.perf_counter()
     for _ in _map(_correct_task, todo, s.jobs):
@@ -717,6 +718,27 @@ def estimate(t: TrainSettings, predictors: Sequence[str], jobs: int, dim: int = 
 
 
 # ---------------------------------------------------------------------------
+def parse_mpc(spec: str) -> dict[str, Any]:
+    """``"samples=8,fallback=null"`` -> ``{"samples": 8, "fallback": None}``, checked against MPCConfig."""
+    from physaug.errors import ValidationError
+    from physaug.physics.correct import MPCConfig
+
+    out: dict[str, Any] = {}
+    for item in _csv(spec):
+        k, eq, v = item.partition("=")
+        if not eq:
+            raise ValidationError(f"--mpc: {item!r} is not KEY=VALUE")
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            raise ValidationError(f"--mpc: the value of {k!r} is not JSON: {v!r}") from None
+    try:
+        MPCConfig(**out).validate()
+    except TypeError as e:
+        raise ValidationError(f"--mpc: {e}") from None
+    return out
+
+
 def _csv(v: str) -> tuple[str, ...]:
     return tuple(x.strip() for x in v.split(",") if x.strip())
 
@@ -737,6 +759,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--ik-per-take", type=int)
     ap.add_argument("--vae-per-fold", type=int)
     ap.add_argument("--reward-thres", type=float, default=0.7)
+    ap.add_argument("--mpc", default="", metavar="K=V,...",
+                    help="MPCConfig overrides, values as JSON (e.g. samples=8,horizon=4,retries=0,fallback=null)")
     ap.add_argument("--jobs", type=int, default=1, help="processes for the physics corrections and the runs")
     ap.add_argument("--estimate", action="store_true",
                     help="time each predictor's training step and print the seconds per run and kick's hours")
@@ -760,7 +784,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                               else "out/prediction_motionaug_cache")),
                  data=a.data, classes=_csv(a.classes), folds=_csv(a.folds), sets=_csv(a.sets),
                  predictors=_csv(a.predictors), seeds=tuple(int(x) for x in _csv(a.seeds)),
-                 reward_thres=a.reward_thres, jobs=a.jobs, quick=a.quick)
+                 reward_thres=a.reward_thres, mpc=parse_mpc(a.mpc), jobs=a.jobs, quick=a.quick)
     if a.quick:
         s = quick_settings(s)
     vol = s.volumes

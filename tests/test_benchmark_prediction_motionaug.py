@@ -88,7 +88,8 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys):
         shutil.copy(ROOT / "data" / "sample" / "hdm05" / f, cut / f)
     args = ["--quick", "--data", str(tmp_path / "data"), "--out", str(tmp_path / "out"), "--cache",
             str(tmp_path / "cache"), "--folds", "tr", "--sets", "noaug,ik,ik_physical_offset_linear",
-            "--predictors", "gcn", "--steps", "10", "--vae-per-fold", "0"]
+            "--predictors", "gcn", "--steps", "10", "--vae-per-fold", "0",
+            "--mpc", "samples=8,horizon=4,retries=0,fallback=null"]
     assert B.main(args) == 0
     first = capsys.readouterr().out
     lines = dict(ln.split(": ") for ln in first.splitlines() if ln.startswith("kick_"))
@@ -99,6 +100,7 @@ def test_tiny_run_end_to_end_and_resume(tmp_path, capsys):
     assert len(d["runs"]) == 3 and d["fold_info"]["tr"]["train_takes"] == ["HDM_bd_kickLFront1Reps_002_120"]
     assert d["fold_info"]["tr"]["motions"]["ik"] == 1
     assert (tmp_path / "out" / "kick.md").is_file() and (tmp_path / "out" / "kick.png").is_file()
+    assert d["corrector"]["config"]["samples"] == 8 and d["corrector"]["config"]["fallback"] is None
     assert B.main(args) == 0  # resumed: every run is read back, none trained again
     again = capsys.readouterr().out
     assert " mm at 400 ms" in first and " mm at 400 ms" not in again
@@ -116,3 +118,13 @@ def test_estimate_lines_are_consistent():
     assert lines["kick_matrix_runs"] == "420"
     hours = float(lines["kick_matrix_training_hours_on_2_cores"])
     assert hours == pytest.approx(210 * per_run / 3600 / 2, rel=0.02, abs=0.01)
+
+
+def test_mpc_overrides_are_checked():
+    from physaug.errors import ValidationError
+
+    assert B.parse_mpc("samples=8,fallback=null") == {"samples": 8, "fallback": None}
+    assert B.parse_mpc("") == {}
+    for bad in ("samples", "samples=eight", "no_such_knob=1"):
+        with pytest.raises(ValidationError, match="--mpc"):
+            B.parse_mpc(bad)
