@@ -682,7 +682,7 @@ def summary_lines(folder: str | Path) -> list[str]:
     return lines
 
 
-def estimate(t: TrainSettings, predictors: Sequence[str], jobs: int, dim: int = 93, seconds: float = 3.0
+def estimate(t: TrainSettings, predictors: Sequence[str], jobs: int, dim: int = 84, seconds: float = 3.0
              ) -> list[str]:
     """``name: value`` lines: each predictor's optimiser steps per second (one thread, ``t``'s sizes and batch,
     random windows of ``dim`` coordinates), its seconds per run of ``t.steps`` steps, and the hours of kick's
