@@ -332,9 +332,20 @@ def check_no_leak(motions: Sequence[Any], heldout: str, actor_of: dict[str, str]
                                f"take of fold {heldout!r}")
 
 
+def set_parts(name: str) -> list[str]:
+    """The augmented parts a training set adds to the real windows (``vae_ik_physical`` -> both kinds)."""
+    if name in ("noaug", "noise"):
+        return []
+    if name.startswith("vae_ik"):
+        rest = name[len("vae_ik"):]  # "", "_physical", "_physical_offset_linear", ...
+        return ["vae" + rest, "ik" + rest]
+    return [name]
+
+
 def fold_sets(s: Settings, cls: str, cd: ClassData, heldout: str
-              ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, dict]:
-    """Training windows per set, the real training windows, the test windows and what went into each set."""
+              ) -> tuple[dict[str, np.ndarray], dict[str, list[str]], np.ndarray, np.ndarray, dict]:
+    """The augmented parts' windows, each set's parts, the real training windows, the test windows and what
+    went into each set."""
     from physaug.augment.debias import Bias, debias_linear, debias_nn, fit_nn_debiaser
     from physaug.evaluate.prediction.data import select_joints
 
@@ -366,32 +377,24 @@ def fold_sets(s: Settings, cls: str, cd: ClassData, heldout: str
     def nnd(ms):
         return [debias_nn(m, nn) for m in ms] if nn is not None else []
 
-    parts = {"ik": ik, "ik_physical": ik_kept, "vae": vae, "vae_physical": vae_kept}
-    w = {k: windows(v, joints, st) for k, v in parts.items()}
+    motions = {"ik": ik, "ik_physical": ik_kept, "vae": vae, "vae_physical": vae_kept}
+    w = {k: windows(v, joints, st) for k, v in motions.items()}
     for base in ("ik_physical", "vae_physical"):
         if any("_offset_linear" in x for x in s.sets):
-            w[base + "_offset_linear"] = windows(lin(parts[base]), joints, st)
+            w[base + "_offset_linear"] = windows(lin(motions[base]), joints, st)
         if any("_offset_nn" in x for x in s.sets):
-            w[base + "_offset_nn"] = windows(nnd(parts[base]), joints, st)
+            w[base + "_offset_nn"] = windows(nnd(motions[base]), joints, st)
     real_w = windows(real, joints, st)
-    sets: dict[str, np.ndarray] = {}
-    for name in s.sets:
-        if name in ("noaug", "noise"):
-            extra = []
-        elif name.startswith("vae_ik"):
-            rest = name[len("vae_ik"):]  # "", "_physical", "_physical_offset_linear", ...
-            extra = [w["vae" + rest], w["ik" + rest]]
-        else:
-            extra = [w[name]]
-        sets[name] = np.concatenate([real_w] + extra)
+    sets = {name: set_parts(name) for name in s.sets}
+    parts = {k: v for k, v in w.items() if any(k in ps for ps in sets.values())}
     test = windows([cd.takes[t] for t in test_stems], joints, s.train.test_stride)
     info = {"train_takes": train_stems, "test_takes": test_stems, "joints": len(joints),
             "real_windows": int(len(real_w)), "test_windows": int(len(test)),
             "motions": {"ik": len(ik), "ik_physical_kept": len(ik_kept), "vae": len(vae),
                         "vae_physical_kept": len(vae_kept)},
-            "windows": {k: int(len(v)) for k, v in sets.items()},
+            "windows": {k: len(real_w) + sum(len(parts[q]) for q in ps) for k, ps in sets.items()},
             "nn_debiaser": None if nn is None else {k: v for k, v in nn.log.items() if k != "takes"}}
-    return sets, real_w, test, info
+    return parts, sets, real_w, test, info
 
 
 # ---------------------------------------------------------------------------
@@ -481,11 +484,11 @@ def _run_task(task: tuple) -> dict:
     """One run from the fold's window files: train, score, write its JSON (atomically)."""
     from physaug.io.atomic import atomic_write_json
 
-    wdir, name, kind, seed, train, fp, path, ids = task
+    wdir, name, parts, kind, seed, train, fp, path, ids = task
     load = lambda k: np.load(Path(wdir) / f"{k}.npy", mmap_mode="r")  # noqa: E731
-    tr = load(f"set_{name}")
-    curve, log = train_and_score(kind, tr, load("real"), np.array(load("test")), train, seed,
-                                 noise=(name == "noise"))
+    real = load("real")
+    tr = np.concatenate([real] + [load(f"part_{q}") for q in parts]) if parts else real
+    curve, log = train_and_score(kind, tr, real, np.array(load("test")), train, seed, noise=(name == "noise"))
     r = {"fingerprint": fp, **ids, "set": name, "predictor": kind, "seed": seed, "mpjpe_mm": curve, **log}
     atomic_write_json(path, r)
     return r
@@ -518,16 +521,16 @@ def run_class(s: Settings, cls: str) -> list[dict]:
     runs, fold_info = [], {}
     for heldout in s.folds:
         tf = time.perf_counter()
-        sets, real_w, test, info = fold_sets(s, cls, cd, heldout)
+        parts, sets, real_w, test, info = fold_sets(s, cls, cd, heldout)
         info["prepare_seconds"] = round(time.perf_counter() - tf, 1)
         fold_info[heldout] = info
         atomic_write_json(out / "runs" / cls / heldout / "fold.json", info)
         print(f"  fold {heldout}: {info['motions']}, windows {info['windows']} ({info['prepare_seconds']} s)",
               flush=True)
         wdir = Path(s.cache) / cls / f"windows_{heldout}"
-        arrays = {"real": real_w, "test": test, **{f"set_{k}": v for k, v in sets.items()}}
-        for k, v in arrays.items():
+        for k, v in {"real": real_w, "test": test, **{f"part_{q}": v for q, v in parts.items()}}.items():
             _save_array(wdir / f"{k}.npy", v)
+        del parts
         todo = []
         for name in s.sets:
             for kind in s.predictors:
@@ -538,7 +541,7 @@ def run_class(s: Settings, cls: str) -> list[dict]:
                     if r.get("fingerprint") == fp:
                         runs.append(r)
                         continue
-                    todo.append((str(wdir), name, kind, seed, s.train, fp, str(path),
+                    todo.append((str(wdir), name, sets[name], kind, seed, s.train, fp, str(path),
                                  {"class": cls, "fold": heldout}))
         for r in _map(_run_task, todo, s.jobs):
             runs.append(r)
