@@ -70,8 +70,10 @@ PROTOCOL_VERSION = 1  #: bump when windows, joints, models or the metric change 
 
 
 def shared_data_dir() -> Path:
-    """The shared mocap folder: ``$PHYSAUG_SHARED``, else ``../shared/data`` beside the repository."""
-    return Path(os.environ.get("PHYSAUG_SHARED", str(ROOT.parent / "shared" / "data")))
+    """The shared mocap folder (:func:`physaug.io.datasets.shared_data_dir`)."""
+    from physaug.io.datasets import shared_data_dir as _shared
+
+    return _shared()
 
 
 # ---------------------------------------------------------------------------
