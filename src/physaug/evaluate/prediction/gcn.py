@@ -19,7 +19,7 @@ import torch
 from torch import nn
 
 from physaug.evaluate.prediction.data import N_OBS, N_PRED
-from physaug.evaluate.prediction.models import _Normalised, dct_matrix
+from physaug.evaluate.prediction.base import _Normalised, dct_matrix
 
 
 class GraphConv(nn.Module):
