@@ -243,3 +243,34 @@ def test_floor_toes_puts_the_tips_on_the_floor_by_the_smallest_bend(clip, reques
     # a floor below every tip changes nothing
     same, n0 = floor_toes(m, float(p0[..., UP_AXIS].min()) - 0.01)
     assert n0 == 0 and same is m
+
+
+def test_large_limb_twists_are_shared_between_the_limbs_two_joints():
+    """Closed form: a forearm twisted 160° about its bone against the upper arm leaves the elbow with 80° and puts
+    the other 80° on the wrist (the hand's world rotation unchanged); a 30° twist is left exactly as it is."""
+    import numpy as np
+
+    from physaug import rotations as R
+    from physaug.humanoid import build_humanoid
+    from physaug.humanoid.mapping import split_limb_twists
+    from physaug.humanoid.mjcf import BODIES, BODY_NAMES
+
+    hm = build_humanoid()
+    kp = hm.keypoints
+    ua, fa, hd = (BODY_NAMES.index(b) for b in ("l_upper_arm", "l_forearm", "l_hand"))
+    axis = kp[BODIES[hd][2]] - kp[BODIES[fa][2]]
+    axis = axis / np.linalg.norm(axis)
+    G = np.broadcast_to(R.identity(), (2, 16, 4)).copy()
+    twist = np.deg2rad([160.0, 30.0])
+    G[:, fa] = R.from_axis_angle(np.broadcast_to(axis, (2, 3)), twist)
+    G[:, hd] = G[:, fa]  # the hand follows the forearm: no rotation at the wrist
+    out = split_limb_twists(G, kp)
+    elbow = R.angle_between(R.mul(R.conj(out[:, ua]), out[:, fa]), R.identity((2,)))
+    wrist = R.angle_between(R.mul(R.conj(out[:, fa]), out[:, hd]), R.identity((2,)))
+    np.testing.assert_allclose(np.rad2deg(elbow), [80.0, 30.0], atol=1e-6)
+    np.testing.assert_allclose(np.rad2deg(wrist), [80.0, 0.0], atol=1e-6)
+    np.testing.assert_array_equal(out[:, hd], G[:, hd])  # only the limb itself turns
+    np.testing.assert_array_equal(out[1], G[1])  # below the threshold: bit for bit unchanged
+    # the limb turns about its own bone: where it puts its child is unchanged
+    np.testing.assert_allclose(R.apply(out[:, fa], np.broadcast_to(axis, (2, 3))),
+                               R.apply(G[:, fa], np.broadcast_to(axis, (2, 3))), atol=1e-12)

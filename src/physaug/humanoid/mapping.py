@@ -247,7 +247,7 @@ class Retargeter:
                 G[:, i] = _kabsch(v, u, w)
             else:
                 G[:, i] = Gf
-        return G
+        return split_limb_twists(G, hum)
 
     def to_reference(self, motion: Motion, *, fps: float | None = None, floor_percentile: float = 1.0,
                      floor: str = "feet", feet: str = "source") -> ReferenceTrajectory:
@@ -463,6 +463,37 @@ class Retargeter:
     def mapped_positions(self, motion: Motion, keys=MAPPED_KEYPOINTS) -> np.ndarray:
         """``[T, K, 3]`` positions of ``keys`` (default :data:`MAPPED_KEYPOINTS`) in a motion on the source skeleton."""
         return motion.positions()[:, [self.mapped[k] for k in keys]]
+
+
+#: rad: a limb twist below the first is left as it is; the share moved to the limb's other joint rises smoothly to
+#: one half above the second
+TWIST_SPLIT = (np.deg2rad(60.0), np.deg2rad(120.0))
+#: (parent, limb, child) bodies: each limb is a capsule along its bone, so its twist about the bone is free
+TWIST_CHAINS = (("l_upper_arm", "l_forearm", "l_hand"), ("r_upper_arm", "r_forearm", "r_hand"),
+                ("l_thigh", "l_shin", "l_foot"), ("r_thigh", "r_shin", "r_foot"))
+
+
+def split_limb_twists(G: np.ndarray, keypoints: Mapping[str, np.ndarray]) -> np.ndarray:
+    """Body world rotations ``G [T, 16, 4]`` with each large limb twist about its bone (:data:`TWIST_CHAINS`: the
+    forearms and shins) shared between the limb's two joints: where the joint with the parent carries a twist
+    beyond 60°, the limb turns about its own bone by a share of it (smoothly up to one half at 120° and beyond,
+    :data:`TWIST_SPLIT`) and the joint to the child takes that share; smaller twists are left as they are. A capsule turned about its
+    axis is the same body, and every position is unchanged; a ball-joint servo, whose angle is a rotation vector
+    that wraps at 180°, no longer sees a joint near 180° where the source's frames put a large twist on one joint
+    (HDM05 actor dg's left radius: 161°). ``keypoints``: the humanoid's rest keypoints (the bone axes)."""
+    G = np.array(G, dtype=float)
+    for par, mid, child in TWIST_CHAINS:
+        ip, im, ic = (BODY_NAMES.index(b) for b in (par, mid, child))
+        a = np.asarray(keypoints[BODIES[ic][2]], dtype=float) - np.asarray(keypoints[BODIES[im][2]], dtype=float)
+        a = a / np.linalg.norm(a)
+        local = R.mul(R.conj(G[:, ip]), G[:, im])  # [T, 4] wxyz
+        tau = 2.0 * np.arctan2(local[:, 1:] @ a, local[:, 0])  # the twist about the bone (swing * twist)
+        tau = np.mod(tau + np.pi, 2 * np.pi) - np.pi
+        x = np.clip((np.abs(tau) - TWIST_SPLIT[0]) / (TWIST_SPLIT[1] - TWIST_SPLIT[0]), 0.0, 1.0)
+        share = 0.5 * x * x * (3.0 - 2.0 * x)  # 0 below TWIST_SPLIT[0], one half above TWIST_SPLIT[1]
+        if np.any(share > 0):
+            G[:, im] = R.mul(G[:, im], R.from_axis_angle(np.broadcast_to(a, (len(G), 3)), -share * tau))
+    return G
 
 
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
