@@ -3,14 +3,27 @@
 * Rotation channels are applied in the listed order as a matrix product
   (``Zrotation Yrotation Xrotation`` = ``Rz Ry Rx``), which is the joint's
   ``rot_orders`` entry; the rest pose is the identity everywhere.
-* The root's world position is its ``OFFSET`` plus its position channels (as
-  Blender reads it). Position channels on other joints replace their OFFSET
-  when they are constant over the clip; varying ones are rejected.
+* Position channels: the root's world position is its ``OFFSET`` plus its
+  position channels; on any other joint they give its local position in place
+  of its ``OFFSET`` (as Blender reads them; MotionBuilder writes them on every
+  joint). Constant ones become the joint's offset; moving ones below the root
+  read as their mean local position (``skeleton.meta["bvh_moving_joints"]``
+  names those joints and their spread, m).
+* Static top nodes (a ``Reference`` node above a translating hips): joints above
+  the first joint with moving position channels whose channels are constant and
+  which have one child each fold into the root's world transform; they are kept
+  in ``skeleton.meta["bvh_top"]`` and written back.
 * ``End Site`` becomes a fixed joint ``<parent>_end``.
+* Up axis: physaug is Y up. A file whose posed figure stands along Z (its vertical
+  extent along Z clearly the largest) is turned to Y up on reading (every joint's
+  ``axes`` is the turn, so the Euler channels keep their meaning) and back on
+  writing; ``skeleton.meta["bvh_up"]`` is ``"y"`` or ``"z"``.
 * Units: BVH does not say. ``scale="auto"`` picks, among metres, centimetres,
   millimetres, inches and CMU units (1/0.45 inch), the one that makes the
-  rest pose closest to 1.7 m tall; the choice is kept in
-  ``skeleton.meta["bvh_scale"]`` and used again when writing.
+  figure closest to 1.7 m tall (its height: the 95th percentile over sampled
+  frames of the posed figure's vertical extent, or the rest pose's where taller);
+  the choice is kept in ``skeleton.meta["bvh_scale"]`` and used again when writing.
+* Writing a skeleton read from a BVH keeps its channel lists, top nodes and up axis.
 * Every frame is data: the T-pose first frame of the cgspeed CMU conversion is
   kept (drop it with ``motion.slice(1)`` if you do not want it).
 """
@@ -25,6 +38,7 @@ from physaug.conventions import INCH
 from physaug.errors import FormatError, ValidationError
 from physaug.io._text import read_text, to_float
 from physaug.io.names import parse_name
+from physaug.tree_fk import tree_fk
 from physaug.types import Motion, Skeleton
 
 UNIT_CANDIDATES = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": INCH, "cmu": INCH / 0.45}
@@ -206,44 +220,156 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
                 to_float(p, path, ln, "frame value")
         raise FormatError(path, "malformed MOTION data")  # pragma: no cover - the loop above finds it
     vals = vals.reshape(n_frames, n_ch)
-    # --- build skeleton and motion
-    J = len(names)
-    off = np.array(offsets)
-    rot_orders = []
-    rot = np.empty((n_frames, J, 4))
-    root_pos = np.broadcast_to(off[0], (n_frames, 3)).copy()
-    c = 0
-    for j in range(J):
-        chs = channels[j]
-        block = vals[:, c:c + len(chs)]
+    return _build(path, names, parents, np.array(offsets), channels, chan_lines, vals, dt, scale, label, actor)
+
+
+def _blocks(channels: list[list[str]], vals: np.ndarray) -> list[np.ndarray]:
+    """Each joint's ``[T, n_channels]`` slice of the frame data."""
+    out, c = [], 0
+    for chs in channels:
+        out.append(vals[:, c:c + len(chs)])
         c += len(chs)
-        rch = [(ci, _ROT[ch]) for ci, ch in enumerate(chs) if ch in _ROT]
-        pch = [(ci, _POS[ch]) for ci, ch in enumerate(chs) if ch in _POS]
-        order = "".join(a for _, a in rch)
-        rot_orders.append(order)
-        if rch:
-            rot[:, j] = R.from_euler(np.deg2rad(block[:, [ci for ci, _ in rch]]), order)
-        else:
-            rot[:, j] = (1.0, 0.0, 0.0, 0.0)
-        if pch:
-            if j == 0:
-                for ci, ax in pch:
-                    root_pos[:, ax] = off[0, ax] + block[:, ci]
+    return out
+
+
+def _joint_channels(chs: list[str], block: np.ndarray, offset: np.ndarray) -> tuple[str, np.ndarray, np.ndarray]:
+    """``(rotation order, local rotations [T, 4], local positions [T, 3])`` of one joint: its position channels
+    give its local position in place of its OFFSET (axes without a channel keep the OFFSET's)."""
+    rch = [(ci, _ROT[ch]) for ci, ch in enumerate(chs) if ch in _ROT]
+    order = "".join(a for _, a in rch)
+    T = block.shape[0]
+    rot = R.from_euler(np.deg2rad(block[:, [ci for ci, _ in rch]]), order) if rch else R.identity((T,))
+    pos = np.broadcast_to(offset, (T, 3)).copy()
+    for ci, ch in enumerate(chs):
+        if ch in _POS:
+            pos[:, _POS[ch]] = block[:, ci]
+    return order, rot, pos
+
+
+def _root_channel_pos(chs: list[str], block: np.ndarray) -> np.ndarray:
+    """``[T, 3]`` the root's position channels (0 on axes without one)."""
+    out = np.zeros((block.shape[0], 3))
+    for ci, ch in enumerate(chs):
+        if ch in _POS:
+            out[:, _POS[ch]] = block[:, ci]
+    return out
+
+
+def _varies(block: np.ndarray) -> bool:
+    return bool(block.size) and float(np.ptp(block, axis=0).max()) > 1e-6 * max(1.0, float(np.abs(block).max()))
+
+
+def _static_top(parents: list[int], channels: list[list[str]], blocks: list[np.ndarray]) -> int:
+    """Index of the real root below a chain of static top nodes (0 if there is none): the first joint with
+    moving position channels, when every joint above it is static (constant channels) with that one child."""
+    moving = [j for j in range(1, len(parents)) if any(c in _POS for c in channels[j])
+              and _varies(blocks[j][:, [i for i, c in enumerate(channels[j]) if c in _POS]])]
+    if not moving or _varies(blocks[0][:, [i for i, c in enumerate(channels[0]) if c in _POS]]):
+        return 0
+    r = moving[0]
+    chain = []
+    j = parents[r]
+    while j != -1:
+        chain.append(j)
+        j = parents[j]
+    for j in chain:
+        if _varies(blocks[j]) or sum(1 for p in parents if p == j) != 1:
+            return 0
+    return r
+
+
+def _up_axis(parents, offsets, rots, root, path: Path) -> str:
+    """``"y"`` or ``"z"``: the file's up axis, from the posed figure (sampled frames): Z when the figure's
+    vertical extent along Z is clearly the largest (1.2x Y's), the joints mostly above the root along +Z."""
+    T = rots.shape[0]
+    sel = np.unique(np.linspace(0, T - 1, min(T, 60)).astype(int))
+    p = tree_fk(tuple(parents), offsets, rots[sel], root[sel])[0]
+    ext = np.median(p.max(axis=1) - p.min(axis=1), axis=0)  # [3]
+    if ext[2] > 1.2 * ext[1] and ext[2] >= ext[0]:
+        above = np.mean(p[..., 2] > p[:, :1, 2])
+        if above >= 0.5:
+            return "z"
+    return "y"
+
+
+#: Z-up file frame -> physaug (Y up): (x, y, z) -> (x, z, -y)
+_Q_ZUP = R.from_axis_angle(np.array([1.0, 0.0, 0.0]), -np.pi / 2)
+
+
+def _build(path: Path, names, parents, off, channels, chan_lines, vals, dt, scale, label, actor) -> Motion:
+    T = vals.shape[0]
+    blocks = _blocks(channels, vals)
+    r = _static_top(parents, channels, blocks)
+    meta: dict = {"format": "bvh", "source": str(path)}
+    moving = {}
+    if r:  # fold the static top nodes into the real root's world transform (kept to write them back)
+        top = []
+        P, Q = np.zeros(3), R.identity()
+        j = r
+        chain = []
+        while parents[j] != -1:
+            j = parents[j]
+            chain.append(j)
+        for j in reversed(chain):
+            _, q, pos = _joint_channels(channels[j], blocks[j][:1], off[j])
+            if j == 0:  # the root's world position is its OFFSET plus its position channels
+                P = off[0] + _root_channel_pos(channels[0], blocks[0])[0]
             else:
-                pv = block[:, [ci for ci, _ in pch]]
-                if np.ptp(pv, axis=0).max() > 1e-6 * max(1.0, np.abs(pv).max()):
-                    raise FormatError(path, f"joint {names[j]!r} has varying position channels "
-                                            "(only the root may translate)", chan_lines[j])
-                for ci, ax in pch:
-                    off[j, ax] = block[0, ci]
+                P = P + R.apply(Q, pos[0])
+            Q = R.mul(Q, q[0])
+            top.append({"name": names[j], "offset": off[j].tolist(), "channels": list(channels[j]),
+                        "values": blocks[j][0].tolist()})
+        meta["bvh_top"] = top
+        keep = list(range(r, len(names)))
+        remap = {old: new for new, old in enumerate(keep)}
+        off_r = np.array(off[r])
+        _, q_r, pos_r = _joint_channels(channels[r], blocks[r], off[r])
+        root_pos = P + R.apply(Q, pos_r)
+        root_rot = R.mul(Q, q_r)
+        names = [names[j] for j in keep]
+        new_par = [-1] + [remap[parents[j]] for j in keep[1:]]
+        if any(parents[j] not in remap for j in keep[1:]):  # pragma: no cover - the chain above has one child
+            raise FormatError(path, "static top node with several children")
+        parents = new_par
+        off = np.vstack([P + R.apply(Q, off[r])[None], off[keep[1:]]])
+        meta["bvh_top_transform"] = {"pos": P.tolist(), "quat": Q.tolist(), "root_offset": off_r.tolist()}
+        channels = [channels[j] for j in keep]
+        blocks = [blocks[j] for j in keep]
+        chan_lines = [chan_lines[j] for j in keep]
+    J = len(names)
+    off = np.array(off, dtype=float)
+    rot_orders = []
+    rot = np.empty((T, J, 4))
+    for j in range(J):
+        o, q, pos = _joint_channels(channels[j], blocks[j], off[j])
+        rot_orders.append(o)
+        rot[:, j] = q
+        if j == 0:
+            if not r:
+                root_pos = off[0] + _root_channel_pos(channels[0], blocks[0])
+            else:
+                rot[:, 0] = root_rot
+        elif any(c in _POS for c in channels[j]):
+            if _varies(pos):
+                moving[names[j]] = float(np.ptp(pos, axis=0).max())
+            off[j] = pos.mean(axis=0)
+    if moving:  # a joint's moving position channels: its mean local position stands in
+        meta["bvh_moving_joints"] = moving
+    up = _up_axis(parents, off, rot, root_pos, path)
+    if up == "z":
+        off = R.apply(_Q_ZUP, off)
+        root_pos = R.apply(_Q_ZUP, root_pos)
+        rot = R.mul(R.mul(_Q_ZUP, rot), R.conj(_Q_ZUP))
+    meta["bvh_up"] = up
     sk_kw = dict(name=path.stem, meta={})
+    axes = np.broadcast_to(_Q_ZUP if up == "z" else R.identity(), (J, 4))
     try:
-        sk0 = Skeleton(tuple(names), tuple(parents), off, tuple(rot_orders), **sk_kw)
+        sk0 = Skeleton(tuple(names), tuple(parents), off, tuple(rot_orders), axes=axes, **sk_kw)
     except ValidationError as e:
         raise FormatError(path, str(e)) from None
-    s = _choose_scale(sk0, scale, path)
-    meta = {"format": "bvh", "bvh_scale": s, "bvh_channels": [list(c) for c in channels], "source": str(path)}
-    sk = Skeleton(sk0.joint_names, sk0.parents, off * s, sk0.rot_orders, name=path.stem, meta=meta)
+    s = _choose_scale(sk0, scale, path, rot, root_pos)
+    meta.update({"bvh_scale": s, "bvh_channels": [list(c) for c in channels]})
+    sk = Skeleton(sk0.joint_names, sk0.parents, off * s, sk0.rot_orders, axes=axes, name=path.stem, meta=meta)
     info = parse_name(path)
     try:
         return Motion(sk, _snap_fps(1.0 / dt), root_pos * s, rot, label=label or info.get("label"),
@@ -258,15 +384,21 @@ def _snap_fps(fps: float) -> float:
     return float(r) if r > 0 and abs(fps - r) < 5e-4 * r else fps
 
 
-def _choose_scale(sk: Skeleton, scale: float | str, path: Path) -> float:
+def _choose_scale(sk: Skeleton, scale: float | str, path: Path, rot: np.ndarray, root: np.ndarray) -> float:
+    """Metres per file unit: ``scale``, or for ``"auto"`` the unit that makes the figure's height (the 95th
+    percentile over sampled frames of its vertical extent, as the posed figure stands; the rest pose where
+    that is taller) nearest 1.7 m."""
     if scale != "auto":
         s = float(scale)
         if not s > 0:
             raise FormatError(path, f"scale must be positive, got {scale}")
         return s
-    h = sk.rest_height()
-    if h <= 0:
-        raise FormatError(path, "rest pose has no height; pass scale= explicitly")
+    T = rot.shape[0]
+    sel = np.unique(np.linspace(0, T - 1, min(T, 60)).astype(int))
+    y = tree_fk(sk.parents, sk.offsets, rot[sel], root[sel])[0][..., 1]
+    h = max(float(np.percentile(y.max(axis=1) - y.min(axis=1), 95)), sk.rest_height())
+    if not h > 0:
+        raise FormatError(path, "the figure has no height; pass scale= explicitly")
     best = min(UNIT_CANDIDATES.values(), key=lambda u: abs(np.log(h * u / 1.7)))
     return float(best)
 
@@ -275,14 +407,26 @@ def _fmt(v: float) -> str:
     return f"{v:.10g}"
 
 
+def _source_layout(sk: Skeleton) -> list[list[str]] | None:
+    """The source BVH's channel lists, when ``sk`` is the skeleton they were read with (else ``None``)."""
+    chs = sk.meta.get("bvh_channels")
+    if not chs or len(chs) != sk.n_joints or sk.meta.get("format") != "bvh":
+        return None
+    for c, o in zip(chs, sk.rot_orders):
+        if "".join(_ROT[x] for x in c if x in _ROT) != o:
+            return None
+    return [list(c) for c in chs]
+
+
 def save_bvh(motion: Motion, path: str | Path, *, scale: float | None = None) -> None:
     """Write ``motion`` as a plain HIERARCHY/MOTION BVH (as Blender's importer expects).
 
     ``scale``: metres per file unit (default: the source BVH's, else 0.01 = cm).
-    Joints with 3 dofs and identity ``axes`` keep their channel order; any other
-    rotating joint (ASF bones with fewer dofs or a non-identity axis) is written
-    with ``Zrotation Yrotation Xrotation``. Fixed joints with children get
-    ``CHANNELS 0``; fixed leaves become ``End Site``.
+    A skeleton read from a BVH is written as it was read: its channel lists (order, position channels on
+    any joint, with the joint's OFFSET as their value), its static top nodes and its up axis. Otherwise
+    joints with 3 dofs and identity ``axes`` keep their channel order; any other rotating joint (ASF bones
+    with fewer dofs or a non-identity axis) is written with ``Zrotation Yrotation Xrotation``. Fixed joints
+    with children get ``CHANNELS 0``; fixed leaves become ``End Site``.
     """
     from physaug.io.atomic import atomic_write_text
 
@@ -292,43 +436,84 @@ def save_bvh(motion: Motion, path: str | Path, *, scale: float | None = None) ->
     J = sk.n_joints
     kids = {j: sk.children(j) for j in range(J)}
     end_sites = set(sk.end_sites)
-    ident = np.all(np.abs(sk.axes - np.array([1.0, 0, 0, 0])) < 1e-12, axis=-1)
+    layout = _source_layout(sk)
+    zup = layout is not None and sk.meta.get("bvh_up") == "z"
+    top = sk.meta.get("bvh_top") if layout is not None else None
+    # back to the file's frame: Z up (offsets, root, rotations), then below the static top nodes
+    offsets = np.array(sk.offsets)
+    root_pos = np.array(motion.root_pos)
+    rots = np.array(motion.rotations)
+    if zup:
+        qi = R.conj(_Q_ZUP)
+        offsets = R.apply(qi, offsets)
+        root_pos = R.apply(qi, root_pos)
+        rots = R.mul(R.mul(qi, rots), _Q_ZUP)
+    if top:
+        tt = sk.meta["bvh_top_transform"]
+        Pt, Qt = np.array(tt["pos"]) * s, np.array(tt["quat"])
+        local_root = R.apply(R.conj(Qt), root_pos - Pt)
+        rots[:, 0] = R.mul(R.conj(Qt), rots[:, 0])
+        offsets[0] = np.array(tt["root_offset"]) * s
+    ident = np.all(np.abs(sk.axes - np.array([1.0, 0, 0, 0])) < 1e-12, axis=-1) | zup
     orders = []
     for j in range(J):
         o = sk.rot_orders[j]
         if j == 0 or o:
-            orders.append(o if (len(o) == 3 and ident[j]) else "zyx")
+            orders.append(o if (len(o) == 3 and ident[j]) or layout is not None else "zyx")
         else:
             orders.append("")
+    if layout is None:
+        layout = [(["xposition", "yposition", "zposition"] if j == 0 else []) + [f"{a}rotation" for a in orders[j]]
+                  for j in range(J)]
     out = ["HIERARCHY"]
+    cols: list[np.ndarray] = []
+    T = motion.n_frames
+    depth0 = 0
+    for d, node in enumerate(top or []):
+        ind = "\t" * d
+        out += [f"{ind}{'ROOT' if d == 0 else 'JOINT'} {node['name']}", f"{ind}{{",
+                f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in node["offset"]),
+                f"{ind}\tCHANNELS {len(node['channels'])}" + "".join(" " + _CH_NAME[c] for c in node["channels"])]
+        cols.append(np.broadcast_to(np.array(node["values"], dtype=float), (T, len(node["channels"]))))
+        depth0 = d + 1
 
     def write(j: int, depth: int) -> None:
         ind = "\t" * depth
-        if j in end_sites and depth > 0:
+        if j in end_sites and depth > depth0 and not layout[j]:
             out.append(f"{ind}End Site")
             out.append(f"{ind}{{")
-            out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v * inv) for v in sk.offsets[j]))
+            out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v * inv) for v in offsets[j]))
             out.append(f"{ind}}}")
             return
-        out.append(f"{ind}{'ROOT' if j == 0 else 'JOINT'} {sk.joint_names[j]}")
+        out.append(f"{ind}{'ROOT' if depth == 0 else 'JOINT'} {sk.joint_names[j]}")
         out.append(f"{ind}{{")
-        o = sk.offsets[j] * inv
-        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v) for v in o))
-        rch = [f"{a.upper()}rotation" for a in orders[j]]
-        chs = (["Xposition", "Yposition", "Zposition"] if j == 0 else []) + rch
-        out.append(f"{ind}\tCHANNELS {len(chs)}" + "".join(" " + c for c in chs))
+        out.append(f"{ind}\tOFFSET " + " ".join(_fmt(v * inv) for v in offsets[j]))
+        chs = layout[j]
+        out.append(f"{ind}\tCHANNELS {len(chs)}" + "".join(" " + _CH_NAME[c] for c in chs))
+        if j == 0:
+            pos = local_root if top else root_pos - offsets[0]
+        else:
+            pos = np.broadcast_to(offsets[j], (T, 3))
+        eul = np.rad2deg(R.to_euler(rots[:, j], orders[j])) if orders[j] else np.zeros((T, 0))
+        k = 0
+        for c in chs:
+            if c in _POS:
+                cols.append(pos[:, _POS[c]:_POS[c] + 1] * inv)
+            else:
+                cols.append(eul[:, k:k + 1])
+                k += 1
         for c in kids[j]:
             write(c, depth + 1)
         out.append(f"{ind}}}")
 
-    write(0, 0)
-    T = motion.n_frames
-    cols = [(motion.root_pos - sk.offsets[0]) * inv]
-    for j in range(J):
-        if orders[j]:
-            cols.append(np.rad2deg(R.to_euler(motion.rotations[:, j], orders[j])))
-    data = np.concatenate(cols, axis=1)
+    write(0, depth0)
+    for d in reversed(range(depth0)):
+        out.append("\t" * d + "}")
+    data = np.concatenate(cols, axis=1) if cols else np.zeros((T, 0))
     out += ["MOTION", f"Frames: {T}", f"Frame Time: {1.0 / motion.fps:.10g}"]
     out += [" ".join(_fmt(v) for v in row) for row in data]
     out.append("")
     atomic_write_text(path, "\n".join(out))
+
+
+_CH_NAME = {**{k: k[0].upper() + "rotation" for k in _ROT}, **{k: k[0].upper() + "position" for k in _POS}}
