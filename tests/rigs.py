@@ -97,7 +97,11 @@ FAMILIES: dict[str, dict[str, str]] = {
                          "toe": "{s}_toes", "clav": "{s}_collar", "arm": "{s}_shoulder", "forearm": "{s}_elbow",
                          "hand": "{s}_wrist"}, "l", "r"),
 }
-FAMILIES["opaque"] = {p: f"b{i:02d}" for i, (p, _, _) in enumerate(_PARTS) if not p.endswith("_end")}
+def _is_end(part: str) -> bool:
+    return part.endswith("_end") or "_end_" in part
+
+
+FAMILIES["opaque"] = {p: f"b{i:02d}" for i, (p, _, _) in enumerate(_PARTS) if not _is_end(p)}
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "inch": 0.0254, "cm2x": 0.005}
 #: the keypoint each canonical part is (the answer the automatic mapping must give)
@@ -154,7 +158,7 @@ def write_rig(path: Path, family: str = "cgspeed", layout: str = "root6", order:
             base, acc = par, np.zeros(3)
         total = acc + np.asarray(off, float)
         nm = table.get(part, "")
-        if not nm and not part.endswith("_end") and part != "hips":
+        if not nm and not _is_end(part) and part != "hips":
             folded[part] = (base, total)
             continue
         kept.append(part)
@@ -165,7 +169,7 @@ def write_rig(path: Path, family: str = "cgspeed", layout: str = "root6", order:
     idx = {p: i for i, p in enumerate(kept)}
     par = [idx[parent_of[p]] if parent_of[p] is not None else -1 for p in kept]
     off = np.array([Fz @ offset_of[p] for p in kept])  # metres, Y up
-    ends = [p.endswith("_end") and not name_of[p] for p in kept]
+    ends = [_is_end(p) and not name_of[p] for p in kept]
     # per-bone rest frames (bone_local): A_j global rest rotation of each joint's frame
     A = np.broadcast_to(np.eye(3), (J, 3, 3)).copy()
     if bone_local:

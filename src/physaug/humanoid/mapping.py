@@ -1,9 +1,11 @@
 """Retargeting both ways between a source skeleton and the humanoid.
 
-* :func:`~physaug.humanoid.keypoints.detect_convention` /
-  :data:`~physaug.humanoid.keypoints.CONVENTIONS` (in :mod:`physaug.humanoid.keypoints`,
-  imported here too): the name tables (ASF of HDM05 and CMU; the cgspeed BVH conversion
-  of CMU). A skeleton that fits none raises :class:`MappingError` naming the joints it lacks.
+* :func:`~physaug.humanoid.keypoints.detect_convention` (in :mod:`physaug.humanoid.keypoints`, imported here
+  too): which source joint each humanoid keypoint is: the exact name tables (ASF of HDM05 and CMU; the cgspeed
+  BVH conversion of CMU), else the automatic mapping of :mod:`physaug.humanoid.automap` (names, topology, a user
+  joint map). A skeleton that is no humanoid raises :class:`MappingError` naming what it lacks. A rig whose rest
+  pose is no standing figure is fitted in its canonical rest (:mod:`physaug.humanoid.rest`); motions come back
+  on the rig's own skeleton.
 * :class:`Retargeter` binds a humanoid to a source skeleton.
   :meth:`Retargeter.to_reference` maps a :class:`~physaug.types.Motion` to a
   :class:`ReferenceTrajectory` (qpos/qvel per frame, feet on the floor);
@@ -35,7 +37,7 @@ import numpy as np
 from physaug import rotations as R
 from physaug.errors import PhysaugError, ValidationError
 from physaug.humanoid.keypoints import (ASF, CGSPEED, CONVENTIONS, Convention, MappingError,  # noqa: F401 (API)
-                                       detect_convention, skeleton_keypoints)
+                                       detect_convention, rest_change, skeleton_keypoints)
 from physaug.humanoid.mjcf import (BODIES, BODY_NAMES, BODY_PARENTS, KEYPOINTS, NQ, NV, HumanoidModel, from_mj_quat,
                                    from_mj_vec, to_mj_quat, to_mj_vec)
 from physaug.kinematics.fk import fk, rest_positions
@@ -160,7 +162,10 @@ class Retargeter:
         self.convention = detect_convention(skeleton)
         cmap = self.convention.keypoints
         self.kp_index = {k: skeleton.index(v) for k, v in cmap.items()}
-        self.rest = rest_positions(skeleton)
+        #: the rig's canonical rest where its own rest pose is no standing figure (else None)
+        self.rest_change = rest_change(skeleton)
+        self._sk = skeleton if self.rest_change is None else self.rest_change.skeleton
+        self.rest = rest_positions(self._sk)
         src_kp = {k: self.rest[i] for k, i in self.kp_index.items()}
         hum_kp = model.keypoints
         # uniform scale source -> humanoid: ratio of leg lengths (hip to ankle)
@@ -212,10 +217,14 @@ class Retargeter:
         proportions; otherwise along the source's segment directions), with the
         twist taken from the source frame joint (three axis points of small weight).
         ``fk_result``: the motion's ``fk`` (positions, global rotations) when the caller has it."""
-        if motion.skeleton is not self.skeleton and not motion.skeleton.allclose(self.skeleton, atol=1e-6):
+        if (motion.skeleton is not self.skeleton and motion.skeleton is not self._sk
+                and not motion.skeleton.allclose(self.skeleton, atol=1e-6)):
             raise ValidationError("Retargeter: the motion's skeleton differs from the bound skeleton "
                                   f"({motion.skeleton.name!r} vs {self.skeleton.name!r})")
-        pos, grot = fk(self.skeleton, motion.rotations, motion.root_pos) if fk_result is None else fk_result
+        if self.rest_change is not None and motion.skeleton is not self._sk:
+            motion = self.rest_change.forward(motion)
+            fk_result = None
+        pos, grot = fk(self._sk, motion.rotations, motion.root_pos) if fk_result is None else fk_result
         pos = pos * self.scale
         T = motion.n_frames
         hum = self.model.keypoints
@@ -291,7 +300,9 @@ class Retargeter:
         T = motion.n_frames
         Gmj = to_mj_quat(G)
         qpos = np.zeros((T, NQ))
-        qpos[:, 0:3] = to_mj_vec(motion.root_pos * self.scale)
+        pel = self.kp_index["pelvis"]  # the root, or a joint below it (a static or floor-level root node)
+        pelvis_pos = motion.root_pos if pel == 0 else motion.positions()[:, pel]
+        qpos[:, 0:3] = to_mj_vec(pelvis_pos * self.scale)
         qpos[:, 3:7] = Gmj[:, 0]
         for b in range(1, 16):
             p = BODY_PARENTS[b]
@@ -426,8 +437,10 @@ class Retargeter:
         T = qpos.shape[0]
         _, xquat = self.model.fk(qpos)
         G = from_mj_quat(xquat)  # [T, 16, 4] physaug frame
-        sk = self.skeleton
+        sk = self._sk
         J = sk.n_joints
+        if like is not None and self.rest_change is not None:
+            like = self.rest_change.forward(like)
         glob = np.empty((T, J, 4))
         if like is not None:
             if like.n_frames < T:
@@ -449,16 +462,19 @@ class Retargeter:
                 if j in self.primary:
                     glob[:, j] = Rseg[:, self.primary[j]]
                 else:
-                    glob[:, j] = glob[:, sk.parents[j]]
+                    glob[:, j] = glob[:, sk.parents[j]] if j else Rseg[:, 0]
         local = np.empty((T, J, 4))
         local[:, 0] = glob[:, 0]
         par = np.array(sk.parents[1:])
         local[:, 1:] = R.mul(R.conj(glob[:, par]), glob[:, 1:])
         local = np.where(local[..., :1] < 0, -local, local)
         off = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
-        root = from_mj_vec(qpos[:, 0:3] - off) / self.scale
-        return Motion(sk, fps, root, R.normalize(local), label=label, source=source,
-                      meta={"from": "humanoid", "convention": self.convention.name})
+        root = from_mj_vec(qpos[:, 0:3] - off) / self.scale  # the pelvis joint's position
+        for k in sk.chain(self.kp_index["pelvis"])[:0:-1]:  # a root above the pelvis: back up its chain
+            root = root - R.apply(glob[:, sk.parents[k]], sk.offsets[k])
+        out = Motion(sk, fps, root, R.normalize(local), label=label, source=source,
+                     meta={"from": "humanoid", "convention": self.convention.name})
+        return out if self.rest_change is None else self.rest_change.backward(out)
 
     def mapped_positions(self, motion: Motion, keys=MAPPED_KEYPOINTS) -> np.ndarray:
         """``[T, K, 3]`` positions of ``keys`` (default :data:`MAPPED_KEYPOINTS`) in a motion on the source skeleton."""

@@ -23,6 +23,7 @@
   figure closest to 1.7 m tall (its height: the 95th percentile over sampled
   frames of the posed figure's vertical extent, or the rest pose's where taller);
   the choice is kept in ``skeleton.meta["bvh_scale"]`` and used again when writing.
+* ``skeleton.meta["pose_hint"]``: the local rotations of a frame where the figure stands tallest.
 * Writing a skeleton read from a BVH keeps its channel lists, top nodes and up axis.
 * Every frame is data: the T-pose first frame of the cgspeed CMU conversion is
   kept (drop it with ``motion.slice(1)`` if you do not want it).
@@ -292,6 +293,15 @@ def _up_axis(parents, offsets, rots, root, path: Path) -> str:
     return "y"
 
 
+def _pose_hint(parents, offsets, rots, root) -> np.ndarray:
+    """``[J, 4]`` the local rotations of the frame (of up to 60 sampled) where the figure stands tallest: a
+    natural pose to measure a rig by when its zero pose is no standing figure."""
+    T = rots.shape[0]
+    sel = np.unique(np.linspace(0, T - 1, min(T, 60)).astype(int))
+    y = tree_fk(tuple(parents), offsets, rots[sel], root[sel])[0][..., 1]
+    return rots[sel[int(np.argmax(y.max(axis=1) - y.min(axis=1)))]]
+
+
 #: Z-up file frame -> physaug (Y up): (x, y, z) -> (x, z, -y)
 _Q_ZUP = R.from_axis_angle(np.array([1.0, 0.0, 0.0]), -np.pi / 2)
 
@@ -361,6 +371,7 @@ def _build(path: Path, names, parents, off, channels, chan_lines, vals, dt, scal
         root_pos = R.apply(_Q_ZUP, root_pos)
         rot = R.mul(R.mul(_Q_ZUP, rot), R.conj(_Q_ZUP))
     meta["bvh_up"] = up
+    meta["pose_hint"] = _pose_hint(parents, off, rot, root_pos).tolist()
     sk_kw = dict(name=path.stem, meta={})
     axes = np.broadcast_to(_Q_ZUP if up == "z" else R.identity(), (J, 4))
     try:
