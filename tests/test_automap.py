@@ -163,3 +163,41 @@ def test_iclone_clip_maps_and_round_trips(shared_data):
     ref = rt.to_reference(m)
     back = rt.to_motion(ref.qpos, m.fps, offset=ref.offset, like=m)
     np.testing.assert_allclose(back.positions(), m.positions(), atol=1e-6)
+
+
+def test_map_command_prints_the_mapping(tmp_path, capsys, caplog, monkeypatch):
+    from physaug.cli import main
+
+    monkeypatch.setenv("PHYSAUG_JOINT_MAP", "")
+    rig = write_rig(tmp_path / "r.bvh", "unreal", "all6", "ZXY", "cm", "z")
+    assert main(["map", str(rig.path)]) == 0
+    out = capsys.readouterr().out
+    assert "mapped by names" in out and "Z up" in out
+    assert [ln for ln in out.splitlines() if ln.split()[:1] == ["knee_l"]][0].split()[2] == "calf_l"
+    (tmp_path / "m.toml").write_text('[joints]\nleft_knee = "thigh_l"\n')
+    assert main(["map", str(rig.path), "--map", str(tmp_path / "m.toml"), "--json"]) == 0
+    import json
+
+    d = json.loads(capsys.readouterr().out)
+    row = [r for r in d["rows"] if r["keypoint"] == "knee_l"][0]
+    assert row["joint"] == "thigh_l" and row["how"] == "user" and d["joint_map_file"].endswith("m.toml")
+    # a map file beside the motion applies without --map
+    (tmp_path / "r.bvh.map.toml").write_text('[joints]\nright_knee = "thigh_r"\n')
+    assert main(["map", str(rig.path), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [r for r in d["rows"] if r["keypoint"] == "knee_r"][0]["how"] == "user"
+    # a hand: one error naming what is missing, exit status 1
+    from physaug.io import save_motion
+    from physaug.types import Motion
+    from physaug import rotations as R
+
+    sk = _hand()
+    save_motion(Motion(sk, 30.0, np.zeros((2, 3)) + [0, 1, 0], R.identity((2, sk.n_joints))), tmp_path / "hand.bvh")
+    assert main(["map", str(tmp_path / "hand.bvh")]) == 1
+    assert "cannot be mapped onto the humanoid" in caplog.text
+
+
+def test_keypoint_list_is_the_humanoids():
+    from physaug.humanoid import automap, mjcf
+
+    assert automap.KEYPOINTS == mjcf.KEYPOINTS

@@ -32,6 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-verify", action="store_true", help="do not read each written file back to measure "
                                                              "its keyframe error")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
 def _stream(stem: str) -> int:
@@ -52,6 +53,9 @@ def run(args: argparse.Namespace) -> int:
     from physaug.io import load_motion, save_motion
     from physaug.io.manifest import Manifest, write_run_info
 
+    from physaug.io.jointmap import use_joint_map
+
+    use_joint_map(args.map)
     log = logging.getLogger("physaug.augment_ik")
     if args.n < 1:
         raise ValidationError(f"--n must be at least 1, got {args.n}")

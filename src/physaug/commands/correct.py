@@ -53,6 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "HDM05 and CMU (checked against their C3D markers). The manifest and report then also score "
                         "input and output against the floor each stands on (before_real_floor / after_real_floor)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
 def parse_knobs(items) -> dict:
@@ -67,6 +68,9 @@ def run(args: argparse.Namespace) -> int:
     from physaug.physics.correct.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
+    from physaug.io.jointmap import use_joint_map
+
+    use_joint_map(args.map)
     kw = {"control_hz": args.fps, "sim_hz": args.sim_hz, "reference_feet": args.reference_feet}
     for k in ("samples", "horizon", "replan_every", "sigma", "retries"):
         v = getattr(args, k)

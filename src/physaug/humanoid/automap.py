@@ -33,6 +33,12 @@ from physaug.kinematics.fk import rest_positions
 from physaug.types import Skeleton
 
 
+#: the humanoid's keypoints (:data:`physaug.humanoid.mjcf.KEYPOINTS`, which the tests check against)
+KEYPOINTS = ("pelvis", "abdomen", "chest", "neck", "head_top",
+             "hip_l", "knee_l", "ankle_l", "toe_l", "toe_end_l", "hip_r", "knee_r", "ankle_r", "toe_r", "toe_end_r",
+             "shoulder_l", "elbow_l", "wrist_l", "hand_end_l", "shoulder_r", "elbow_r", "wrist_r", "hand_end_r")
+
+
 class MappingError(PhysaugError, ValueError):
     """A skeleton cannot be mapped onto the humanoid."""
 
@@ -390,8 +396,6 @@ def _complete(sk: Skeleton, p: np.ndarray, found: dict[str, int], how: dict[str,
 
 
 def _user_map(sk: Skeleton, jm: Mapping[str, str]) -> dict[str, int]:
-    from physaug.humanoid.mjcf import KEYPOINTS
-
     out = {}
     for k, v in jm.items():
         kp = k if k in KEYPOINTS else keypoint_of(k)
@@ -409,8 +413,6 @@ def auto_keypoints(skeleton: Skeleton, pose: np.ndarray | None = None) -> AutoMa
 
     ``pose``: ``[J, 3]`` joint positions of a standing pose for the topology fallback (default: the
     skeleton's pose hint, else its rest pose)."""
-    from physaug.humanoid.mjcf import KEYPOINTS
-
     sk = skeleton
     p = _reference_pose(sk) if pose is None else np.asarray(pose, dtype=float)
     how: dict[str, str] = {}
@@ -468,24 +470,14 @@ def _reference_pose(sk: Skeleton) -> np.ndarray:
 
 
 def load_joint_map(path: str | Path) -> dict[str, str]:
-    """A user joint map: a TOML file whose ``[joints]`` table (or top level) maps humanoid keypoints or body
-    parts to the rig's joint names, e.g. ``hip_l = "Thigh_L"`` or ``left_toe_tip = "Toe_L_end"``."""
+    """A user joint map (:func:`physaug.io.jointmap.read_joint_map`) whose names are all humanoid keypoints
+    or body parts, e.g. ``hip_l = "Thigh_L"`` or ``left_toe_tip = "Toe_L_end"``."""
     from physaug.errors import FormatError
-    from physaug.io.tomlfile import read_toml
+    from physaug.io.jointmap import read_joint_map
 
-    path = Path(path)
-    d = read_toml(path, "joint map")
-    table = d.get("joints", d)
-    if not isinstance(table, dict) or not table:
-        raise FormatError(path, "a joint map needs a [joints] table of keypoint = \"joint name\"")
-    out = {}
-    for k, v in table.items():
-        if not isinstance(v, str):
-            raise FormatError(path, f"joint map entry {k} = {v!r}: the value must be a joint name (a string)")
-        if keypoint_of(k) is None:
-            from physaug.humanoid.mjcf import KEYPOINTS
-
-            if k not in KEYPOINTS:
-                raise FormatError(path, f"joint map: {k!r} is not a humanoid keypoint or body part")
-        out[k] = v
+    out = read_joint_map(path)
+    for k in out:
+        if k not in KEYPOINTS and keypoint_of(k) is None:
+            raise FormatError(path, f"joint map: {k!r} is not a humanoid keypoint or body part "
+                                    f"(keypoints: {', '.join(KEYPOINTS)})")
     return out

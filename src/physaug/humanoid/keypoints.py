@@ -120,3 +120,4 @@ def skeleton_keypoints(skeleton: Skeleton) -> dict[str, np.ndarray]:
     rc = rest_change(skeleton)
     p = rest_positions(skeleton if rc is None else rc.skeleton)
     return {k: p[skeleton.index(v)].copy() for k, v in c.keypoints.items()}
+

@@ -481,6 +481,23 @@ class Retargeter:
         return motion.positions()[:, [self.mapped[k] for k in keys]]
 
 
+def describe_mapping(skeleton: Skeleton) -> dict:
+    """What the mapping of ``skeleton`` onto the humanoid found, for a user to check: ``method`` (a table's
+    name, ``"names"``, ``"topology"`` or ``"user"``), ``rows`` (per keypoint: the humanoid body it places,
+    the source joint and how it was found), ``stand_ins`` (keypoint -> why) and ``canonical_rest`` (whether
+    the rig is measured in a canonical standing rest because its zero pose is no standing figure)."""
+    c = detect_convention(skeleton)
+    body_of = {k: b for b, _, k, _ in BODIES}
+    for b, _, _, dist in BODIES:
+        if dist is not None:
+            body_of.setdefault(dist, f"{b} (end)")
+    rows = [{"keypoint": k, "body": body_of.get(k, "-"), "joint": c.keypoints[k],
+             "how": c.how.get(k, "table")} for k in KEYPOINTS]
+    return {"skeleton": skeleton.name, "method": c.name, "rows": rows, "stand_ins": dict(c.stand_ins),
+            "canonical_rest": rest_change(skeleton) is not None,
+            "joint_map_file": skeleton.meta.get("joint_map_file")}
+
+
 def _smooth(x: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian smoothing along axis 0 (edge-padded), ``sigma`` in frames."""
     if sigma <= 0 or x.shape[0] < 2:

@@ -6,6 +6,7 @@ from pathlib import Path
 from physaug.errors import FormatError
 from physaug.io.asfamc import find_asf, load_amc, load_asf, save_amc, save_asf
 from physaug.io.bvh import load_bvh, save_bvh
+from physaug.io.jointmap import find_joint_map, read_joint_map
 from physaug.io.names import parse_name
 from physaug.io.npz import load_npz, save_npz
 from physaug.types import Motion
@@ -14,14 +15,26 @@ FORMATS = {".amc": "ASF/AMC (Acclaim)", ".bvh": "BVH (Biovision)", ".npz": "phys
 
 
 def load_motion(path: str | Path, *, skeleton: str | Path | None = None, fps: float | None = None,
-                bvh_scale: float | str = "auto") -> Motion:
+                bvh_scale: float | str = "auto", joint_map: str | Path | None = None) -> Motion:
     """Read a motion file (``.amc``, ``.bvh``, ``.npz``).
 
     Args:
         skeleton: for AMC, the ASF file (default: found beside it, see :func:`find_asf`).
         fps: for AMC, the frame rate (default: from the name, else 120).
         bvh_scale: for BVH, metres per file unit or ``"auto"``.
+        joint_map: a joint map TOML for the mapping onto the humanoid (default: found as
+            :mod:`physaug.io.jointmap` says; none: the automatic mapping).
     """
+    m = _load(path, skeleton, fps, bvh_scale)
+    jm = joint_map if joint_map is not None else find_joint_map(path)
+    if jm is None:
+        return m
+    sk = m.skeleton
+    sk = sk.replace(meta={**sk.meta, "joint_map": read_joint_map(jm), "joint_map_file": str(jm)})
+    return m.replace(skeleton=sk)
+
+
+def _load(path, skeleton, fps, bvh_scale) -> Motion:
     p = Path(path)
     suf = p.suffix.lower()
     if suf == ".amc":
