@@ -74,7 +74,7 @@ def test_six_specs_shipped():
     names = {load_spec(p).name for p in SPECS}
     assert {"kickLFront1Reps", "grabHighR", "depositFloorR", "throwBasketball", "kick_11_01", "punch_02_05"} <= names
     k = load_spec(KICK)
-    assert k.region.kind == "cone" and k.region.origin == "lfemur" and k.effector == "ltoes_end"
+    assert k.region.kind == "cone" and k.region.origin == "left_hip" and k.effector == "left_toe_tip"
     assert math.degrees(2 * k.region.half_angle) == pytest.approx(90)
     assert (k.region.r_min, k.region.r_max) == (0.6, 0.8)
 
@@ -143,7 +143,7 @@ def test_kick_augment_properties(hdm_kick):
     res = augment(hdm_kick, s, 6, seed=3)
     sk = hdm_kick.skeleton
     src = hdm_kick.positions()
-    eff = sk.index(s.effector)
+    eff = sk.index(s.resolve(sk).effector)
     chain, piv = s.chain(sk)
     below = {j for j in range(sk.n_joints) if chain[0] in sk.chain(j)}  # the chain root and its descendants
     for r in res:
@@ -192,7 +192,7 @@ def test_unreachable_target_is_clamped_and_flagged(hdm_kick):
 def test_amc_round_trip_keeps_the_target(hdm_kick, tmp_path):
     s = load_spec(KICK)
     r = augment(hdm_kick, s, 1, seed=5)[0]
-    eff = hdm_kick.skeleton.index(s.effector)
+    eff = hdm_kick.skeleton.index(s.resolve(hdm_kick.skeleton).effector)
     out = tmp_path / "kick_ik.amc"
     save_motion(r.motion, out)
     back = load_motion(out, skeleton=out.with_suffix(".asf"))
@@ -251,3 +251,73 @@ def test_specs_on_real_data(shared_data, spec, pattern):
     for r in res:
         assert r.key_error_m < 1e-3
         assert _bone_err(r.motion) < 1e-9
+
+
+# ---------------------------------------------------------------- body-part names
+def _joint_spec(path, names):
+    import tomllib
+
+    d = tomllib.loads(Path(path).read_text())
+    for k in ("effector", "chain_root"):
+        d[k] = names[d[k]]
+    d["pivots"] = [names[p] for p in d["pivots"]]
+    d["region"]["origin"] = names[d["region"]["origin"]]
+    return spec_from_dict(d, path=str(path))
+
+
+def test_body_part_spec_is_the_joint_spec(hdm_kick):
+    """The shipped kick spec names body parts; on HDM05 they are the ASF joints, and it makes the same motions
+    as the same spec by joint names."""
+    parts = load_spec(KICK)
+    assert parts.resolve(hdm_kick.skeleton).effector == "ltoes_end"
+    joints = _joint_spec(KICK, {"left_toe_tip": "ltoes_end", "left_hip": "lfemur", "left_knee": "ltibia"})
+    a = augment(hdm_kick, parts, n=2, seed=3)
+    b = augment(hdm_kick, joints, n=2, seed=3)
+    for ra, rb in zip(a, b):
+        assert ra.motion.allclose(rb.motion, atol=1e-12) and ra.p_key == pytest.approx(rb.p_key)
+
+
+@pytest.mark.parametrize("family,bone_local", [("mixamo", False), ("iclone", True), ("opaque", True)])
+def test_body_part_spec_on_other_rigs(tmp_path, family, bone_local):
+    """A body-part spec on rigs of other families (one found by its shape only, one whose zero pose is no
+    figure): the toe tip reaches its targets, the rest of the body is untouched, the motion keeps its skeleton."""
+    from rigs import write_rig
+
+    from physaug.io import load_bvh
+
+    rig = write_rig(tmp_path / "r.bvh", family, "root6", "ZYX", "cm", "y", bone_local, frames=40)
+    m = load_bvh(rig.path)
+    spec = load_spec(KICK)
+    res = augment(m, spec, n=3, seed=1)
+    sp = spec.resolve(m.skeleton)
+    eff = m.skeleton.index(sp.effector)
+    assert sp.effector == rig.parts["toe_end_l"] and sp.chain_root == rig.parts["upleg_l"]
+    keep = [j for j in range(m.skeleton.n_joints) if j not in m.skeleton.chain(eff, sp.chain_root)
+            and sp.chain_root not in [m.skeleton.joint_names[a] for a in m.skeleton.chain(j)]]
+    for r in res:
+        assert r.motion.skeleton.joint_names == m.skeleton.joint_names
+        p = r.motion.positions()
+        assert np.linalg.norm(p[r.keyframe, eff] - r.p_key) < 1e-3
+        np.testing.assert_allclose(p[:, keep], m.positions()[:, keep], atol=1e-9)
+
+
+def test_body_part_stand_in_and_bad_part(tmp_path):
+    from rigs import write_rig
+
+    from physaug.io import load_bvh
+
+    rig = write_rig(tmp_path / "r.bvh", "cgspeed", "root6")
+    text = rig.path.read_text()
+    import re
+
+    text = re.sub(r"(JOINT LeftToeBase\n\t*\{\n\t*OFFSET[^\n]*\n\t*CHANNELS[^\n]*\n)\t*End Site\n\t*\{\n\t*OFFSET[^\n]*\n\t*\}\n",
+                  r"\1", text)
+    (tmp_path / "cut.bvh").write_text(text)
+    m = load_bvh(tmp_path / "cut.bvh")
+    sp = load_spec(KICK).resolve(m.skeleton)
+    assert sp.effector == "LeftToeBase"  # no toe tip: the toe joint stands in
+    import dataclasses
+
+    bad = dataclasses.replace(load_spec(KICK), effector="left_tail_tip")
+    with pytest.raises(ValidationError, match="left_tail_tip.*body part"):
+        bad.resolve(m.skeleton)

@@ -31,6 +31,7 @@ is flagged (``clamped``) and both the drawn and the used target are reported.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -275,7 +276,9 @@ class IKSpec:
 
     def chain(self, skeleton: Skeleton) -> tuple[list[int], list[int]]:
         """``(chain joints, pivot joints)`` on ``skeleton``; default pivots: the chain root,
-        every joint between it and the effector that has rotational dofs, and the effector."""
+        every joint between it and the effector that has rotational dofs, and the effector. Body-part names
+        are resolved on ``skeleton`` (:meth:`resolve`)."""
+        self = self.resolve(skeleton)
         try:
             chain = skeleton.chain(self.effector, self.chain_root)
         except KeyError as e:
@@ -292,6 +295,25 @@ class IKSpec:
                                       f"{self.chain_root!r} and end at the effector {self.effector!r}")
         return chain, piv
 
+    def resolve(self, skeleton: Skeleton) -> "IKSpec":
+        """The spec with every body-part name (``left_toe_tip``, ``right_hip``, ``pelvis``, or a humanoid
+        keypoint such as ``wrist_r``) replaced by the joint it is on ``skeleton``, through the humanoid mapping
+        (:func:`physaug.humanoid.detect_convention`; where the rig lacks the part, the mapping's stand-in).
+        Names that are joints of ``skeleton`` stay as they are."""
+        names = [self.effector, self.chain_root, self.region.origin, *(self.pivots or ())]
+        if all(n in skeleton.joint_names for n in names):
+            return self
+        res = {n: _resolve_part(self, skeleton, n) for n in names}
+        piv = None
+        if self.pivots:
+            piv = []
+            for n in self.pivots:
+                if not piv or piv[-1] != res[n]:  # two parts on one stand-in joint: once
+                    piv.append(res[n])
+        region = dataclasses.replace(self.region, origin=res[self.region.origin])
+        return dataclasses.replace(self, effector=res[self.effector], chain_root=res[self.chain_root],
+                                   region=region, pivots=tuple(piv) if piv else None)
+
     def to_dict(self) -> dict[str, Any]:
         d = {"name": self.name, "label": self.label, "dataset": self.dataset, "effector": self.effector,
              "chain_root": self.chain_root, "pivots": list(self.pivots) if self.pivots else None,
@@ -300,6 +322,24 @@ class IKSpec:
                         "rotation_rule": self.rotation_rule},
              "path": self.path}
         return d
+
+
+def _resolve_part(spec: IKSpec, skeleton: Skeleton, name: str) -> str:
+    """The joint of ``skeleton`` that ``name`` (a joint or a body part) names."""
+    if name in skeleton.joint_names:
+        return name
+    from physaug.humanoid.automap import KEYPOINTS, MappingError, keypoint_of
+    from physaug.humanoid.keypoints import detect_convention
+
+    kp = name if name in KEYPOINTS else keypoint_of(name)
+    if kp is None:
+        raise ValidationError(f"IK spec {spec.name!r}: {name!r} is neither a joint of skeleton {skeleton.name!r} "
+                              f"nor a body part (e.g. left_toe_tip, right_wrist, pelvis; keypoints: "
+                              f"{', '.join(KEYPOINTS)})")
+    try:
+        return detect_convention(skeleton).keypoints[kp]
+    except MappingError as e:
+        raise ValidationError(f"IK spec {spec.name!r}: body part {name!r}: {e}") from None
 
 
 def _get(d: Mapping[str, Any], key: str, where: str, kind: type | tuple[type, ...], default: Any = ...) -> Any:
@@ -445,6 +485,7 @@ def _origin_and_frame(spec: IKSpec, skeleton: Skeleton, pos: np.ndarray, glob: n
 def reach_along_axis(spec: IKSpec, motion: Motion, pos: np.ndarray | None = None,
                      glob: np.ndarray | None = None) -> np.ndarray:
     """``[T]`` how far (m) the effector is along the region's axis from its origin, per frame."""
+    spec = spec.resolve(motion.skeleton)
     if pos is None or glob is None:
         pos, glob = fk(motion.skeleton, motion.rotations, motion.root_pos)
     origin, q = _origin_and_frame(spec, motion.skeleton, pos, glob)
@@ -546,6 +587,18 @@ def _clamp_radial(target: np.ndarray, root: np.ndarray, lo: np.ndarray, hi: np.n
     return root + v * scale[..., None], moved
 
 
+def _rest_change(skeleton: Skeleton):
+    """The humanoid mapping's canonical rest for a rig whose zero pose is no standing figure (else ``None``;
+    also for a skeleton the mapping cannot place, which IK by joint names does not need)."""
+    from physaug.humanoid.automap import MappingError
+    from physaug.humanoid.keypoints import rest_change
+
+    try:
+        return rest_change(skeleton)
+    except MappingError:
+        return None
+
+
 def augment(motion: Motion, spec: IKSpec, n: int = 1, seed: int = 0, *, stream: int = 0,
             indices: Sequence[int] | None = None, keyframe: int | None = None,
             targets_local: np.ndarray | None = None) -> list[IKResult]:
@@ -559,6 +612,15 @@ def augment(motion: Motion, spec: IKSpec, n: int = 1, seed: int = 0, *, stream: 
         keyframe: override the spec's keyframe rule.
         targets_local: ``[n, 3]`` body-frame targets to use instead of drawing them.
     """
+    spec = spec.resolve(motion.skeleton)
+    rc = _rest_change(motion.skeleton)
+    if rc is not None:  # a rig whose zero pose is no standing figure: body frames from its canonical rest
+        _, piv = spec.chain(motion.skeleton)
+        out_sk = ik_skeleton(motion.skeleton, piv)
+        res = augment(rc.forward(motion), spec, n, seed, stream=stream, indices=indices, keyframe=keyframe,
+                      targets_local=targets_local)
+        return [dataclasses.replace(r, motion=rc.backward(r.motion.replace(skeleton=rc.skeleton)).replace(
+            skeleton=out_sk)) for r in res]
     sk = motion.skeleton
     T = motion.n_frames
     chain, piv = spec.chain(sk)

@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
             failed += len(todo)
             bar.update(len(todo))
             continue
-        eff = m.skeleton.index(spec.effector)
+        eff = m.skeleton.index(spec.resolve(m.skeleton).effector)
         for r in results:
             mo = project_to_dofs(r.motion, m.skeleton) if args.keep_dofs else r.motion
             path = out / names[r.index]

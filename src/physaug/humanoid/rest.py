@@ -130,5 +130,6 @@ def canonical_rest(sk: Skeleton, kp_joint: Mapping[str, str], start: np.ndarray 
     par = np.array(sk.parents)
     off = np.array(sk.offsets)
     off[1:] = R.apply(A[par[1:]], off[1:])
-    new = Skeleton(sk.joint_names, sk.parents, off, sk.rot_orders, name=sk.name, meta=dict(sk.meta))
+    meta = {k: v for k, v in sk.meta.items() if k != "pose_hint"}  # its rest is the standing pose
+    new = Skeleton(sk.joint_names, sk.parents, off, sk.rot_orders, name=sk.name, meta=meta)
     return RestChange(source=sk, skeleton=new, A=A)
