@@ -12,6 +12,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("folder", metavar="DIR", help="folder of HDM05 cut files or CMU files (searched recursively)")
     p.add_argument("--classes", help="comma-separated class labels to keep")
     p.add_argument("--cmu-index", help="CMU trial index CSV to label CMU files (cmu_motion_index.csv)")
+    p.add_argument("--labels", metavar="FILE", help="label manifest (CSV or TOML: path,label,actor; default: "
+                                                  "labels.csv or labels.toml in DIR)")
+    p.add_argument("--folder-labels", action="store_true", help="label the other files by their parent folder")
     p.add_argument("--heldout", help="actor to hold out: print the train/test sizes of that split")
     p.add_argument("--out", help="write the table as TSV here (default: print it)")
 
@@ -22,13 +25,14 @@ def run(args: argparse.Namespace) -> int:
     from physaug.io.datasets import leave_one_actor_out, scan, write_table
 
     classes = [c.strip() for c in args.classes.split(",")] if args.classes else None
-    clips = scan(args.folder, classes=classes, cmu_index=args.cmu_index)
+    clips = scan(args.folder, classes=classes, cmu_index=args.cmu_index, labels=args.labels,
+                 folder_labels=args.folder_labels)
     if args.out:
         write_table(clips, args.out)
         print(f"wrote {len(clips)} clips to {args.out}")
     else:
         for c in clips:
-            print(f"{c.path}\t{c.label or '-'}\t{c.actor or '-'}\t{c.frames}\t{c.fps:g}")
+            print(f"{c.path}\t{c.label or '-'}\t{c.actor or '-'}\t{c.frames}\t{c.fps:g}\t{c.label_source or '-'}")
     by = Counter((c.label or "-", c.actor or "-") for c in clips)
     labels = sorted({k[0] for k in by})
     actors = sorted({k[1] for k in by})

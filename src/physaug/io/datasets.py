@@ -1,7 +1,12 @@
 """Folders of mocap files as tables of clips, and leave-one-actor-out splits.
 
-File names tell class and actor (:func:`physaug.io.names.parse_name`); a CMU file whose name carries no
-description takes its class from a CMU index CSV when one is given.
+Where a clip's class (and actor) comes from, first that applies (``Clip.label_source`` says which):
+
+1. ``manifest``: a label manifest (``path,label,actor``; :mod:`physaug.io.labels`), given or found as
+   ``labels.csv`` / ``labels.toml`` in the scanned folder;
+2. ``name``: the file name (HDM05 and CMU patterns, :func:`physaug.io.names.parse_name`);
+3. ``cmu_index``: a CMU file whose name carries no description, from a CMU index CSV when one is given;
+4. ``folder``: the parent folder's name, when ``folder_labels`` is on (``walk/take_01.bvh`` is a walk).
 
 The shared data folder (HDM05, CMU) is :func:`shared_data_dir`: the environment variable ``PHYSAUG_SHARED``,
 else ``shared/data`` beside the repository (``<repository>/../shared/data``).
@@ -45,6 +50,7 @@ class Clip:
     frames: int
     fps: float
     format: str
+    label_source: str | None = None  #: "manifest", "name", "cmu_index", "folder" or None (unlabelled)
 
     def as_dict(self) -> dict[str, object]:
         return asdict(self)
@@ -97,26 +103,30 @@ def load_cmu_index(csv_path: str | Path) -> dict[tuple[str, str], str]:
 
 
 def scan(folder: str | Path, *, classes: Sequence[str] | None = None, cmu_index: str | Path | None = None,
-         recursive: bool = True) -> list[Clip]:
+         recursive: bool = True, labels: str | Path | None = None, folder_labels: bool = False) -> list[Clip]:
     """Table of the motion files below ``folder``, sorted by path.
 
     Args:
         classes: keep only these labels.
         cmu_index: a CMU index CSV to label CMU files whose names carry no description.
+        labels: a label manifest (default: ``labels.csv`` or ``labels.toml`` in ``folder``, if there).
+        folder_labels: label files no other source labels by their parent folder's name.
     """
+    from physaug.io.labels import find_label_manifest, read_label_manifest
+
     folder = Path(folder)
     if not folder.is_dir():
         raise FormatError(folder, "not a folder")
     idx = load_cmu_index(cmu_index) if cmu_index else {}
+    mpath = labels if labels is not None else find_label_manifest(folder)
+    manifest = read_label_manifest(mpath) if mpath is not None else None
     files: Iterable[Path] = folder.rglob("*") if recursive else folder.glob("*")
     clips = []
     for p in sorted(files):
         if p.suffix.lower() not in MOTION_SUFFIXES or not p.is_file():
             continue
         info = parse_name(p)
-        label = info.get("label")
-        if label is None and info.get("dataset") == "cmu" and idx:
-            label = idx.get((str(info["actor"]), str(info.get("take", "")).zfill(2))) or None
+        label, actor, source = _label(p, info, manifest, idx, folder if folder_labels else None)
         if classes is not None and label not in classes:
             continue
         frames, fps = count_frames(p)
@@ -127,8 +137,26 @@ def scan(folder: str | Path, *, classes: Sequence[str] | None = None, cmu_index:
                 sk = str(find_asf(p))
             except FormatError:
                 sk = None
-        clips.append(Clip(str(p), sk, label, info.get("actor"), frames, float(fps), p.suffix.lower()[1:]))
+        clips.append(Clip(str(p), sk, label, actor, frames, float(fps), p.suffix.lower()[1:], source))
     return clips
+
+
+def _label(p: Path, info: dict, manifest, idx: dict, root: Path | None) -> tuple[str | None, str | None, str | None]:
+    """``(label, actor, source)`` of one file (see the module doc for the order)."""
+    actor = info.get("actor")
+    if manifest is not None:
+        hit = manifest.lookup(p)
+        if hit is not None and hit[0]:
+            return hit[0], hit[1] or actor, "manifest"
+    if info.get("label"):
+        return info["label"], actor, "name"
+    if info.get("dataset") == "cmu" and idx:
+        lab = idx.get((str(info["actor"]), str(info.get("take", "")).zfill(2))) or None
+        if lab:
+            return lab, actor, "cmu_index"
+    if root is not None and p.parent.resolve() != root.resolve():
+        return p.parent.name, actor, "folder"
+    return None, actor, None
 
 
 def leave_one_actor_out(clips: Sequence[Clip], actor: str) -> tuple[list[Clip], list[Clip]]:
@@ -146,7 +174,7 @@ def actor_folds(clips: Sequence[Clip]) -> list[tuple[str, list[Clip], list[Clip]
 
 def write_table(clips: Sequence[Clip], path: str | Path) -> None:
     """Write the clip table as TSV (atomically)."""
-    cols = ["path", "skeleton_file", "label", "actor", "frames", "fps", "format"]
+    cols = ["path", "skeleton_file", "label", "actor", "frames", "fps", "format", "label_source"]
     rows = ["\t".join(cols)] + ["\t".join("" if getattr(c, k) is None else str(getattr(c, k)) for k in cols)
                                 for c in clips]
     atomic_write_text(path, "\n".join(rows) + "\n")
