@@ -226,6 +226,17 @@ def _farthest(sk: Skeleton, p: np.ndarray, j: int, exclude: set[int] = frozenset
     return max(d, key=lambda k: (float(np.linalg.norm(p[k] - p[j])), -k)) if d else j
 
 
+def _farthest_along(sk: Skeleton, p: np.ndarray, j: int, d: np.ndarray) -> int:
+    """The descendant of ``j`` reaching farthest along direction ``d`` from it (``j`` if none goes beyond it):
+    the middle toe's tip rather than the big toe's off to the side."""
+    n = float(np.linalg.norm(d))
+    if n < 1e-9:
+        return _farthest(sk, p, j)
+    u = d / n
+    best = max(_descendants(sk, j), key=lambda k: (float(np.dot(p[k] - p[j], u)), -k))
+    return best if float(np.dot(p[best] - p[j], u)) > 1e-4 else j
+
+
 # ---------------------------------------------------------------- topology
 def _branch_len(sk: Skeleton, p: np.ndarray, kids: list[list[int]]) -> np.ndarray:
     """``[J]`` the longest path length (m, pose ``p``) from each joint down to a leaf."""
@@ -370,7 +381,7 @@ def _complete(sk: Skeleton, p: np.ndarray, found: dict[str, int], how: dict[str,
                 stand[f"toe_{s}"] = "no toe joint: the ankle stands in"
         t = found[f"toe_{s}"]
         if f"toe_end_{s}" not in found:
-            e = _farthest(sk, p, t)
+            e = _farthest_along(sk, p, t, p[t] - p[a])
             if e != t:
                 found[f"toe_end_{s}"], how[f"toe_end_{s}"] = e, "topology"
                 if sk.rot_orders[e] or _children(sk)[e]:

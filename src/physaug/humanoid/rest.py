@@ -95,16 +95,15 @@ def canonical_rest(sk: Skeleton, kp_joint: Mapping[str, str], start: np.ndarray 
     J = sk.n_joints
     idx = {k: sk.index(v) for k, v in kp_joint.items()}
     local = R.identity((J,)) if start is None else R.normalize(np.array(start, dtype=float))
-    # the figure's frame in the start pose: left from the hips, up along the spine
+    # the figure's frame in the start pose: left from the hips (kept level), up along the spine
     p, g = _globals(sk, local)
-    up = p[idx["neck"]] - p[idx["pelvis"]]
-    up /= max(np.linalg.norm(up), 1e-12)
     lat = p[idx["hip_l"]] - p[idx["hip_r"]]
-    lat -= np.dot(lat, up) * up
     if np.linalg.norm(lat) < 1e-9:
         lat = p[idx["shoulder_l"]] - p[idx["shoulder_r"]]
-        lat -= np.dot(lat, up) * up
     lat /= max(np.linalg.norm(lat), 1e-12)
+    up = p[idx["neck"]] - p[idx["pelvis"]]
+    up -= np.dot(up, lat) * lat
+    up /= max(np.linalg.norm(up), 1e-12)
     M = np.stack([lat, up, np.cross(lat, up)])  # rows: figure axes -> world X, Y, Z
     local[0] = R.mul(R.from_matrix(M), local[0])
     for a, b in _SEGMENTS:
