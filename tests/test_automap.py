@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from physaug.humanoid import MAPPED_KEYPOINTS, Retargeter, build_humanoid, detect_convention
-from physaug.humanoid.automap import MappingError, auto_keypoints, keypoint_of, load_joint_map
+from physaug.kinematics.bodymap import MappingError, auto_keypoints, keypoint_of, load_joint_map
 from physaug.humanoid.keypoints import ASF, CGSPEED, rest_change, skeleton_keypoints
-from physaug.humanoid.rest import is_standing
+from physaug.kinematics.rest import is_standing
 from physaug.io import load_bvh, load_motion
 from physaug.types import Skeleton, make_skeleton
 from rigs import FAMILIES, PART_KEYPOINT, write_rig
@@ -197,7 +197,13 @@ def test_map_command_prints_the_mapping(tmp_path, capsys, caplog, monkeypatch):
     assert "cannot be mapped onto the humanoid" in caplog.text
 
 
-def test_keypoint_list_is_the_humanoids():
-    from physaug.humanoid import automap, mjcf
+def test_keypoint_list_and_directions_are_the_humanoids():
+    from physaug.humanoid import mjcf
+    from physaug.humanoid.anthropometry import default_keypoints
+    from physaug.kinematics import bodymap, rest
 
-    assert automap.KEYPOINTS == mjcf.KEYPOINTS
+    assert bodymap.KEYPOINTS == mjcf.KEYPOINTS
+    ref = default_keypoints()
+    for a, b, d in rest._SEGMENTS:
+        v = ref[b] - ref[a]
+        np.testing.assert_allclose(v / np.linalg.norm(v), d, atol=1e-6)

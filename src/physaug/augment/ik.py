@@ -298,7 +298,7 @@ class IKSpec:
     def resolve(self, skeleton: Skeleton) -> "IKSpec":
         """The spec with every body-part name (``left_toe_tip``, ``right_hip``, ``pelvis``, or a humanoid
         keypoint such as ``wrist_r``) replaced by the joint it is on ``skeleton``, through the humanoid mapping
-        (:func:`physaug.humanoid.detect_convention`; where the rig lacks the part, the mapping's stand-in).
+        (:func:`physaug.kinematics.bodymap.detect_convention`; where the rig lacks the part, the mapping's stand-in).
         Names that are joints of ``skeleton`` stay as they are."""
         names = [self.effector, self.chain_root, self.region.origin, *(self.pivots or ())]
         if all(n in skeleton.joint_names for n in names):
@@ -328,8 +328,8 @@ def _resolve_part(spec: IKSpec, skeleton: Skeleton, name: str) -> str:
     """The joint of ``skeleton`` that ``name`` (a joint or a body part) names."""
     if name in skeleton.joint_names:
         return name
-    from physaug.humanoid.automap import KEYPOINTS, MappingError, keypoint_of
-    from physaug.humanoid.keypoints import detect_convention
+    from physaug.kinematics.bodymap import KEYPOINTS, MappingError, keypoint_of
+    from physaug.kinematics.bodymap import detect_convention
 
     kp = name if name in KEYPOINTS else keypoint_of(name)
     if kp is None:
@@ -590,8 +590,8 @@ def _clamp_radial(target: np.ndarray, root: np.ndarray, lo: np.ndarray, hi: np.n
 def _rest_change(skeleton: Skeleton):
     """The humanoid mapping's canonical rest for a rig whose zero pose is no standing figure (else ``None``;
     also for a skeleton the mapping cannot place, which IK by joint names does not need)."""
-    from physaug.humanoid.automap import MappingError
-    from physaug.humanoid.keypoints import rest_change
+    from physaug.kinematics.bodymap import MappingError
+    from physaug.kinematics.bodymap import rest_change
 
     try:
         return rest_change(skeleton)

@@ -2,9 +2,9 @@
 
 * :func:`~physaug.humanoid.keypoints.detect_convention` (in :mod:`physaug.humanoid.keypoints`, imported here
   too): which source joint each humanoid keypoint is: the exact name tables (ASF of HDM05 and CMU; the cgspeed
-  BVH conversion of CMU), else the automatic mapping of :mod:`physaug.humanoid.automap` (names, topology, a user
+  BVH conversion of CMU), else the automatic mapping of :mod:`physaug.kinematics.bodymap` (names, topology, a user
   joint map). A skeleton that is no humanoid raises :class:`MappingError` naming what it lacks. A rig whose rest
-  pose is no standing figure is fitted in its canonical rest (:mod:`physaug.humanoid.rest`); motions come back
+  pose is no standing figure is fitted in its canonical rest (:mod:`physaug.kinematics.rest`); motions come back
   on the rig's own skeleton.
 * :class:`Retargeter` binds a humanoid to a source skeleton.
   :meth:`Retargeter.to_reference` maps a :class:`~physaug.types.Motion` to a

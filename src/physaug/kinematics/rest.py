@@ -17,13 +17,20 @@ from physaug import rotations as R
 from physaug.tree_fk import tree_fk
 from physaug.types import Motion, Skeleton
 
-#: (proximal keypoint, distal keypoint), posed in this order along the canonical directions (the clavicles
-#: keep the start pose's angles: they move the shoulders little, and the canonical ones are no rig's)
-_SEGMENTS = (("abdomen", "chest"), ("chest", "neck"), ("neck", "head_top"),
-             ("shoulder_l", "elbow_l"), ("elbow_l", "wrist_l"), ("wrist_l", "hand_end_l"),
-             ("shoulder_r", "elbow_r"), ("elbow_r", "wrist_r"), ("wrist_r", "hand_end_r"),
-             ("hip_l", "knee_l"), ("knee_l", "ankle_l"), ("ankle_l", "toe_l"), ("toe_l", "toe_end_l"),
-             ("hip_r", "knee_r"), ("knee_r", "ankle_r"), ("ankle_r", "toe_r"), ("toe_r", "toe_end_r"))
+#: (proximal keypoint, distal keypoint, direction): the segments posed in this order along the default body's
+#: directions (:func:`physaug.humanoid.anthropometry.default_keypoints`, a T-pose facing +Z with left on +X; the
+#: tests check the two agree). The chest keeps the start pose's angles to the neck and the clavicles: turning it
+#: would tilt the shoulders, and the default body's clavicles are no rig's.
+_FOOT = (0.033615, -0.336146, 0.94121)
+_SEGMENTS = (("abdomen", "chest", (0, 1, 0)), ("neck", "head_top", (0, 1, 0)),
+             ("shoulder_l", "elbow_l", (1, 0, 0)), ("elbow_l", "wrist_l", (1, 0, 0)),
+             ("wrist_l", "hand_end_l", (1, 0, 0)),
+             ("shoulder_r", "elbow_r", (-1, 0, 0)), ("elbow_r", "wrist_r", (-1, 0, 0)),
+             ("wrist_r", "hand_end_r", (-1, 0, 0)),
+             ("hip_l", "knee_l", (0, -1, 0)), ("knee_l", "ankle_l", (0, -1, 0)), ("ankle_l", "toe_l", _FOOT),
+             ("toe_l", "toe_end_l", (0, 0, 1)),
+             ("hip_r", "knee_r", (0, -1, 0)), ("knee_r", "ankle_r", (0, -1, 0)),
+             ("ankle_r", "toe_r", (-_FOOT[0], _FOOT[1], _FOOT[2])), ("toe_r", "toe_end_r", (0, 0, 1)))
 _TOL_DEG = 35.0
 
 
@@ -78,20 +85,9 @@ def _globals(sk: Skeleton, local: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p[0], g[0]
 
 
-def _path_first(sk: Skeleton, a: int, b: int) -> int | None:
-    """The joint after ``a`` on the way down to ``b`` (``None`` unless ``a`` is a proper ancestor of ``b``)."""
-    j = b
-    while sk.parents[j] != -1 and sk.parents[j] != a:
-        j = sk.parents[j]
-    return j if sk.parents[j] == a else None
-
-
 def canonical_rest(sk: Skeleton, kp_joint: Mapping[str, str], start: np.ndarray | None = None) -> RestChange:
     """The skeleton posed into the canonical T-pose from ``start`` (``[J, 4]`` local rotations of a natural
-    pose; default the rest), keypoint by keypoint along the default body's directions."""
-    from physaug.humanoid.anthropometry import default_keypoints
-
-    ref = default_keypoints()
+    pose; default the rest), segment by segment along the default body's directions (:data:`_SEGMENTS`)."""
     J = sk.n_joints
     idx = {k: sk.index(v) for k, v in kp_joint.items()}
     local = R.identity((J,)) if start is None else R.normalize(np.array(start, dtype=float))
@@ -106,25 +102,17 @@ def canonical_rest(sk: Skeleton, kp_joint: Mapping[str, str], start: np.ndarray 
     up /= max(np.linalg.norm(up), 1e-12)
     M = np.stack([lat, up, np.cross(lat, up)])  # rows: figure axes -> world X, Y, Z
     local[0] = R.mul(R.from_matrix(M), local[0])
-    for a, b in _SEGMENTS:
+    for a, b, d in _SEGMENTS:
         ja, jb = idx[a], idx[b]
         if ja == jb:
             continue
-        turn = ja
-        if a == "chest":
-            turn = _path_first(sk, ja, jb)
-            if turn is None or turn == jb:
-                continue  # shoulders on the chest joint itself: they stay as the chest puts them
         p, g = _globals(sk, local)
-        v = p[jb] - p[turn]
-        d = ref[b] - (ref[a] if a != "chest" else ref["chest"])
-        if np.linalg.norm(v) < 1e-6 or np.linalg.norm(d) < 1e-9:
+        v = p[jb] - p[ja]
+        if np.linalg.norm(v) < 1e-6:
             continue
-        if a == "chest":  # the clavicle: its end to where the default shoulder sits from the chest
-            d = ref[b] - ref["chest"]
-        delta = R.between_vectors(v, d)
-        gp = g[sk.parents[turn]] if sk.parents[turn] >= 0 else R.identity()
-        local[turn] = R.normalize(R.mul(R.mul(R.conj(gp), R.mul(delta, gp)), local[turn]))
+        delta = R.between_vectors(v, np.asarray(d, dtype=float))
+        gp = g[sk.parents[ja]] if sk.parents[ja] >= 0 else R.identity()
+        local[ja] = R.normalize(R.mul(R.mul(R.conj(gp), R.mul(delta, gp)), local[ja]))
     _, A = _globals(sk, local)
     par = np.array(sk.parents)
     off = np.array(sk.offsets)
