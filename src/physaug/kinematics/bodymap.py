@@ -363,8 +363,9 @@ _CORE = ("pelvis", "neck", "hip_l", "knee_l", "ankle_l", "hip_r", "knee_r", "ank
 
 
 def _complete(sk: Skeleton, p: np.ndarray, found: dict[str, int], how: dict[str, str],
-              stand: dict[str, str]) -> None:
-    """The spine and the tips from the core keypoints; stand-ins where the rig has no joint of its own."""
+              stand: dict[str, str], head: int | None = None) -> None:
+    """The spine and the tips from the core keypoints (``head``: the head joint, where names found one);
+    stand-ins where the rig has no joint of its own."""
     if "chest" not in found:
         found["chest"] = _lca(sk, found["shoulder_l"], found["shoulder_r"])
         how["chest"] = "topology"
@@ -404,7 +405,7 @@ def _complete(sk: Skeleton, p: np.ndarray, found: dict[str, int], how: dict[str,
                 how[f"hand_end_{s}"] = "stand-in"
                 stand[f"hand_end_{s}"] = f"no hand joints below the wrist: {sk.joint_names[w]} stands in"
     if "head_top" not in found:
-        h = found.get("head", found["neck"])
+        h = head if head is not None else found["neck"]
         e = _farthest(sk, p, h)
         found["head_top"], how["head_top"] = e, "topology"
         if e == h or sk.rot_orders[e] or _children(sk)[e]:
@@ -462,13 +463,9 @@ def auto_keypoints(skeleton: Skeleton, pose: np.ndarray | None = None) -> AutoMa
         how[k] = "user"
     if user:
         method = "user" if len(user) >= len(_CORE) else method
-    found.pop("head", None) if "neck" in found else None
     head = found.pop("head", None)
-    if head is not None and "head_top" not in found:
-        found["head"] = head
-    _complete(sk, p, found, how, stand)
-    found.pop("head", None)
     how.pop("head", None)
+    _complete(sk, p, found, how, stand, head)
     return AutoMap(keypoints={k: sk.joint_names[found[k]] for k in KEYPOINTS},
                    how={k: how.get(k, "names") for k in KEYPOINTS}, stand_ins=dict(stand), method=method)
 
