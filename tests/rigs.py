@@ -142,10 +142,11 @@ class Rig:
 
 def write_rig(path: Path, family: str = "cgspeed", layout: str = "root6", order: str = "ZYX", unit: str = "cm",
               up: str = "y", bone_local: bool = False, frames: int = 40, fps: float = 30.0, seed: int = 0,
-              facing_deg: float = 0.0) -> Rig:
+              facing_deg: float = 0.0, amp_deg: float = 18.0, speed: float = 1.0) -> Rig:
     """Write a synthetic rig; returns where and what it must read as. ``facing_deg``: the figure's heading about
-    the up axis at rest."""
-    rng = np.random.default_rng(seed)
+    the up axis at rest; ``amp_deg``: the joints' swing; ``speed``: m/s the root moves forward."""
+    rng = np.random.default_rng(seed)  # the motion's phases
+    rng_rest = np.random.default_rng([seed, 1])  # the bone frames: the same motion with or without them
     table = FAMILIES[family]
     # fold unnamed parts into their parents: their children hang from the nearest kept ancestor
     parent_of, offset_of, name_of, kept, folded = {}, {}, {}, [], {}
@@ -174,7 +175,7 @@ def write_rig(path: Path, family: str = "cgspeed", layout: str = "root6", order:
     A = np.broadcast_to(np.eye(3), (J, 3, 3)).copy()
     if bone_local:
         for j in range(J):
-            q = rng.normal(size=4)
+            q = rng_rest.normal(size=4)
             q /= np.linalg.norm(q)
             from physaug import rotations as R
 
@@ -188,11 +189,11 @@ def write_rig(path: Path, family: str = "cgspeed", layout: str = "root6", order:
     f_off = np.array([(Wi @ off[j] if par[j] < 0 else A[par[j]].T @ off[j]) for j in range(J)]) / s
     # motion: local rotations (design frame) as smooth sinusoids, root walking along its facing
     t = np.arange(frames) / fps
-    amp = np.where(np.array(ends), 0.0, 18.0)
+    amp = np.where(np.array(ends), 0.0, amp_deg)
     ang = amp[None, :, None] * np.sin(2 * np.pi * (0.7 * t[:, None, None] + rng.uniform(0, 1, (1, J, 3))))
     Lr = _rot("Z", ang[..., 0]) @ _rot("Y", ang[..., 1]) @ _rot("X", ang[..., 2])  # [T, J, 3, 3] design local
-    Lr[:, 0] = _rot("Y", 25.0 * np.sin(2 * np.pi * 0.3 * t)) @ Lr[:, 0]
-    root = off[0] + np.stack([0.3 * np.sin(t), 0.02 * np.sin(6 * t), 1.0 * t], -1) @ Fz.T
+    Lr[:, 0] = _rot("Y", 25.0 * amp_deg / 18.0 * np.sin(2 * np.pi * 0.3 * t)) @ Lr[:, 0]
+    root = off[0] + np.stack([0.3 * np.sin(t), 0.02 * np.sin(6 * t), speed * t], -1) @ Fz.T
     # design FK (Y up, metres): the oracle positions
     G = np.zeros((frames, J, 3, 3))
     P = np.zeros((frames, J, 3))
