@@ -26,10 +26,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stop-after", choices=("sources", "ik", "cvae", "correct", "dataset"),
                    help="stop after this stage (a later run resumes)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
 def run(args: argparse.Namespace) -> int:
     from physaug.errors import ValidationError
+    from physaug.io.jointmap import use_joint_map
     from physaug.pipeline import load_config
     from physaug.pipeline import run as run_pipeline
 
@@ -44,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
         if flag is not None:
             over[key] = flag
     cfg = load_config(args.config, over)
+    use_joint_map(args.map)
     ctx = run_pipeline(cfg, progress=not args.no_progress, stop_after=args.stop_after)
     st = ctx.stats
     print(f"augment: {len(ctx.sources)} sources, {st.get('ik', {}).get('written', 0)} IK, "
