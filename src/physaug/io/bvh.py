@@ -80,7 +80,6 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
     parents: list[int] = []
     offsets: list[list[float]] = []
     channels: list[list[str]] = []
-    chan_lines: list[int] = []
     k = 0
     stack: list[int] = []
 
@@ -105,7 +104,6 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
             parents.append(stack[-1] if stack else -1)
             offsets.append([0.0, 0.0, 0.0])
             channels.append([])
-            chan_lines.append(ln)
             pending = len(names) - 1
             k += 2
         elif tu == "END":
@@ -122,7 +120,6 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
             parents.append(stack[-1])
             offsets.append([0.0, 0.0, 0.0])
             channels.append([])
-            chan_lines.append(ln)
             pending = len(names) - 1
             k += 2
         elif t == "{":
@@ -161,7 +158,6 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
             if len(set(chs)) != n:
                 raise FormatError(path, f"repeated channel in {chs}", ln)
             channels[stack[-1]] = chs
-            chan_lines[stack[-1]] = ln
             k += 2 + n
         elif t.lower() in _ROT or t.lower() in _POS:
             raise FormatError(path, f"channel name {t!r} after the CHANNELS list: wrong channel count?", ln)
@@ -221,7 +217,7 @@ def load_bvh(path: str | Path, *, scale: float | str = "auto", label: str | None
                 to_float(p, path, ln, "frame value")
         raise FormatError(path, "malformed MOTION data")  # pragma: no cover - the loop above finds it
     vals = vals.reshape(n_frames, n_ch)
-    return _build(path, names, parents, np.array(offsets), channels, chan_lines, vals, dt, scale, label, actor)
+    return _build(path, names, parents, np.array(offsets), channels, vals, dt, scale, label, actor)
 
 
 def _blocks(channels: list[list[str]], vals: np.ndarray) -> list[np.ndarray]:
@@ -279,7 +275,7 @@ def _static_top(parents: list[int], channels: list[list[str]], blocks: list[np.n
     return r
 
 
-def _up_axis(parents, offsets, rots, root, path: Path) -> str:
+def _up_axis(parents, offsets, rots, root) -> str:
     """``"y"`` or ``"z"``: the file's up axis, from the posed figure (sampled frames): Z when the figure's
     vertical extent along Z is clearly the largest (1.2x Y's), the joints mostly above the root along +Z."""
     T = rots.shape[0]
@@ -306,76 +302,78 @@ def _pose_hint(parents, offsets, rots, root) -> np.ndarray:
 _Q_ZUP = R.from_axis_angle(np.array([1.0, 0.0, 0.0]), -np.pi / 2)
 
 
-def _build(path: Path, names, parents, off, channels, chan_lines, vals, dt, scale, label, actor) -> Motion:
-    T = vals.shape[0]
-    blocks = _blocks(channels, vals)
-    r = _static_top(parents, channels, blocks)
-    meta: dict = {"format": "bvh", "source": str(path)}
-    moving = {}
-    if r:  # fold the static top nodes into the real root's world transform (kept to write them back)
-        top = []
-        P, Q = np.zeros(3), R.identity()
-        j = r
-        chain = []
-        while parents[j] != -1:
-            j = parents[j]
-            chain.append(j)
-        for j in reversed(chain):
-            _, q, pos = _joint_channels(channels[j], blocks[j][:1], off[j])
-            if j == 0:  # the root's world position is its OFFSET plus its position channels
-                P = off[0] + _root_channel_pos(channels[0], blocks[0])[0]
-            else:
-                P = P + R.apply(Q, pos[0])
-            Q = R.mul(Q, q[0])
-            top.append({"name": names[j], "offset": off[j].tolist(), "channels": list(channels[j]),
-                        "values": blocks[j][0].tolist()})
-        meta["bvh_top"] = top
-        keep = list(range(r, len(names)))
-        remap = {old: new for new, old in enumerate(keep)}
-        off_r = np.array(off[r])
-        _, q_r, pos_r = _joint_channels(channels[r], blocks[r], off[r])
-        root_pos = P + R.apply(Q, pos_r)
-        root_rot = R.mul(Q, q_r)
-        names = [names[j] for j in keep]
-        new_par = [-1] + [remap[parents[j]] for j in keep[1:]]
-        if any(parents[j] not in remap for j in keep[1:]):  # pragma: no cover - the chain above has one child
-            raise FormatError(path, "static top node with several children")
-        parents = new_par
-        off = np.vstack([P + R.apply(Q, off[r])[None], off[keep[1:]]])
-        meta["bvh_top_transform"] = {"pos": P.tolist(), "quat": Q.tolist(), "root_offset": off_r.tolist()}
-        channels = [channels[j] for j in keep]
-        blocks = [blocks[j] for j in keep]
-        chan_lines = [chan_lines[j] for j in keep]
+def _fold_top(r: int, names, parents, off, channels, blocks, meta: dict):
+    """Fold the static top nodes above joint ``r`` into its world transform; returns the joints from ``r`` on
+    (``names, parents, offsets, channels, blocks``) and the root's ``[T, 3]`` position and ``[T, 4]`` rotation.
+    The top nodes and their transform go to ``meta`` (``bvh_top``, ``bvh_top_transform``) for writing back."""
+    P, Q = np.zeros(3), R.identity()
+    chain, j = [], r
+    while parents[j] != -1:
+        j = parents[j]
+        chain.append(j)
+    top = []
+    for j in reversed(chain):
+        _, q, pos = _joint_channels(channels[j], blocks[j][:1], off[j])
+        if j == 0:  # the root's world position is its OFFSET plus its position channels
+            P = off[0] + _root_channel_pos(channels[0], blocks[0])[0]
+        else:
+            P = P + R.apply(Q, pos[0])
+        Q = R.mul(Q, q[0])
+        top.append({"name": names[j], "offset": off[j].tolist(), "channels": list(channels[j]),
+                    "values": blocks[j][0].tolist()})
+    _, q_r, pos_r = _joint_channels(channels[r], blocks[r], off[r])
+    keep = list(range(r, len(names)))
+    remap = {old: new for new, old in enumerate(keep)}
+    meta["bvh_top"] = top
+    meta["bvh_top_transform"] = {"pos": P.tolist(), "quat": Q.tolist(), "root_offset": list(map(float, off[r]))}
+    new_off = np.vstack([P + R.apply(Q, off[r])[None], off[keep[1:]]])
+    return ([names[j] for j in keep], [-1] + [remap[parents[j]] for j in keep[1:]], new_off,
+            [channels[j] for j in keep], [blocks[j] for j in keep], P + R.apply(Q, pos_r), R.mul(Q, q_r))
+
+
+def _local_motion(names, channels, blocks, off, meta: dict):
+    """``(offsets [J, 3], rotation orders, local rotations [T, J, 4])``; position channels below the root give
+    the joint's offset (their mean where they move, noted in ``meta["bvh_moving_joints"]``)."""
+    T = blocks[0].shape[0]
     J = len(names)
     off = np.array(off, dtype=float)
-    rot_orders = []
-    rot = np.empty((T, J, 4))
+    orders, rot, moving = [], np.empty((T, J, 4)), {}
     for j in range(J):
         o, q, pos = _joint_channels(channels[j], blocks[j], off[j])
-        rot_orders.append(o)
+        orders.append(o)
         rot[:, j] = q
-        if j == 0:
-            if not r:
-                root_pos = off[0] + _root_channel_pos(channels[0], blocks[0])
-            else:
-                rot[:, 0] = root_rot
-        elif any(c in _POS for c in channels[j]):
+        if j and any(c in _POS for c in channels[j]):
             if _varies(pos):
                 moving[names[j]] = float(np.ptp(pos, axis=0).max())
             off[j] = pos.mean(axis=0)
-    if moving:  # a joint's moving position channels: its mean local position stands in
+    if moving:
         meta["bvh_moving_joints"] = moving
-    up = _up_axis(parents, off, rot, root_pos, path)
+    return off, orders, rot
+
+
+def _build(path: Path, names, parents, off, channels, vals, dt, scale, label, actor) -> Motion:
+    blocks = _blocks(channels, vals)
+    meta: dict = {"format": "bvh", "source": str(path)}
+    r = _static_top(parents, channels, blocks)
+    root_rot = None
+    if r:
+        names, parents, off, channels, blocks, root_pos, root_rot = _fold_top(r, names, parents, off, channels,
+                                                                             blocks, meta)
+    else:
+        root_pos = off[0] + _root_channel_pos(channels[0], blocks[0])
+    off, rot_orders, rot = _local_motion(names, channels, blocks, off, meta)
+    if root_rot is not None:
+        rot[:, 0] = root_rot
+    up = _up_axis(parents, off, rot, root_pos)
     if up == "z":
         off = R.apply(_Q_ZUP, off)
         root_pos = R.apply(_Q_ZUP, root_pos)
         rot = R.mul(R.mul(_Q_ZUP, rot), R.conj(_Q_ZUP))
     meta["bvh_up"] = up
     meta["pose_hint"] = _pose_hint(parents, off, rot, root_pos).tolist()
-    sk_kw = dict(name=path.stem, meta={})
-    axes = np.broadcast_to(_Q_ZUP if up == "z" else R.identity(), (J, 4))
+    axes = np.broadcast_to(_Q_ZUP if up == "z" else R.identity(), (len(names), 4))
     try:
-        sk0 = Skeleton(tuple(names), tuple(parents), off, tuple(rot_orders), axes=axes, **sk_kw)
+        sk0 = Skeleton(tuple(names), tuple(parents), off, tuple(rot_orders), axes=axes, name=path.stem)
     except ValidationError as e:
         raise FormatError(path, str(e)) from None
     s = _choose_scale(sk0, scale, path, rot, root_pos)
