@@ -68,3 +68,32 @@ def test_correct_on_own_skeleton(tmp_path, family, layout, up):
         err[bone_local] = _correct(tmp_path, rig, f"c{int(bone_local)}")
     assert max(err.values()) < 0.15, err
     assert abs(err[True] - err[False]) < 0.03, err
+
+
+@pytest.mark.shared
+@pytest.mark.slow
+def test_iclone_clip_end_to_end(shared_data, tmp_path, capsys):
+    """A real iClone CC_Base clip (2.5 s of CMU 02_01, a walk): map, augment-ik with a body-part spec, correct;
+    the judge's global MPJPE of the corrected clip (7.6 cm when this test was written) stays below 12 cm."""
+    import sys
+
+    from physaug.io import save_motion
+
+    cut = tmp_path / "002_01_cut.bvh"
+    save_motion(load_bvh(shared_data / "cmu/bvh_iclone_ccbase/002/002_01.bvh").slice(10, 160), cut)
+    assert main(["map", str(cut)]) == 0
+    assert "CC_Base_L_Thigh" in capsys.readouterr().out
+    root = __import__("pathlib").Path(__file__).resolve().parents[1]
+    assert main(["augment-ik", str(cut), "--spec", str(root / KICK), "--n", "1", "--out", str(tmp_path / "ik"),
+                 "--no-progress"]) == 0
+    out = tmp_path / "c"
+    assert main(["correct", str(cut), "--out", str(out), "--no-progress"]) == 0
+    row = json.loads((out / "manifest.jsonl").read_text().splitlines()[-1])
+    assert row["success"]
+    sys.path.insert(0, str(shared_data.parent / "tools"))
+    import judge
+
+    a, b = judge.load(str(cut)), judge.load(str(out / row["output"]))
+    assert a["names"] == b["names"]
+    n = min(len(a["pos"]), len(b["pos"]))
+    assert np.linalg.norm(a["pos"][:n] - b["pos"][:n], axis=-1).mean() < 0.12
