@@ -35,7 +35,7 @@ def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None,
 
         def make(todo, src=src, spec=spec, stream=stream, extra=extra):
             m = load_motion(src, skeleton=skeleton)
-            eff = m.skeleton.index(spec.effector)
+            eff = m.skeleton.index(spec.resolve(m.skeleton).effector)
             for r in augment(m, spec, seed=seed, stream=stream, indices=todo):
                 mo = project_to_dofs(r.motion, m.skeleton) if keep_dofs else r.motion
                 yield r.index, mo, {"source": str(src), **extra, "spec": spec.name, "seed": seed, "stream": stream,

@@ -38,6 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                                                              "its keyframe error")
     add_batch_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,6 +54,9 @@ def run(args: argparse.Namespace) -> int:
     from physaug.io.batch import open_batch, output_names, run_jobs
     from physaug.io.manifest import write_run_info
 
+    from physaug.io.jointmap import use_joint_map
+
+    use_joint_map(args.map)
     log = logging.getLogger("physaug.augment_ik")
     if args.n < 1:
         raise ValidationError(f"--n must be at least 1, got {args.n}")

@@ -62,6 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="write no file for a clip that is not a success (default: NAME.failed.EXT)")
     add_batch_arguments(p, limits=True)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
 def parse_knobs(items) -> dict:
@@ -77,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
     from physaug.physics.mpc import MPCConfig
     from physaug.physics.correct.runner import correct_files
 
+    from physaug.io.jointmap import use_joint_map
+
+    use_joint_map(args.map)
     kw = {"control_hz": args.fps, "sim_hz": args.sim_hz, "reference_feet": args.reference_feet}
     for k in ("samples", "horizon", "replan_every", "sigma", "retries"):
         v = getattr(args, k)
