@@ -435,3 +435,25 @@ def test_generators_refuse_two_sources_of_one_name(tmp_path, sample_dir):
         with pytest.raises(ValidationError, match="would both be written as"):
             run_jobs(batch, jobs, progress=False)
     assert not list((tmp_path / "out").rglob("*.amc"))
+
+
+def test_a_joint_map_enters_the_resume_key(tmp_path, monkeypatch):
+    """Adding or changing a joint map beside an input changes its manifest key (its clips are redone); the same map
+    spelled through --map (the environment variable) gives the same key as the file beside it."""
+    from physaug.io.batch import content_key, input_files
+    from physaug.io.jointmap import ENV
+
+    monkeypatch.delenv(ENV, raising=False)
+    src = tmp_path / "clip.bvh"
+    src.write_text("HIERARCHY\n")
+    k0 = content_key(input_files(src), {"seed": 0})
+    jm = tmp_path / "clip.map.toml"
+    jm.write_text('[map]\npelvis = "Hips"\n')
+    k1 = content_key(input_files(src), {"seed": 0})
+    jm.write_text('[map]\npelvis = "Root"\n')
+    k2 = content_key(input_files(src), {"seed": 0})
+    assert len({k0, k1, k2}) == 3
+    other = tmp_path / "m.toml"
+    other.write_text('[map]\npelvis = "Root"\n')
+    monkeypatch.setenv(ENV, str(other))
+    assert content_key(input_files(src), {"seed": 0}) == k2

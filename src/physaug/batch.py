@@ -20,14 +20,14 @@ def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None,
 
     from physaug.augment.ik import augment, project_to_dofs
     from physaug.io import load_motion
-    from physaug.io.batch import Item, Job, content_key, skeleton_file, stream_of
+    from physaug.io.batch import Item, Job, content_key, input_files, stream_of
 
     jobs = []
     for src, n in sources:
         spec = spec_of(src)
         stream = stream_of(Path(src).stem)
         sdict = {k: v for k, v in spec.to_dict().items() if k != "path"}
-        inputs = {"input": src, "asf": skeleton_file(src, skeleton)}
+        inputs = input_files(src, skeleton)
         items = tuple(Item(name=names(src, k), source=str(src),
                            key=content_key(inputs, {**options, "spec": sdict, "seed": seed, "stream": stream, "k": k}))
                       for k in range(n))

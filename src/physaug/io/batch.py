@@ -137,6 +137,23 @@ def skeleton_file(path: str | Path, skeleton: str | Path | None = None) -> Path 
         return None
 
 
+def input_files(path: str | Path, skeleton: str | Path | None = None) -> dict[str, Path | None]:
+    """The files that decide what an input reads as: ``{"input": it, "asf": its skeleton file
+    (:func:`skeleton_file`; None where there is none), "map": its joint map
+    (:func:`physaug.io.jointmap.find_joint_map`: ``--map``, or one beside it; only where one applies, so an input
+    without a map keeps the key it had before maps existed)}``, for :func:`content_key`."""
+    from physaug.io.jointmap import find_joint_map
+
+    out: dict[str, Path | None] = {"input": Path(path), "asf": skeleton_file(path, skeleton)}
+    try:
+        jm = find_joint_map(path)
+    except (PhysaugError, OSError):
+        jm = None
+    if jm is not None:
+        out["map"] = jm
+    return out
+
+
 def content_key(inputs: Mapping[str, str | Path | None], options: Mapping[str, Any]) -> str:
     """The manifest key of an output: a hash of the content of ``inputs`` (``{"input": path, "asf": path,
     "map": path}``; None for none) and of ``options`` (JSON-able values that change the output)."""

@@ -451,13 +451,13 @@ def _check_resume_settings(out: Path, info: dict) -> None:
 
 def _items(files: Sequence[str | Path], fmt: str, options: dict, skeleton) -> list:
     """One :class:`physaug.io.batch.Item` per distinct input file (a file given twice, however spelled, once)."""
-    from physaug.io.batch import Item, content_key, output_names, skeleton_file
+    from physaug.io.batch import Item, content_key, input_files, output_names
 
     names = output_names(files, "same" if fmt == "same" else "." + fmt)
     items, seen = [], set()
     for f in files:
         opts = {**options, "seed": seed_for(options["seed"], Path(f).stem)}
-        key = content_key({"input": f, "asf": skeleton_file(f, skeleton)}, opts)
+        key = content_key(input_files(f, skeleton), opts)
         if key not in seen:
             seen.add(key)
             items.append(Item(name=names[str(f)], key=key, source=str(f)))
