@@ -12,7 +12,7 @@ OUT    ?= out/demo
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[physics,learn,dist,dev]'
+	$(PIP) install -e '.[all,dev]'
 	touch $(STAMP)
 
 install: $(STAMP)

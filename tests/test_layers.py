@@ -10,7 +10,7 @@ two names in one layer may not import each other):
 ====  =========================================  ===================================================
  0    ``errors``, ``conventions``, ``rotations``  the shared language, no physaug imports
       ``_tree_fk_kernel``
- 1    ``fields``, ``tree_fk``                     config type checks; forward kinematics on arrays
+ 1    ``fields``, ``tree_fk``, ``resources``      config type checks; FK on arrays; the shipped files
  2    ``types``                                   Skeleton, Motion
  3    ``physaug`` (the package ``__init__``)
  4    ``io``                                      files in and out
@@ -42,7 +42,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "physaug"
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "conventions", "rotations", "_tree_fk_kernel"),
-    ("fields", "tree_fk"),
+    ("fields", "tree_fk", "resources"),
     ("types",),
     ("",),
     ("io",),

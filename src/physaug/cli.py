@@ -17,6 +17,39 @@ import sys
 from physaug import __version__
 
 
+#: the optional dependencies, by the top-level module a command imports, and the extra that brings each
+EXTRAS = {"torch": "learn", "tensorboard": "learn", "ray": "dist"}
+
+
+def missing_dependency_line(e: ModuleNotFoundError) -> str | None:
+    """The one line for a missing dependency: the ``pip install`` that brings it (None: not a dependency)."""
+    root = (e.name or "").split(".")[0]
+    if root in EXTRAS:
+        return f"this needs {root}, which is not installed: pip install 'physaug[{EXTRAS[root]}]'"
+    if root in ("mujoco", "gymnasium", "numpy", "scipy", "matplotlib", "imageio", "tqdm", "ezc3d", "numba", "PIL"):
+        return f"{root} is not installed (a dependency of physaug): pip install physaug"
+    return None
+
+
+class _Unavailable:
+    """A command whose module failed to import: it keeps its name, and running it prints why."""
+
+    def __init__(self, name: str, error: Exception):
+        self.NAME, self.HELP, self.ORDER = name.replace("_", "-"), f"(unavailable: {error})", 1000
+        self._error = error
+
+    def add_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+
+    def run(self, args: argparse.Namespace) -> int:
+        from physaug.errors import PhysaugError
+
+        e = self._error
+        if isinstance(e, ModuleNotFoundError) and missing_dependency_line(e):
+            raise e
+        raise PhysaugError(f"the command could not be loaded ({type(e).__name__}: {e})")
+
+
 def _command_modules():
     import physaug.commands as pkg
 
@@ -26,8 +59,9 @@ def _command_modules():
             continue
         try:
             mod = importlib.import_module(f"physaug.commands.{info.name}")
-        except Exception as e:  # one broken command must not take the others down
-            logging.getLogger("physaug.cli").warning("command module %s failed to import: %s", info.name, e)
+        except Exception as e:  # one broken command must not take the others down, nor vanish from the list
+            logging.getLogger("physaug.cli").debug("command module %s failed to import: %s", info.name, e)
+            mods.append(_Unavailable(info.name, e))
             continue
         if hasattr(mod, "NAME") and hasattr(mod, "run"):
             mods.append(mod)
@@ -73,6 +107,12 @@ def main(argv: list[str] | None = None) -> int:
         return int(args._run(args) or 0)
     except PhysaugError as e:
         print(f"physaug {args.command}: error: {e}", file=sys.stderr)
+        return 1
+    except ModuleNotFoundError as e:
+        line = missing_dependency_line(e)
+        if line is None:
+            raise
+        print(f"physaug {args.command}: error: {line}", file=sys.stderr)
         return 1
     except OSError as e:  # a system fault (permissions, a file where a folder should be, a full disk): one line
         from physaug.io.batch import os_error_line

@@ -120,13 +120,16 @@ _SECTIONS = {"data": DataConfig, "ik": IKConfig, "cvae": CVAEStageConfig, "corre
 
 
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PipelineConfig:
-    """Read a pipeline TOML (see configs/hdm05.toml) and apply ``overrides`` (``{"ik.n_per_source": 2}``)."""
+    """Read a pipeline TOML (a path, or a shipped config's name such as ``demo``; see configs/hdm05.toml) and
+    apply ``overrides`` (``{"ik.n_per_source": 2}``). Relative paths in a config under a ``configs/`` folder
+    are read from the folder above it (the repository root, or the installed package's)."""
     raw: dict[str, Any] = {}
     base = ""
     if path is not None:
         from physaug.io.tomlfile import read_toml
+        from physaug.resources import find_config
 
-        p = Path(path)
+        p = find_config(path, what="pipeline config")
         raw = read_toml(p, "pipeline config")
         base = str(p.resolve().parent.parent if p.resolve().parent.name == "configs" else p.resolve().parent)
     from physaug.fields import parse_fields

@@ -15,7 +15,8 @@ ORDER = 5
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", required=True, help="pipeline TOML (e.g. configs/hdm05.toml, configs/demo.toml)")
+    p.add_argument("--config", required=True, help="pipeline TOML, or the name of a shipped one (demo: the bundled sample; hdm05: the HDM05 "
+                        "protocol), e.g. configs/hdm05.toml or demo")
     p.add_argument("--out", help="output folder (overrides the config's 'out')")
     p.add_argument("--seed", type=int, help="random seed (overrides the config's 'seed')")
     p.add_argument("--ray-address", help="spread the physics correction over this Ray cluster ('auto' or host:port)")

@@ -126,13 +126,11 @@ class CVAEConfig:
 
 
 def find_config_dir() -> Path | None:
-    """``configs/cvae`` of the source checkout (None when installed without it)."""
-    here = Path(__file__).resolve()
-    for parent in here.parents:
-        c = parent / "configs" / "cvae"
-        if c.is_dir():
-            return c
-    return None
+    """The shipped CVAE presets' folder, ``configs/cvae`` (:func:`physaug.resources.config_dir`)."""
+    from physaug.resources import config_dir
+
+    d = config_dir()
+    return d / "cvae" if d is not None and (d / "cvae").is_dir() else None
 
 
 def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) -> CVAEConfig:

@@ -1,0 +1,61 @@
+"""The files that ship with physaug: the configs (``configs/``: pipeline configs, CVAE presets, IK specs, PPO
+configs) and the sample clips (``data/sample/``).
+
+In a wheel they are package data, ``physaug/configs`` and ``physaug/data`` (the repository's ``configs/`` and
+``data/`` folders, mapped into the package by ``setup.py``); in a source checkout run without installing they
+are the repository's folders themselves. Either way :func:`config_dir` and :func:`data_dir` find them, and
+:func:`find_config` turns a shipped config's name (``demo``, ``ik/hdm05_kickLFront1Reps``) into its path.
+"""
+from __future__ import annotations
+
+import importlib.resources
+from pathlib import Path
+
+from physaug.errors import ValidationError
+
+
+def _shipped(name: str) -> Path | None:
+    """``physaug/<name>`` inside the installed package, or the repository's ``<name>/`` for a source checkout."""
+    try:
+        p = Path(str(importlib.resources.files("physaug") / name))
+    except (ModuleNotFoundError, TypeError):  # pragma: no cover - physaug not importable as a package
+        p = None
+    if p is not None and p.is_dir():
+        return p
+    repo = Path(__file__).resolve().parents[2] / name  # src/physaug/resources.py -> the repository root
+    return repo if repo.is_dir() else None
+
+
+def config_dir() -> Path | None:
+    """The folder of the shipped configs (``demo.toml``, ``hdm05.toml``, ``cvae/``, ``ik/``, ``ppo/``)."""
+    return _shipped("configs")
+
+
+def data_dir() -> Path | None:
+    """The folder holding the sample clips (``sample/hdm05``, ``sample/cmu``)."""
+    return _shipped("data")
+
+
+def shipped_configs(kind: str = "") -> list[str]:
+    """Names of the shipped configs under ``configs/<kind>`` (``""``: the pipeline configs), sorted."""
+    d = config_dir()
+    if d is None or not (d / kind).is_dir():
+        return []
+    return sorted(p.stem for p in (d / kind).glob("*.toml"))
+
+
+def find_config(name_or_path: str | Path, kind: str = "", what: str = "config") -> Path:
+    """A config file: an existing path as given, else the shipped ``configs/<kind>/<name>.toml``.
+
+    ``kind`` is ``""`` (pipeline configs), ``"cvae"``, ``"ik"`` or ``"ppo"``. A name that is neither is one
+    :class:`ValidationError` listing the shipped names."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    d = config_dir()
+    if d is not None and p.suffix in ("", ".toml") and len(p.parts) == 1:
+        q = d / kind / f"{p.stem}.toml"
+        if q.is_file():
+            return q
+    avail = ", ".join(shipped_configs(kind)) or "none"
+    raise ValidationError(f"{what} {str(name_or_path)!r}: no such file, and not a shipped name (shipped: {avail})")
