@@ -9,7 +9,7 @@ from setuptools import find_packages, setup
 setup(
     packages=[*find_packages("src"), "physaug.configs", "physaug.data"],
     package_dir={"": "src", "physaug.configs": "configs", "physaug.data": "data"},
-    package_data={"physaug": ["py.typed"], "physaug.configs": ["*.toml", "*/*.toml"],
+    package_data={"physaug": ["py.typed", "__init__.pyi"], "physaug.configs": ["*.toml", "*/*.toml"],
                   "physaug.data": ["sample/*.md", "sample/*/*.asf", "sample/*/*.amc", "sample/*/*.bvh"]},
     include_package_data=False,
 )

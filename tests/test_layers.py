@@ -22,10 +22,14 @@ two names in one layer may not import each other):
 10    ``report``                                  HTML reports
 11    ``batch``                                   the IK and CVAE batch jobs
 12    ``pipeline``                                the whole chain
-13    ``commands``                                one module per subcommand
-14    ``cli``
-15    ``__main__``
+13    ``api``                                     the Python API (``physaug.load``, ``physaug.correct``, ...)
+14    ``commands``                                one module per subcommand
+15    ``cli``
+16    ``__main__``
 ====  =========================================  ===================================================
+
+The package ``__init__`` exports the API's names lazily (a module ``__getattr__`` imports :mod:`physaug.api` by
+name on first use), so importing ``physaug`` loads nothing above it; ``tests/test_package.py`` checks that.
 
 ``physics`` sits below ``evaluate``: the simulation and the correctors track motions, and the scoring of what
 they make (plausibility, recognition) is evaluation, so physics never imports evaluate; evaluate imports nothing
@@ -54,6 +58,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("report",),
     ("batch",),
     ("pipeline",),
+    ("api",),
     ("commands",),
     ("cli",),
     ("__main__",),

@@ -3,6 +3,13 @@
 The shared language is :class:`~physaug.types.Skeleton` and
 :class:`~physaug.types.Motion`; files come in and go out through
 :mod:`physaug.io`; kinematics live in :mod:`physaug.kinematics`.
+
+The Python API (docs/api.md) is exported here and loaded on first use (:mod:`physaug.api`)::
+
+    import physaug
+    m = physaug.load("data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc")
+    new = physaug.augment_ik(m, "hdm05_kickLFront1Reps", n=2)
+    fixed = physaug.correct(new[0]).motion
 """
 import os as _os
 
@@ -24,8 +31,45 @@ if _os.environ.get("PHYSAUG_PORTABLE_NUMERICS", "").strip().lower() in ("1", "tr
     for _k, _v in PORTABLE_NUMERICS.items():
         _os.environ.setdefault(_k, _v)
 
+#: MuJoCo's offscreen rendering (the humanoid's pictures, ``physaug render-sim``) without a display: EGL, unless a
+#: backend is chosen. mujoco reads ``MUJOCO_GL`` when it is first imported, so it is set here, before that.
+if "MUJOCO_GL" not in _os.environ and not _os.environ.get("DISPLAY"):
+    _os.environ["MUJOCO_GL"] = "egl"
+
 from physaug.errors import FormatError, PhysaugError, ValidationError  # noqa: E402
 from physaug.types import Motion, Skeleton  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["Motion", "Skeleton", "FormatError", "PhysaugError", "ValidationError", "__version__"]
+
+#: the API's names, each loaded from :mod:`physaug.api` when first used (``physaug/__init__.pyi`` types them)
+_API = ("load", "save", "augment_ik", "correct", "show", "render_sim", "make_env", "sample_path")
+__all__ = ["Motion", "Skeleton", "FormatError", "PhysaugError", "ValidationError", "__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name in _API:
+        import importlib
+
+        value = getattr(importlib.import_module("physaug.api"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'physaug' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))
+
+
+def _register_gymnasium_env() -> None:
+    """Register ``physaug/Imitation-v0`` with gymnasium (a core dependency; about 0.1 s of import), so that
+    ``gymnasium.make("physaug/Imitation-v0", motion=PATH)`` works after ``import physaug``, or with the id
+    ``"physaug:physaug/Imitation-v0"`` alone. The environment itself loads on ``make``."""
+    try:
+        import gymnasium
+    except ImportError:  # pragma: no cover - a broken install; the env's users get the import error there
+        return
+    if "physaug/Imitation-v0" not in gymnasium.envs.registry:
+        gymnasium.register(id="physaug/Imitation-v0", entry_point="physaug.physics.env:make_imitation_env")
+
+
+_register_gymnasium_env()

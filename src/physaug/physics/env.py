@@ -238,14 +238,42 @@ class ImitationEnv(_EnvBase):
         fall_tol: m, head-height deviation from the reference that ends an episode.
         drift_tol: m, horizontal root deviation that ends an episode.
         max_episode_steps: optional cap on control steps.
+        render_mode: ``"rgb_array"``: :meth:`render` returns the humanoid as MuJoCo draws it, ``[H, W, 3]``
+            ``uint8`` (offscreen; :class:`physaug.humanoid.render.SimRenderer`), ``render_size = (W, H)``.
+
+    Registered with gymnasium as ``physaug/Imitation-v0`` (:func:`make_imitation_env`)::
+
+        env = gymnasium.make("physaug/Imitation-v0", motion="clip.amc", render_mode="rgb_array")
     """
 
-    metadata = {"render_modes": []}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, model: HumanoidModel, references, **kw):
+    def __init__(self, model: HumanoidModel, references, *, render_mode: str | None = None,
+                 render_size: tuple[int, int] = (480, 360), **kw):
         kw.pop("nthread", None)
+        if render_mode not in (None, "rgb_array"):
+            raise ValidationError(f"imitation env: render_mode {render_mode!r} (supported: 'rgb_array')")
         self._core = _Core(model, references, 1, nthread=1, backend="serial", **kw)
         self.observation_space, self.action_space = _spaces()
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=int(round(self._core.control_hz)))
+        self._render_size = (int(render_size[0]), int(render_size[1]))
+        self._renderer = None
+
+    def render(self):
+        """The humanoid now, ``[H, W, 3]`` ``uint8`` (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            from physaug.humanoid.render import SimRenderer
+
+            self._renderer = SimRenderer(self._core.model.xml, *self._render_size)
+        return self._renderer.frame(self.qpos)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
     @property
     def core(self) -> _Core:
@@ -313,3 +341,24 @@ class BatchedImitationEnv(_VectorEnv):
 
     def close(self, **kw):
         self._core.sim.close()
+
+
+ENV_ID = "physaug/Imitation-v0"  #: the gymnasium id (registered by ``import physaug``)
+
+
+def make_imitation_env(motion, *, skeleton=None, render_mode: str | None = None, control_hz: float = 30.0,
+                       feet: str = "contact", **kw) -> ImitationEnv:
+    """The imitation env of one motion (a :class:`~physaug.types.Motion` or a file: ``.amc`` with its ASF,
+    ``.bvh``, ``.npz``): a humanoid built for its skeleton tracks its reference at ``control_hz`` (``feet`` as
+    :meth:`physaug.humanoid.mapping.Retargeter.to_reference`). ``kw``: those of :class:`ImitationEnv`.
+    ``gymnasium.make(ENV_ID, motion=...)`` calls this."""
+    from physaug.humanoid import Retargeter, build_humanoid
+    from physaug.types import Motion
+
+    if not isinstance(motion, Motion):
+        from physaug.io import load_motion
+
+        motion = load_motion(motion, skeleton=skeleton)
+    hum = build_humanoid(motion.skeleton)
+    ref = Retargeter(hum, motion.skeleton).to_reference(motion, fps=control_hz, feet=feet)
+    return ImitationEnv(hum, ref, render_mode=render_mode, control_hz=control_hz, **kw)
