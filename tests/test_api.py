@@ -138,6 +138,29 @@ def test_render_sim_draws_the_humanoid_where_it_stands(corrected, tmp_path):
         physaug.render_sim(KICK, tmp_path / "x.gif")
 
 
+def test_the_report_embeds_the_simulated_humanoid_of_a_clip_with_a_record(corrected, tmp_path):
+    import shutil
+
+    import imageio.v3 as iio
+
+    from physaug.viz.sim import report_figures
+
+    d, _, rec = corrected
+    run = tmp_path / "run"
+    (run / "corrected" / "ik" / "sim").mkdir(parents=True)
+    rows = [{"method": "ik", "output": "kickLFront1Reps/none.amc", "label": "kickLFront1Reps"},
+            {"method": "ik", "output": "kickLFront1Reps/" + KICK.name, "label": "kickLFront1Reps"}]
+    assert report_figures(run, rows, tmp_path / "report") == []  # no corrected clip there yet
+    for suf in (".amc", ".asf"):
+        shutil.copy(d / "sub" / (KICK.stem + suf), run / "corrected" / "ik" / (KICK.stem + suf))
+    assert report_figures(run, rows, tmp_path / "report") == []  # a clip without its simulation
+    rec.save(run / "corrected" / "ik" / "sim" / (KICK.stem + ".npz"))
+    figs = report_figures(run, rows, tmp_path / "report", size=(96, 72), fps=5)
+    assert figs == [("simulated.gif", f"kickLFront1Reps: {KICK.name} as simulated (MuJoCo), beside its input "
+                                      "(green)")]
+    assert iio.imread(tmp_path / "report" / "simulated.gif", index=None).shape[1:3] == (72, 96)
+
+
 def test_the_env_is_registered_and_passes_the_gymnasium_checker():
     import gymnasium
     from gymnasium.utils.env_checker import check_env

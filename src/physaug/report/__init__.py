@@ -216,6 +216,8 @@ def write_report(ctx: Any) -> Path:
     kept_rows = [r for r in ds if r.get("kept")]
     # show kept motions; with none kept, show corrected ones anyway (the report says which)
     ex = _examples(ctx, out, kept_rows or cor, ctx.cfg.report.examples, ctx.cfg.report.fps)
+    from physaug.viz.sim import report_figures  # the simulated humanoid of one clip (physaug render-sim)
+    ex += report_figures(ctx.out, kept_rows or cor, out)
     run_info = ctx.out / "run.json"
     versions = json.loads(run_info.read_text()).get("versions", {}) if run_info.exists() else {}
     parts = [

@@ -227,3 +227,34 @@ def render_sim(clip: str | Path, out: str | Path, *, beside_input: bool = False,
     finally:
         renderer.close()
     return out
+
+
+def report_figures(run_out: Path, rows: list[dict], dest: Path, *, size: tuple[int, int] = (320, 240),
+                   fps: float = 15.0) -> list[tuple[str, str]]:
+    """For ``physaug augment``'s report: the simulated humanoid of the first of ``rows`` (dataset manifest rows)
+    whose corrected clip ``run_out/corrected/<method>/<name>`` has a simulation record, beside its input, as
+    ``dest/simulated.gif``. Returns ``[(file name, caption)]``, empty when no clip has a record. Never raises:
+    a picture must not break the report."""
+    import logging
+
+    log = logging.getLogger("physaug.report")
+    for r in rows:
+        clip = Path(run_out) / "corrected" / str(r.get("method")) / Path(str(r.get("output"))).name
+        try:
+            if not clip.is_file():
+                continue
+            sim_record_path(clip)
+        except FormatError:
+            continue
+        name, caption = "simulated.gif", f"{r.get('label')}: {clip.name} as simulated (MuJoCo)"
+        try:
+            try:
+                render_sim(clip, Path(dest) / name, beside_input=True, fps=fps, size=size)
+                caption += ", beside its input (green)"
+            except FormatError:  # the input it names is not there: the humanoid alone
+                render_sim(clip, Path(dest) / name, fps=fps, size=size)
+        except Exception as e:  # noqa: BLE001
+            log.warning("report: the simulated humanoid of %s not rendered: %s", clip, e)
+            return []
+        return [(name, caption)]
+    return []
