@@ -26,7 +26,7 @@ Prints ``name: value`` lines:
 Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd, bk, dg, mm takes
 with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's; ``--spec`` another spec), or kicks
 sampled from a CVAE trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ...
---holdout tr``).
+--heldout tr``).
 Usage: python benchmarks/ppo.py [--quick] [--sb3] [--no-throughput] [--run DIR | --minutes 60]
                                 [--source ik|cvae --cvae MODEL] [--spec SPEC]
 """

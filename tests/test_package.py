@@ -77,13 +77,15 @@ def test_a_wheel_installed_elsewhere_runs_correct_and_a_shipped_config(tmp_path)
     r = _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)])
     assert r.returncode == 0, r.stderr
     py = venv / "bin" / "python"
-    site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"]).stdout.strip())
-    (site / "deps_of_the_test.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")  # numpy, mujoco, ...
-    r = _run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)])
+    env = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "HOME": str(tmp_path), "MUJOCO_GL": "egl"}  # no PYTHONPATH
+    r = _run([str(py), "-m", "pip", "install", "-q", "--no-deps", "--no-index", str(wheel)], env=env)
     assert r.returncode == 0, r.stderr
+    # then this interpreter's packages (numpy, mujoco, ...) on the new environment's path, after physaug's own
+    site = Path(_run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                     env=env).stdout.strip())
+    (site / "zz_deps_of_the_test.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     work = tmp_path / "elsewhere"
     work.mkdir()
-    env = {"PATH": f"{venv / 'bin'}:/usr/bin:/bin", "HOME": str(tmp_path), "MUJOCO_GL": "egl"}
     r = _run([str(py), "-c", "import physaug, physaug.resources as r; print(physaug.__file__); "
                              "print(r.config_dir()); print(r.data_dir())"], cwd=work, env=env)
     assert r.returncode == 0, r.stderr

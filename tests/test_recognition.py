@@ -130,8 +130,8 @@ def test_cli_evaluate_generation(sample_dir, tmp_path, capsys):
         rel = f"{m.label}/{p.stem}.npz"
         save_motion(m, gen / rel)
         man.append({"id": rel, "path": rel, "label": m.label})
-    rc = main(["evaluate-generation", "--data", str(sample_dir / "hdm05"), "--classes", "kickLFront1Reps",
-               "grabHighR", "--holdout", "tr", "--generated", f"copies={gen}", "--epochs", "1", "--quiet",
+    rc = main(["evaluate-generation", "--data", str(sample_dir / "hdm05"), "--classes",
+               "kickLFront1Reps,grabHighR", "--heldout", "tr", "--generated", f"copies={gen}", "--epochs", "1", "--quiet",
                "--out", str(tmp_path / "ev"), "--recogniser", str(tmp_path / "rec.pt")])
     assert rc == 0
     out = capsys.readouterr().out

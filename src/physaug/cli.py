@@ -68,6 +68,31 @@ def _command_modules():
     return sorted(mods, key=lambda m: getattr(m, "ORDER", 100))
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Defaults where they say something (not "(default: None)" nor on required options or flags), and one
+    name per option: the old spellings (:data:`physaug.commands.OLD_SPELLINGS`) stay accepted but unlisted."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        h = action.help or ""
+        d = action.default
+        if action.required or d is None or d is False or d == [] or d == argparse.SUPPRESS or "default" in h:
+            return h
+        return super()._get_help_string(action)
+
+    def _format_action_invocation(self, action: argparse.Action) -> str:
+        from physaug.commands import OLD_SPELLINGS
+
+        shown = [s for s in action.option_strings if s not in OLD_SPELLINGS]
+        if len(shown) == len(action.option_strings):
+            return super()._format_action_invocation(action)
+        saved = action.option_strings
+        action.option_strings = shown
+        try:
+            return super()._format_action_invocation(action)
+        finally:
+            action.option_strings = saved
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="physaug",
@@ -87,7 +112,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     for mod in _command_modules():
         sp = sub.add_parser(mod.NAME, help=mod.HELP, description=getattr(mod, "DESCRIPTION", mod.HELP),
-                            formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+                            formatter_class=HelpFormatter)
         mod.add_arguments(sp)
         sp.set_defaults(_run=mod.run)
     return p

@@ -26,7 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override any config value, e.g. --set ik.n_per_source=2 (repeatable)")
     p.add_argument("--stop-after", choices=("sources", "ik", "cvae", "correct", "dataset"),
                    help="stop after this stage (a later run resumes)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    from physaug.commands import add_quiet
+
+    add_quiet(p)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -45,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         if flag is not None:
             over[key] = flag
     cfg = load_config(args.config, over)
-    ctx = run_pipeline(cfg, progress=not args.no_progress, stop_after=args.stop_after)
+    ctx = run_pipeline(cfg, progress=not args.quiet, stop_after=args.stop_after)
     st = ctx.stats
     print(f"augment: {len(ctx.sources)} sources, {st.get('ik', {}).get('written', 0)} IK, "
           f"{st.get('cvae', {}).get('written', 0)} CVAE, {st.get('corrected', {}).get('success', 0)}/"

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         return {"path": item.name, "skeleton": m.skeleton.name, "fps": m.fps}
 
     with open_batch(out, wait=args.wait) as batch:
-        tally, written = run_jobs(batch, [job], progress=False, desc="augment-cvae", check=check)
+        tally, written = run_jobs(batch, [job], progress=not args.quiet, desc="augment-cvae", check=check)
         atomic_write_json(out / f"augment_cvae_{args.label}_s{args.seed}.json",
                           {"args": {k: v for k, v in vars(args).items() if not k.startswith("_")},
                            "model_epoch": b.epoch, "model_config": b.config, "format": fmt, "fps": fps,

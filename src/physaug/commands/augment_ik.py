@@ -37,7 +37,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-verify", action="store_true", help="do not read each written file back to measure "
                                                              "its keyframe error")
     add_batch_arguments(p)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +85,7 @@ def run(args: argparse.Namespace) -> int:
         write_run_info(out, {"command": NAME, "spec": spec.to_dict(), "files": list(args.files), "n": args.n,
                              "seed": args.seed, "format": args.format, "keep_dofs": args.keep_dofs,
                              "skeleton": args.skeleton})
-        tally, written = run_jobs(batch, jobs, progress=not args.no_progress, desc="augment-ik", check=check, log=log)
+        tally, written = run_jobs(batch, jobs, progress=not args.quiet, desc="augment-ik", check=check, log=log)
     print(f"augment-ik: {written} written, {tally.skipped} already done, {tally.rejected + tally.failed} failed "
           f"-> {out}/ (keyframe error max {worst[0] * 1e3:.4f} mm, {clamped[0]} targets clamped to reach)")
     print(tally.line("augment-ik", out))

@@ -14,28 +14,31 @@ ORDER = 70
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from physaug.commands import add_classes, add_heldout, add_quiet, tuning_group
+
     p.add_argument("--data", required=True, help="folder of real clips (e.g. shared/data/hdm05/cut)")
     p.add_argument("--out", required=True, help="output folder (prediction.md/.csv/.json/.png, config.json, runs/)")
-    p.add_argument("--heldout", default="tr",
-                   help="held-out actor(s), comma-separated, or 'all' for every leave-one-actor-out fold")
+    add_heldout(p, default="tr", metavar="A1,A2,...|all",
+                help="held-out actor(s), comma-separated, or 'all' for every leave-one-actor-out fold")
     p.add_argument("--sets", default="real,noise",
                    help="training sets: real, noise, NAME=DIR[+DIR...] (augmented folders with a manifest.tsv; "
                         "'{heldout}' in DIR is the fold's actor), e.g. real,noise,ik=A,cvae=B,ikcvae=A+B,physics=C")
     p.add_argument("--predictors", default="gru,mlp", help="comma-separated: gru, mlp (zero velocity is always added)")
     p.add_argument("--seeds", default="0,1,2", help="comma-separated seeds")
-    p.add_argument("--classes", help="comma-separated classes (default: the six MotionAug classes)")
-    p.add_argument("--steps", type=int, help="max optimiser steps per run (default 1500; --quick 60)")
-    p.add_argument("--batch", type=int, help="batch size (default 64)")
-    p.add_argument("--gru-hidden", type=int, help="GRU units (default 256; Martinez used 1024)")
-    p.add_argument("--mlp-blocks", type=int, help="siMLPe MLP blocks (default 8)")
-    p.add_argument("--noise-on", choices=["inputs", "sequence"], help="noise set: perturb observed frames only "
-                   "(default) or the whole window")
-    p.add_argument("--real-fraction", type=float,
-                   help="share of each batch drawn from real windows in augmented sets (default: uniform over the union)")
-    p.add_argument("--jobs", type=int, default=1, help="parallel runs (each with one torch thread)")
-    p.add_argument("--threads", type=int, help="torch threads per run when --jobs 1 (default 1)")
+    add_classes(p, "classes, comma-separated (default: the six MotionAug classes)")
     p.add_argument("--quick", action="store_true", help="tiny smoke run: 1 seed, small models, 60 steps")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet(p)
+    t = tuning_group(p, "training settings of the predictors")
+    t.add_argument("--steps", type=int, help="max optimiser steps per run (default 1500; --quick 60)")
+    t.add_argument("--batch", type=int, help="batch size (default 64)")
+    t.add_argument("--gru-hidden", type=int, help="GRU units (default 256; Martinez used 1024)")
+    t.add_argument("--mlp-blocks", type=int, help="siMLPe MLP blocks (default 8)")
+    t.add_argument("--noise-on", choices=["inputs", "sequence"], help="noise set: perturb observed frames only "
+                   "(default) or the whole window")
+    t.add_argument("--real-fraction", type=float,
+                   help="share of each batch drawn from real windows in augmented sets (default: uniform over the union)")
+    t.add_argument("--jobs", type=int, default=1, help="parallel runs (each with one torch thread)")
+    t.add_argument("--threads", type=int, help="torch threads per run when --jobs 1 (default 1)")
 
 
 def config_from_args(args: argparse.Namespace):
@@ -65,7 +68,7 @@ def config_from_args(args: argparse.Namespace):
     seeds = ints(args.seeds, "--seeds")
     if args.quick and args.seeds == "0,1,2":
         seeds = [0]
-    classes = [c for c in (args.classes.split(",") if args.classes else SIX_CLASSES) if c]
+    classes = list(args.classes or SIX_CLASSES)
     if args.heldout == "all":
         from physaug.io.datasets import scan
 

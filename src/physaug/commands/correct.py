@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from physaug.commands import add_batch_arguments
+from physaug.commands import add_batch_arguments, add_input_limits, tuning_group
 
 NAME = "correct"
 HELP = "correct motions by physics: a simulated humanoid tracks them with a sampling-based MPC (no training)"
@@ -32,36 +32,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="local worker processes (the physics threads are split among them); with "
                         "--ray-address local: Ray CPUs")
     p.add_argument("--seed", type=int, default=0, help="random seed (clip seeds mix it with the file name)")
-    p.add_argument("--fps", type=float, default=30.0, help="control rate (Hz); the corrected motions are written at the source's frame rate")
-    p.add_argument("--sim-hz", type=float, default=240.0, help="physics rate (Hz)")
-    p.add_argument("--format", choices=["same", "amc", "bvh", "npz"], default="same", help="output format")
-    p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
-    p.add_argument("--drop-first", choices=["auto", "yes", "no"], default="auto",
-                   help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
-    # defaults: MPCConfig's (tests/test_correct.py checks that they agree)
-    p.add_argument("--samples", type=int, default=32, help="MPC rollouts per replanning")
-    p.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
-    p.add_argument("--replan-every", type=int, default=1, help="control steps executed per plan (2 is twice as fast)")
-    p.add_argument("--sigma", type=float, default=0.06, help="knot noise (rad)")
-    p.add_argument("--retries", type=int, default=6,
-                   help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "
-                        "many times per clip (0: never)")
-    p.add_argument("--threads", type=int, default=2, help="mujoco.rollout threads")
-    p.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
-    p.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
-                   help="reference feet: flattened and put on the floor in stance (contact, default) or as the "
-                        "source's foot joints with one global floor offset (source)")
-    p.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE", dest="knobs",
-                   help="any other MPCConfig knob (docs/correct.md, 'Knobs'), the value in JSON; repeatable, e.g. "
-                        "--set prune_steps=[] (no pruning of the samples: ~1.3-1.5x slower) or --set w_body=100 --set sigma=0.12")
     p.add_argument("--input-floor", type=float, metavar="M",
                    help="height (m, up axis) of the floor the inputs were captured on, where it is known: 0 for "
                         "HDM05 and CMU (checked against their C3D markers). The manifest and report then also score "
                         "input and output against the floor each stands on (before_real_floor / after_real_floor)")
     p.add_argument("--drop-failed", action="store_true",
                    help="write no file for a clip that is not a success (default: NAME.failed.EXT)")
-    add_batch_arguments(p, limits=True)
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--format", choices=["same", "amc", "bvh", "npz"], default="same", help="output format")
+    p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
+    p.add_argument("--drop-first", choices=["auto", "yes", "no"], default="auto",
+                   help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
+    add_batch_arguments(p)
+    t = tuning_group(p, "the corrector's settings (docs/correct.md); the defaults are the benchmarked ones")
+    t.add_argument("--fps", type=float, default=30.0, help="control rate (Hz); the corrected motions are written at the source's frame rate")
+    t.add_argument("--sim-hz", type=float, default=240.0, help="physics rate (Hz)")
+    # defaults: MPCConfig's (tests/test_correct.py checks that they agree)
+    t.add_argument("--samples", type=int, default=32, help="MPC rollouts per replanning")
+    t.add_argument("--horizon", type=int, default=10, help="MPC horizon (control steps)")
+    t.add_argument("--replan-every", type=int, default=1, help="control steps executed per plan (2 is twice as fast)")
+    t.add_argument("--sigma", type=float, default=0.06, help="knot noise (rad)")
+    t.add_argument("--retries", type=int, default=6,
+                   help="after a failure, go back 1.5 s and replan with fresh noise and 64 samples, at most this "
+                        "many times per clip (0: never)")
+    t.add_argument("--threads", type=int, default=2, help="mujoco.rollout threads")
+    t.add_argument("--no-feedforward", action="store_true", help="no mj_inverse feed-forward")
+    t.add_argument("--reference-feet", choices=["contact", "source"], default="contact",
+                   help="reference feet: flattened and put on the floor in stance (contact, default) or as the "
+                        "source's foot joints with one global floor offset (source)")
+    t.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE", dest="knobs",
+                   help="any other MPCConfig knob (docs/correct.md, 'Knobs'), the value in JSON; repeatable, e.g. "
+                        "--set prune_steps=[] (no pruning of the samples: ~1.3-1.5x slower) or --set w_body=100 --set sigma=0.12")
+    add_input_limits(p)
 
 
 def parse_knobs(items) -> dict:
@@ -92,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     drop = {"auto": None, "yes": True, "no": False}[args.drop_first]
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
-                        progress=not args.no_progress, policy=args.policy, input_floor=args.input_floor,
+                        progress=not args.quiet, policy=args.policy, input_floor=args.input_floor,
                         limits=input_limits(args), drop_failed=args.drop_failed, wait=args.wait)
     tally = res["tally"]
     print(f"correct: {res['written']} corrected here, {res['rejected']} rejected here (report.md)")

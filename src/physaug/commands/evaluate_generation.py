@@ -10,16 +10,18 @@ ORDER = 42
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from physaug.commands import add_classes, add_heldout, add_quiet
+
     p.add_argument("--data", required=True, help="folder of real motion files (e.g. HDM05 cut/)")
-    p.add_argument("--classes", nargs="+", required=True, metavar="C")
-    p.add_argument("--holdout", required=True, help="held-out actor (not used to train the recogniser), e.g. tr")
+    add_classes(p, "action classes to evaluate", required=True)
+    add_heldout(p, "held-out actor (not used to train the recogniser), e.g. tr", required=True)
     p.add_argument("--generated", nargs="*", default=[], metavar="NAME=DIR",
                    help="generated sets: folders with a manifest.jsonl (NAME= optional)")
     p.add_argument("--recogniser", help="recogniser file: loaded if it exists, else trained and saved there")
     p.add_argument("--epochs", type=int, help="recogniser training epochs (default 12)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", help="folder for metrics.json")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_quiet(p)
 
 
 def print_metrics(res: dict) -> None:
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         name = name or Path(d).name
         sets[name] = load_set(d, args.classes)
     cfg = RecogniserConfig(seed=args.seed, **({"epochs": args.epochs} if args.epochs else {}))
-    res = evaluate_generation(args.data, args.classes, args.holdout, sets, recogniser=args.recogniser, cfg=cfg,
+    res = evaluate_generation(args.data, args.classes, args.heldout, sets, recogniser=args.recogniser, cfg=cfg,
                               out=args.out, seed=args.seed, progress=not args.quiet)
     print_metrics(res)
     return 0

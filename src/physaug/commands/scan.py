@@ -9,10 +9,12 @@ ORDER = 15
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from physaug.commands import add_classes, add_heldout
+
     p.add_argument("folder", metavar="DIR", help="folder of HDM05 cut files or CMU files (searched recursively)")
-    p.add_argument("--classes", help="comma-separated class labels to keep")
+    add_classes(p, "class labels to keep, comma-separated")
     p.add_argument("--cmu-index", help="CMU trial index CSV to label CMU files (cmu_motion_index.csv)")
-    p.add_argument("--heldout", help="actor to hold out: print the train/test sizes of that split")
+    add_heldout(p, "actor to hold out: print the train/test sizes of that split")
     p.add_argument("--out", help="write the table as TSV here (default: print it)")
 
 
@@ -21,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
 
     from physaug.io.datasets import leave_one_actor_out, scan, write_table
 
-    classes = [c.strip() for c in args.classes.split(",")] if args.classes else None
+    classes = args.classes or None
     clips = scan(args.folder, classes=classes, cmu_index=args.cmu_index)
     if args.out:
         write_table(clips, args.out)

@@ -57,6 +57,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="camera azimuth about the up axis, 0 = looking from +Z (default: chosen per motion)%(default).0s")
     p.add_argument("--elev", type=float, default=15.0, metavar="DEG", help="camera elevation above the ground")
     p.add_argument("--no-shadows", action="store_true", help="do not draw floor shadows%(default).0s")
+    from physaug.commands import add_quiet
+
+    add_quiet(p)
     p.add_argument("--targets", nargs="+", metavar="MANIFEST",
                    help="manifest.jsonl files of augment-ik: each FILE named in a row's 'output' gets its "
                         "target p_key drawn as a dot in its colour (the paper's Fig. 9)%(default).0s")
@@ -129,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out} ({sheet.shape[1]}x{sheet.shape[0]} contact sheet, {time.perf_counter() - t0:.1f} s)")
     else:
         size = args.size or ((min(400 * n, 1600), 480) if side else (640, 480))
-        save_animation(motions, out, size=size, progress=True, **kw)
+        save_animation(motions, out, size=size, progress=not args.quiet, **kw)
         log.debug("drew %s in %.2f s", out, time.perf_counter() - t0)
         print(f"wrote {out} ({size[0]}x{size[1]} at {args.fps:g} fps, {time.perf_counter() - t0:.1f} s)")
     return 0

@@ -9,18 +9,21 @@ ORDER = 40
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from physaug.commands import add_classes, add_heldout, add_quiet, comma_list, tuning_group
+
     p.add_argument("--data", required=True, help="folder of motion files (e.g. HDM05 cut/)")
-    p.add_argument("--classes", nargs="+", required=True, metavar="C", help="action classes to learn")
+    add_classes(p, "action classes to learn", required=True)
     p.add_argument("--out", required=True, help="output folder (checkpoint.pt, model.pt, config.json, log.jsonl)")
-    p.add_argument("--holdout", action="append", default=[], metavar="ACTOR",
-                   help="actor to leave out of training (repeatable), e.g. tr")
+    add_heldout(p, "actors to leave out of training, comma-separated, e.g. tr", type=comma_list, default=[],
+                metavar="A1,A2,...", action="extend")
     p.add_argument("--config", default="fast", help="preset name (paper, fast, tiny) or a TOML file")
-    p.add_argument("--epochs", type=int, help="override the preset's epochs")
     p.add_argument("--seed", type=int, help="override the preset's seed")
-    p.add_argument("--no-discriminators", action="store_true", help="ablation: L = L_recon + L_prior only")
-    p.add_argument("--threads", type=int, help="torch threads (default: the preset's)")
     p.add_argument("--no-resume", action="store_true", help="start over even if out/checkpoint.pt exists")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet(p)
+    t = tuning_group(p, "override the preset's settings")
+    t.add_argument("--epochs", type=int, help="override the preset's epochs")
+    t.add_argument("--no-discriminators", action="store_true", help="ablation: L = L_recon + L_prior only")
+    t.add_argument("--threads", type=int, help="torch threads (default: the preset's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config, epochs=args.epochs, seed=args.seed, threads=args.threads,
                       discriminators=False if args.no_discriminators else None)
     clips = scan(args.data, classes=args.classes)
-    clips = [c for c in clips if c.actor not in set(args.holdout)]
+    clips = [c for c in clips if c.actor not in set(args.heldout)]
     missing = sorted(set(args.classes) - {c.label for c in clips})
     if missing:
         raise ValidationError(f"--classes: no clips of {missing} under {args.data}")

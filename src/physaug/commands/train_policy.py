@@ -19,6 +19,8 @@ ORDER = 62
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    from physaug.commands import add_quiet, tuning_group
+
     p.add_argument("files", nargs="*", metavar="FILE", help="source motions (clips / IK sources)")
     p.add_argument("--source", choices=["ik", "cvae", "clips"], default="ik", help="motion source")
     p.add_argument("--spec", help="IK class spec (TOML), e.g. configs/ik/hdm05_kickLFront1Reps.toml (--source ik)")
@@ -27,18 +29,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval", nargs="*", default=[], metavar="FILE", help="held-out motions tracked during training")
     p.add_argument("--config", help="training config (TOML), e.g. configs/ppo/hdm05_kick.toml")
     p.add_argument("--out", required=True, help="output folder (resumed from when it holds ckpt.pt)")
-    p.add_argument("--steps", type=int, help="total environment steps (overrides the config)")
     p.add_argument("--minutes", type=float, help="stop after this much training wall time")
-    p.add_argument("--envs", type=int, help="environments (overrides the config)")
-    p.add_argument("--threads", type=int, help="physics threads (overrides the config)")
     p.add_argument("--seed", type=int, help="seed (overrides the config)")
-    p.add_argument("--residual-force", action="store_true",
-                   help="MotionAug's residual force on the root (off by default: it makes motions less physical)")
-    p.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=None,
-                   help="add the reference's inverse-dynamics feed-forward to the PD targets (default: the config's)")
     p.add_argument("--skeleton", help="ASF file for AMC inputs (default: found beside each AMC)")
     p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint in --out")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_quiet(p)
+    t = tuning_group(p, "override the training config's settings")
+    t.add_argument("--steps", type=int, help="total environment steps (overrides the config)")
+    t.add_argument("--envs", type=int, help="environments (overrides the config)")
+    t.add_argument("--threads", type=int, help="physics threads (overrides the config)")
+    t.add_argument("--residual-force", action="store_true",
+                   help="MotionAug's residual force on the root (off by default: it makes motions less physical)")
+    t.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=None,
+                   help="add the reference's inverse-dynamics feed-forward to the PD targets (default: the config's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
                          skeleton=motions[0].skeleton if motions else None, feet=cfg.actuation.reference_feet)
     ev = ClipSource.from_motions(hum, [load_motion(f, skeleton=args.skeleton) for f in args.eval],
                                  fps=cfg.actuation.control_hz, feet=cfg.actuation.reference_feet).refs if args.eval else None
-    s = train(src, args.out, cfg, eval_refs=ev, resume=not args.fresh, progress=not args.no_progress,
+    s = train(src, args.out, cfg, eval_refs=ev, resume=not args.fresh, progress=not args.quiet,
               describe=src.describe())
     best = s["best_eval_mean_reward"]
     print(f"train-policy: {s['iterations']} iterations, {s['env_steps']} env steps, {s['wall_s'] / 60:.1f} min"
