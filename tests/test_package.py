@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+import physaug
 from physaug.errors import ValidationError
 from physaug.resources import config_dir, data_dir, find_config, shipped_configs
 
@@ -73,6 +74,7 @@ def test_a_wheel_installed_elsewhere_runs_correct_and_a_shipped_config(tmp_path)
               "-w", str(wh)])
     assert r.returncode == 0, r.stderr
     wheel = next(wh.glob("physaug-*.whl"))
+    assert wheel.name.startswith(f"physaug-{physaug.__version__}-")  # the one version, read by pyproject.toml
     venv = tmp_path / "venv"
     r = _run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)])
     assert r.returncode == 0, r.stderr
