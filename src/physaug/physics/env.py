@@ -215,7 +215,7 @@ def _spaces():
     return obs, act
 
 
-try:  # gymnasium is an optional dependency (physaug[physics])
+try:  # gymnasium is a core dependency; without it the module still imports (the env classes then fail)
     import gymnasium as _gym
     from gymnasium.vector import AutoresetMode as _AutoresetMode
     from gymnasium.vector import VectorEnv as _VectorEnv
