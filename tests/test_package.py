@@ -44,6 +44,15 @@ def test_a_missing_extra_is_one_line_naming_its_install():
                      "pip install 'physaug[learn]'"], r.stderr
 
 
+def test_augment_says_it_needs_the_learn_extra_before_writing_anything(tmp_path):
+    code = ("import sys; sys.modules['torch'] = None\n"
+            "from physaug.cli import main\nsys.exit(main(sys.argv[1:]))")
+    r = _run([sys.executable, "-c", code, "augment", "--config", "demo", "--out", str(tmp_path / "aug")], cwd=ROOT)
+    assert r.returncode == 1 and r.stderr.strip().splitlines() == [
+        "physaug augment: error: this needs torch, which is not installed: pip install 'physaug[learn]'"], r.stderr
+    assert not (tmp_path / "aug").exists()
+
+
 def test_a_command_whose_module_fails_to_import_keeps_its_name():
     code = ("import sys; sys.modules['physaug.commands.scan'] = None\n"
             "from physaug.cli import main\nsys.exit(main(sys.argv[1:]))")

@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
         if flag is not None:
             over[key] = flag
     cfg = load_config(args.config, over)
+    _check_learn_extra(cfg)
     ctx = run_pipeline(cfg, progress=not args.quiet, stop_after=args.stop_after)
     st = ctx.stats
     print(f"augment: {len(ctx.sources)} sources, {st.get('ik', {}).get('written', 0)} IK, "
@@ -56,3 +57,14 @@ def run(args: argparse.Namespace) -> int:
     if (ctx.out / "report" / "index.html").exists():
         print(f"report: {ctx.out / 'report' / 'index.html'}")
     return 0
+
+
+def _check_learn_extra(cfg) -> None:
+    """The CVAE stage, the recogniser filter and the PPO corrector need torch: say so before anything is written."""
+    import importlib.util
+
+    needs = [what for what, on in (("cvae", cfg.cvae.enabled), ("filter.recogniser", cfg.filter.recogniser),
+                                   ("correct.method = 'ppo'", cfg.correct.method == "ppo")) if on]
+    if needs and importlib.util.find_spec("torch") is None:
+        raise ModuleNotFoundError(f"{', '.join(needs)} need torch", name="torch")
+
