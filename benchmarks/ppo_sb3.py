@@ -196,6 +196,11 @@ def main() -> None:
     ap.add_argument("--envs", type=int, help="environments (default: the config's)")
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml")
     args = ap.parse_args()
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
+        print("sb3: not installed (pip install 'physaug[bench]'); nothing measured")
+        return
 
     from physaug.humanoid import build_humanoid
     from physaug.physics.ppo.train import load_config
