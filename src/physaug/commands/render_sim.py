@@ -27,9 +27,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", required=True, metavar="PATH", help="output video: .mp4 or .gif%(default).0s")
     p.add_argument("--beside-input", action="store_true", help="draw the input skeleton beside the humanoid")
     p.add_argument("--fps", type=float, default=30.0, help="output frame rate (at most the clip's)")
-    p.add_argument("--size", type=_size, default=(480, 360), metavar="WxH", help="frame size in pixels")
-    p.add_argument("-q", "--quiet", "--no-progress", dest="quiet", action="store_true",
-                   help="no progress bar%(default).0s")
+    p.add_argument("--size", type=_size, default=(480, 360), metavar="WxH", help="frame size in pixels (default 480x360)")
+    from physaug.commands import add_quiet
+
+    add_quiet(p, "progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
