@@ -31,6 +31,7 @@ def test_shipped_configs_are_found_by_name():
     assert find_config(str(given)) == given  # a path is taken as it is
     with pytest.raises(ValidationError, match=r"'nosuch'.*shipped: demo, hdm05"):
         find_config("nosuch")
+    assert find_config("gone/demo.toml") == Path("gone/demo.toml")  # a path: its reader says it is not found
 
 
 def test_a_missing_extra_is_one_line_naming_its_install():

@@ -45,17 +45,17 @@ def shipped_configs(kind: str = "") -> list[str]:
 
 
 def find_config(name_or_path: str | Path, kind: str = "", what: str = "config") -> Path:
-    """A config file: an existing path as given, else the shipped ``configs/<kind>/<name>.toml``.
+    """A config file: a path as given (``x.toml``, ``dir/x``: its reader reports a missing file), or a bare name
+    (``demo``), the shipped ``configs/<kind>/<name>.toml``.
 
-    ``kind`` is ``""`` (pipeline configs), ``"cvae"``, ``"ik"`` or ``"ppo"``. A name that is neither is one
-    :class:`ValidationError` listing the shipped names."""
+    ``kind`` is ``""`` (pipeline configs), ``"cvae"``, ``"ik"`` or ``"ppo"``. A bare name that is neither a file nor
+    shipped is one :class:`ValidationError` listing the shipped names."""
     p = Path(name_or_path)
-    if p.is_file():
+    if p.is_file() or p.suffix or len(p.parts) != 1:
         return p
     d = config_dir()
-    if d is not None and p.suffix in ("", ".toml") and len(p.parts) == 1:
-        q = d / kind / f"{p.stem}.toml"
-        if q.is_file():
-            return q
+    q = d / kind / f"{p.name}.toml" if d is not None else None
+    if q is not None and q.is_file():
+        return q
     avail = ", ".join(shipped_configs(kind)) or "none"
     raise ValidationError(f"{what} {str(name_or_path)!r}: no such file, and not a shipped name (shipped: {avail})")
