@@ -34,6 +34,20 @@ def test_shipped_configs_are_found_by_name():
     assert find_config("gone/demo.toml") == Path("gone/demo.toml")  # a path: its reader says it is not found
 
 
+def test_the_demo_uses_the_shipped_models():
+    pytest.importorskip("torch")
+    from physaug.augment.cvae.sample import load_model
+    from physaug.evaluate.recognition import Recogniser
+    from physaug.pipeline import load_config
+    from physaug.resources import models_dir
+
+    cfg = load_config("demo")
+    assert cfg.path(cfg.cvae.model) == models_dir() / "demo_cvae.pt"
+    assert cfg.path(cfg.filter.recogniser_model) == models_dir() / "demo_recogniser.pt"
+    assert set(load_model(cfg.path(cfg.cvae.model)).classes) == set(cfg.data.classes)
+    assert set(Recogniser.load(cfg.path(cfg.filter.recogniser_model)).classes) == set(cfg.data.classes)
+
+
 def test_a_missing_extra_is_one_line_naming_its_install():
     # torch made unimportable the way a missing package is: `import torch` raises ModuleNotFoundError
     code = ("import sys; sys.modules['torch'] = None\n"
@@ -78,7 +92,7 @@ def test_import_physaug_stays_light():
 def test_a_wheel_installed_elsewhere_runs_correct_and_a_shipped_config(tmp_path):
     """Build the wheel, install it (no dependencies, no index) into a fresh venv that sees this interpreter's
     packages, and run from a folder outside the repository: `correct` on a shipped sample clip, and `augment`
-    with the shipped `demo` config (its CVAE preset and IK specs come from the package)."""
+    with the shipped `demo` config (its sample clips, IK specs and CVAE model come from the package)."""
     wh = tmp_path / "wheel"
     r = _run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-q",
               "-w", str(wh)])
@@ -112,9 +126,10 @@ def test_a_wheel_installed_elsewhere_runs_correct_and_a_shipped_config(tmp_path)
     assert (work / "corrected" / KICK).is_file() and "1 of 1 succeeded" in r.stdout
     r = _run([exe, "augment", "--config", "demo", "--out", "aug", "--stop-after", "cvae", "--quiet",
               "--set", "data.classes=kickLFront1Reps", "--set", "data.max_sources_per_class=1",
-              "--set", "ik.n_per_source=1", "--set", "cvae.epochs=1", "--set", "cvae.n_per_class=1"],
+              "--set", "ik.n_per_source=1", "--set", "cvae.n_per_class=1"],
              cwd=work, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     assert len(list((work / "aug" / "ik").rglob("*.amc"))) == 1
     assert len(list((work / "aug" / "cvae").rglob("*.amc"))) == 1
+    assert not (work / "aug" / "cvae" / "model").exists()  # the shipped model, from the package: nothing trained
     assert "preset" in (work / "aug" / "run.json").read_text()

@@ -79,6 +79,8 @@ class FilterConfig:
     min_reward: float = 0.7  #: MotionAug's threshold on the mean per-step reward
     recogniser: bool = True  #: keep only motions the recogniser assigns to their class
     recogniser_epochs: int = 60
+    #: an existing recogniser file (physaug.evaluate.recognition.Recogniser.save); empty: train one on the sources
+    recogniser_model: str = ""
 
 
 @dataclass
@@ -298,6 +300,14 @@ def stage_cvae(ctx: Context) -> None:
 def _recogniser(ctx: Context):
     from physaug.evaluate.recognition import Recogniser, RecogniserConfig, train_recogniser
 
+    if ctx.cfg.filter.recogniser_model:
+        given = ctx.cfg.path(ctx.cfg.filter.recogniser_model)
+        rec = Recogniser.load(given)
+        missing = sorted(set(ctx.classes) - set(rec.classes))
+        if missing:
+            raise ValidationError(f"filter.recogniser_model {given}: it does not know the classes {missing} "
+                                  f"(it knows {rec.classes})")
+        return rec
     path = ctx.out / "recogniser.pt"
     if path.exists():
         return Recogniser.load(path)

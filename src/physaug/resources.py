@@ -1,8 +1,8 @@
 """The files that ship with physaug: the configs (``configs/``: pipeline configs, CVAE presets, IK specs, PPO
-configs) and the sample clips (``data/sample/``).
+configs), the sample clips (``data/sample/``) and the demo's trained models (``models/``).
 
-In a wheel they are package data, ``physaug/configs`` and ``physaug/data`` (the repository's ``configs/`` and
-``data/`` folders, mapped into the package by ``setup.py``); in a source checkout run without installing they
+In a wheel they are package data, ``physaug/configs``, ``physaug/data`` and ``physaug/models`` (the repository's
+folders, mapped into the package by ``setup.py``); in a source checkout run without installing they
 are the repository's folders themselves. Either way :func:`config_dir` and :func:`data_dir` find them, and
 :func:`find_config` turns a shipped config's name (``demo``, ``ik/hdm05_kickLFront1Reps``) into its path.
 """
@@ -34,6 +34,11 @@ def config_dir() -> Path | None:
 def data_dir() -> Path | None:
     """The folder holding the sample clips (``sample/hdm05``, ``sample/cmu``)."""
     return _shipped("data")
+
+
+def models_dir() -> Path | None:
+    """The folder of the shipped trained models (``demo_cvae.pt``, ``demo_recogniser.pt``; ``models/README.md``)."""
+    return _shipped("models")
 
 
 def shipped_configs(kind: str = "") -> list[str]:

@@ -87,7 +87,7 @@ def _examples(ctx: Any, out: Path, kept: list[dict], n: int, fps: float) -> list
         cid = r["output"]
         stage = str(r.get("method"))
         gen = Path(str(r.get("generated")))
-        cor = ctx.out / "corrected" / stage / Path(cid).name
+        cor = next((ctx.out / "corrected" / stage).rglob(Path(cid).name), ctx.out / "corrected" / stage / Path(cid).name)
         motions, colors, labels = [], [], []
         try:
             src = r.get("source")

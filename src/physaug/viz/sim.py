@@ -232,16 +232,17 @@ def render_sim(clip: str | Path, out: str | Path, *, beside_input: bool = False,
 def report_figures(run_out: Path, rows: list[dict], dest: Path, *, size: tuple[int, int] = (320, 240),
                    fps: float = 15.0) -> list[tuple[str, str]]:
     """For ``physaug augment``'s report: the simulated humanoid of the first of ``rows`` (dataset manifest rows)
-    whose corrected clip ``run_out/corrected/<method>/<name>`` has a simulation record, beside its input, as
+    whose corrected clip (``run_out/corrected/<method>/.../<name>``) has a simulation record, beside its input, as
     ``dest/simulated.gif``. Returns ``[(file name, caption)]``, empty when no clip has a record. Never raises:
     a picture must not break the report."""
     import logging
 
     log = logging.getLogger("physaug.report")
     for r in rows:
-        clip = Path(run_out) / "corrected" / str(r.get("method")) / Path(str(r.get("output"))).name
+        stage = Path(run_out) / "corrected" / str(r.get("method"))
+        clip = next(stage.rglob(Path(str(r.get("output"))).name), None) if stage.is_dir() else None
         try:
-            if not clip.is_file():
+            if clip is None or not clip.is_file():
                 continue
             sim_record_path(clip)
         except FormatError:
