@@ -39,6 +39,7 @@ def test_help_reads_as_one_tool(name):
     sp = COMMANDS[name]
     text = sp.format_help()
     assert "(default: None)" not in text and "(default: False)" not in text and "(default: [])" not in text
+    assert "(default: (" not in text and "(default: [" not in text  # a Python repr where the help should say it
     for old in OLD_SPELLINGS:
         assert old not in text.replace(OLD_SPELLINGS[old], ""), f"{name} --help lists {old}"
     fmt = sp._get_formatter()
