@@ -79,6 +79,8 @@ class FilterConfig:
     min_reward: float = 0.7  #: MotionAug's threshold on the mean per-step reward
     recogniser: bool = True  #: keep only motions the recogniser assigns to their class
     recogniser_epochs: int = 60
+    #: an existing recogniser file (physaug.evaluate.recognition.Recogniser.save); empty: train one on the sources
+    recogniser_model: str = ""
 
 
 @dataclass
@@ -120,13 +122,16 @@ _SECTIONS = {"data": DataConfig, "ik": IKConfig, "cvae": CVAEStageConfig, "corre
 
 
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> PipelineConfig:
-    """Read a pipeline TOML (see configs/hdm05.toml) and apply ``overrides`` (``{"ik.n_per_source": 2}``)."""
+    """Read a pipeline TOML (a path, or a shipped config's name such as ``demo``; see configs/hdm05.toml) and
+    apply ``overrides`` (``{"ik.n_per_source": 2}``). Relative paths in a config under a ``configs/`` folder
+    are read from the folder above it (the repository root, or the installed package's)."""
     raw: dict[str, Any] = {}
     base = ""
     if path is not None:
         from physaug.io.tomlfile import read_toml
+        from physaug.resources import find_config
 
-        p = Path(path)
+        p = find_config(path, what="pipeline config")
         raw = read_toml(p, "pipeline config")
         base = str(p.resolve().parent.parent if p.resolve().parent.name == "configs" else p.resolve().parent)
     from physaug.fields import parse_fields
@@ -295,6 +300,14 @@ def stage_cvae(ctx: Context) -> None:
 def _recogniser(ctx: Context):
     from physaug.evaluate.recognition import Recogniser, RecogniserConfig, train_recogniser
 
+    if ctx.cfg.filter.recogniser_model:
+        given = ctx.cfg.path(ctx.cfg.filter.recogniser_model)
+        rec = Recogniser.load(given)
+        missing = sorted(set(ctx.classes) - set(rec.classes))
+        if missing:
+            raise ValidationError(f"filter.recogniser_model {given}: it does not know the classes {missing} "
+                                  f"(it knows {rec.classes})")
+        return rec
     path = ctx.out / "recogniser.pt"
     if path.exists():
         return Recogniser.load(path)

@@ -15,7 +15,8 @@ ORDER = 5
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", required=True, help="pipeline TOML (e.g. configs/hdm05.toml, configs/demo.toml)")
+    p.add_argument("--config", required=True, help="pipeline TOML, or the name of a shipped one (demo: the bundled sample; hdm05: the HDM05 "
+                        "protocol), e.g. configs/hdm05.toml or demo")
     p.add_argument("--out", help="output folder (overrides the config's 'out')")
     p.add_argument("--seed", type=int, help="random seed (overrides the config's 'seed')")
     p.add_argument("--ray-address", help="spread the physics correction over this Ray cluster ('auto' or host:port)")
@@ -25,7 +26,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override any config value, e.g. --set ik.n_per_source=2 (repeatable)")
     p.add_argument("--stop-after", choices=("sources", "ik", "cvae", "correct", "dataset"),
                    help="stop after this stage (a later run resumes)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    from physaug.commands import add_quiet
+
+    add_quiet(p)
     p.add_argument("--map", metavar="M.toml", help="joint map onto the humanoid (physaug map FILE --map M.toml shows it)")
 
 
@@ -47,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
             over[key] = flag
     cfg = load_config(args.config, over)
     use_joint_map(args.map)
-    ctx = run_pipeline(cfg, progress=not args.no_progress, stop_after=args.stop_after)
+    _check_learn_extra(cfg)
+    ctx = run_pipeline(cfg, progress=not args.quiet, stop_after=args.stop_after)
     st = ctx.stats
     print(f"augment: {len(ctx.sources)} sources, {st.get('ik', {}).get('written', 0)} IK, "
           f"{st.get('cvae', {}).get('written', 0)} CVAE, {st.get('corrected', {}).get('success', 0)}/"
@@ -56,3 +60,14 @@ def run(args: argparse.Namespace) -> int:
     if (ctx.out / "report" / "index.html").exists():
         print(f"report: {ctx.out / 'report' / 'index.html'}")
     return 0
+
+
+def _check_learn_extra(cfg) -> None:
+    """The CVAE stage, the recogniser filter and the PPO corrector need torch: say so before anything is written."""
+    import importlib.util
+
+    needs = [what for what, on in (("cvae", cfg.cvae.enabled), ("filter.recogniser", cfg.filter.recogniser),
+                                   ("correct.method = 'ppo'", cfg.correct.method == "ppo")) if on]
+    if needs and importlib.util.find_spec("torch") is None:
+        raise ModuleNotFoundError(f"{', '.join(needs)} need torch", name="torch")
+
