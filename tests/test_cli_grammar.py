@@ -11,7 +11,7 @@ from physaug.cli import build_parser
 from physaug.commands import OLD_SPELLINGS, comma_list
 
 #: commands that print no progress (nothing for --quiet to silence)
-NO_PROGRESS = {"info", "scan", "convert", "humanoid"}
+NO_PROGRESS = {"info", "map", "scan", "convert", "humanoid"}
 #: list-valued options that take several files (paths may hold commas), the one exception to comma lists
 FILE_LISTS = {"targets", "generated", "eval"}
 #: commands with algorithm settings: those go in the "tuning" group
