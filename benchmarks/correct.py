@@ -63,7 +63,7 @@ def _clip(m, seconds):
 
 def sets(quick: bool, seconds):
     from physaug.io import load_motion
-    from physaug.physics.correct.runner import load_input
+    from physaug.correction.runner import load_input
 
     kicks = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/*.amc")))
     walks = [DATA / f"cmu/amc/{w}.amc" for w in WALKS]
@@ -110,7 +110,7 @@ def _batch(name, motions, cfg, seed=0, input_floor=None):
 
     from physaug.io import save_motion
     from physaug.io.manifest import read_manifest
-    from physaug.physics.correct import correct_files
+    from physaug.correction import correct_files
 
     with tempfile.TemporaryDirectory() as tmp:
         files = []
@@ -194,7 +194,7 @@ def main(argv=None) -> int:
                          "rollout thread each; realtime_factor = seconds of motion / wall seconds of the whole set")
     args = ap.parse_args(argv)
     from physaug.errors import ValidationError
-    from physaug.physics.correct import MPCConfig, correct_motion
+    from physaug.correction import MPCConfig, correct_motion
 
     if args.against and args.batch:
         ap.error("--against compares clip by clip in this process; it does not go with --batch")

@@ -131,7 +131,7 @@ def quick_settings(s: Settings) -> Settings:
 
 
 def mpc_config(s: Settings):
-    from physaug.physics.correct import MPCConfig
+    from physaug.correction import MPCConfig
 
     return MPCConfig(**s.mpc)
 
@@ -161,7 +161,7 @@ def class_takes(s: Settings, cls: str) -> list[Any]:
 
 
 def _stem_seed(stem: str, salt: int = 0) -> int:
-    from physaug.physics.correct.runner import seed_for
+    from physaug.correction.runner import seed_for
 
     return seed_for(salt, stem)
 
@@ -202,7 +202,7 @@ def ik_motions(s: Settings, cls: str, takes: dict[str, Any]) -> dict[str, list[A
 
 def _correct_task(task: tuple[str, str, dict, int]) -> tuple[str, dict]:
     from physaug.io import load_motion, save_motion
-    from physaug.physics.correct import MPCConfig, correct_motion
+    from physaug.correction import MPCConfig, correct_motion
 
     src, dst, mpc, seed = task
     m = load_motion(src)
@@ -726,7 +726,7 @@ def estimate(t: TrainSettings, predictors: Sequence[str], jobs: int, dim: int = 
 def parse_mpc(spec: str) -> dict[str, Any]:
     """``"samples=8,fallback=null"`` -> ``{"samples": 8, "fallback": None}``, checked against MPCConfig."""
     from physaug.errors import ValidationError
-    from physaug.physics.correct import MPCConfig
+    from physaug.correction import MPCConfig
 
     out: dict[str, Any] = {}
     for item in _csv(spec):

@@ -44,9 +44,9 @@ def main(argv=None) -> int:
     from mujoco import rollout
 
     from physaug.humanoid import Retargeter, build_humanoid
-    from physaug.physics.correct import MPCConfig
+    from physaug.correction import MPCConfig
     from physaug.physics.mpc import MPCTracker
-    from physaug.physics.correct.runner import load_input
+    from physaug.correction.runner import load_input
 
     kicks = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/*.amc"))) or [str(SAMPLE)]
     path = kicks[min(args.clip, len(kicks) - 1)]

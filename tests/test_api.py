@@ -69,7 +69,7 @@ def test_load_save_and_augment_ik_are_their_modules(tmp_path):
 def corrected(tmp_path_factory):
     """A corrected clip written as `physaug correct` lays it out: DIR/NAME.amc and DIR/sim/NAME.npz."""
     from physaug.humanoid import build_humanoid
-    from physaug.physics.correct.runner import correct_motion
+    from physaug.correction.runner import correct_motion
     from physaug.physics.mpc import MPCConfig
     from physaug.viz.sim import sim_record_of
 

@@ -20,7 +20,7 @@ pytest.importorskip("mujoco")
 from physaug.errors import ValidationError  # noqa: E402
 from physaug.io import load_motion, save_motion  # noqa: E402
 from physaug.io.manifest import read_manifest  # noqa: E402
-from physaug.physics.correct import MPCConfig, correct_files, correct_motion  # noqa: E402
+from physaug.correction import MPCConfig, correct_files, correct_motion  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc"

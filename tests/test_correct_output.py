@@ -31,7 +31,7 @@ def test_states_at_picks_physics_steps_and_interpolates_between_adjacent_ones():
 def corrected(hdm_kick, tmp_path_factory):
     from physaug.io import load_motion, save_motion
     from physaug.physics.mpc import MPCConfig
-    from physaug.physics.correct.runner import correct_motion
+    from physaug.correction.runner import correct_motion
 
     m = hdm_kick.slice(0, 121)  # 1 s at 120 Hz
     c = correct_motion(m, config=MPCConfig(samples=8, horizon=4, retries=0, fallback=None), seed=0)
@@ -81,7 +81,7 @@ def test_batch_saves_the_simulated_humanoid_beside_each_clip(tmp_path, hdm_kick)
     from physaug.humanoid.mjcf import from_mj_vec
     from physaug.io import load_motion, save_motion
     from physaug.io.manifest import read_manifest
-    from physaug.physics.correct.runner import correct_files
+    from physaug.correction.runner import correct_files
     from physaug.physics.mpc import MPCConfig
 
     src = tmp_path / "in" / "kick.amc"

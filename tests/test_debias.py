@@ -28,7 +28,7 @@ def _clip(name: str, start: int = 0, frames: int = SECOND):
 def corrections():
     """Real physics corrections (tiny MPC) of one-second clips of three recorded takes."""
     pytest.importorskip("mujoco")
-    from physaug.physics.correct import MPCConfig, correct_motion
+    from physaug.correction import MPCConfig, correct_motion
 
     cfg = MPCConfig(samples=8, horizon=4, retries=0, fallback=None)
     out = {}
@@ -121,7 +121,7 @@ def test_nn_debiaser_lowers_the_error_on_held_out_pairs(corrections):
     to the physics corrections of IK motions made from those takes, none of which it saw. Their kinematic
     inputs are the oracle: debiased, the corrections are closer to them than undebiased."""
     from physaug.augment import augment, load_spec
-    from physaug.physics.correct import MPCConfig, correct_motion
+    from physaug.correction import MPCConfig, correct_motion
 
     train = [corrections[k] for k in ("kick1", "kick25", "kick2")]
     cfg = NNDebiasConfig(seed=0)

@@ -27,7 +27,7 @@ from physaug.io import load_motion, save_motion  # noqa: E402
 from physaug.io.batch import (EXIT_NONE, EXIT_OK, EXIT_SOME, BatchError, FolderLock, InputLimits,  # noqa: E402
                               content_key, input_fault, output_names, seed_for)
 from physaug.io.manifest import read_manifest  # noqa: E402
-from physaug.physics.correct import MPCConfig, correct_files  # noqa: E402
+from physaug.correction import MPCConfig, correct_files  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLE = ROOT / "data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc"

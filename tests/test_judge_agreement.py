@@ -67,7 +67,7 @@ def test_plausibility_and_global_mpjpe_agree_with_the_judge_on_an_ik_kick(judge,
 def test_plausibility_agrees_with_the_judge_on_a_corrected_clip(judge, tmp_path, hdm_kick):
     """A physics-corrected motion stands lower on its feet than mocap (its ankles come within the 5-cm band): the
     figures still agree with the judge reading the written AMC."""
-    from physaug.physics.correct.runner import correct_motion
+    from physaug.correction.runner import correct_motion
     from physaug.physics.mpc import MPCConfig
 
     c = correct_motion(hdm_kick.slice(0, 241), config=MPCConfig(samples=8, horizon=4, retries=0, fallback=None))

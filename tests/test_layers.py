@@ -54,6 +54,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("augment", "humanoid"),
     ("physics",),
     ("evaluate",),
+    ("correction",),
     ("viz",),
     ("report",),
     ("batch",),
@@ -65,13 +66,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 LAYER = {name: i for i, names in enumerate(LAYERS) for name in names}
 
-#: imports that break the rule. correct_motion (physaug.physics.correct.runner) composes the tracking (physics)
-#: with the scoring (physaug.evaluate.correction): the one place physics reaches evaluate, until the runner that
-#: composes them sits above both (the batch runner's module). Empty this when it is gone.
-KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset({
-    ("physaug.physics.correct.runner", "physaug.evaluate.correction"),
-    ("physaug.physics.correct.report", "physaug.evaluate.correction"),
-})
+#: imports that break the rule and are being removed elsewhere; empty: every import follows it.
+KNOWN_VIOLATIONS: frozenset[tuple[str, str]] = frozenset()
 
 
 def module_names(src: Path = SRC) -> dict[str, Path]:

@@ -2,7 +2,7 @@
 (``physaug.load``, ``physaug.correct``, ...) and loaded on first use, so ``import physaug`` stays light.
 
 Reference: docs/api.md. Every function here is a thin front of a module that documents the details
-(:mod:`physaug.io`, :mod:`physaug.augment.ik`, :mod:`physaug.physics.correct.runner`, :mod:`physaug.viz`).
+(:mod:`physaug.io`, :mod:`physaug.augment.ik`, :mod:`physaug.correction.runner`, :mod:`physaug.viz`).
 """
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover - for type checkers only
     import numpy as np
 
     from physaug.augment.ik import IKSpec
-    from physaug.physics.correct.runner import Correction
+    from physaug.correction.runner import Correction
     from physaug.physics.env import ImitationEnv
     from physaug.types import Motion
 
@@ -79,10 +79,10 @@ def correct(motion: Motion, *, seed: int = 0, method: str = "mpc", policy: str |
     ``method="ppo", policy=CKPT``) and the simulated motion is mapped back onto ``motion``'s skeleton.
 
     ``knobs``: settings of :class:`physaug.physics.mpc.MPCConfig` (``samples=8``, ``retries=0``, ...; docs/correct.md).
-    Returns a :class:`~physaug.physics.correct.runner.Correction`: ``.motion`` the corrected Motion at the
+    Returns a :class:`~physaug.correction.runner.Correction`: ``.motion`` the corrected Motion at the
     source's frame rate, ``.row`` its scores (``success``, ``mean_reward``, ``mpjpe_mm``, ...), ``.track.qpos``
     the simulated states ``[T, 67]`` at the control rate, ``.before`` / ``.after`` the plausibility metrics."""
-    from physaug.physics.correct.runner import correct_motion
+    from physaug.correction.runner import correct_motion
     from physaug.physics.mpc import MPCConfig
 
     cfg = MPCConfig.from_dict(dict(knobs)) if knobs else None

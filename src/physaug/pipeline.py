@@ -354,7 +354,7 @@ def stage_correct(ctx: Context) -> None:
 
 def _correct_files(cfg: PipelineConfig, files: list[Path], out: Path, progress: bool) -> None:
     from physaug.physics.mpc import MPCConfig
-    from physaug.physics.correct.runner import correct_files
+    from physaug.correction.runner import correct_files
 
     opts = dict(cfg.correct.options)
     mpc_cfg = MPCConfig.from_dict(opts) if opts else MPCConfig()

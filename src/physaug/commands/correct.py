@@ -77,7 +77,7 @@ def parse_knobs(items) -> dict:
 def run(args: argparse.Namespace) -> int:
     from physaug.commands import input_limits
     from physaug.physics.mpc import MPCConfig
-    from physaug.physics.correct.runner import correct_files
+    from physaug.correction.runner import correct_files
 
     from physaug.io.jointmap import use_joint_map
 

@@ -125,7 +125,7 @@ def resample_qpos(qpos: np.ndarray, fps: float, new_fps: float) -> np.ndarray:
 
 
 def sim_record_of(correction: Any, humanoid_xml: str, fps: float, source: str = "") -> SimRecord:
-    """The record of a :class:`physaug.physics.correct.runner.Correction`: its simulated states (control rate)
+    """The record of a :class:`physaug.correction.runner.Correction`: its simulated states (control rate)
     resampled to ``fps`` (the source's), with the humanoid's MJCF and the retarget's ``offset`` and ``scale``."""
     ref = correction.reference
     q = resample_qpos(correction.track.qpos, float(ref.fps), float(fps))

@@ -538,7 +538,7 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
         bar.close()
         wall = time.perf_counter() - t0
         if report:
-            from physaug.physics.correct.report import write_report
+            from physaug.correction.report import write_report
 
             write_report(out)
         tally = batch.tally(items, skipped)

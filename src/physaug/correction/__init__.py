@@ -2,7 +2,7 @@
 (:func:`correct_files`, local processes or Ray), with either tracker (the sampling MPC, :mod:`physaug.physics.mpc`,
 or a trained policy, :mod:`physaug.physics.ppo`); docs/correct.md.
 """
-from physaug.physics.correct.runner import METHODS, Correction, correct_files, correct_motion, load_input, seed_for
+from physaug.correction.runner import METHODS, Correction, correct_files, correct_motion, load_input, seed_for
 from physaug.physics.mpc import MPCConfig, MPCTracker
 from physaug.physics.tracking import TrackResult
 
