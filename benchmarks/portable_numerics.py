@@ -75,7 +75,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.epochs < 4 or args.epochs % 2:
         ap.error("--epochs must be even and at least 4")
-    data = args.data or ROOT.parent / "shared" / "data" / "hdm05" / "cut"
+    from physaug.io.datasets import shared_data_dir
+
+    data = args.data or shared_data_dir() / "hdm05" / "cut"
     if not data.is_dir():
         data = ROOT / "data" / "sample" / "hdm05"
     import torch

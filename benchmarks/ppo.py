@@ -37,13 +37,17 @@ import glob
 import json
 import math
 import re
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "shared" / "data" / "hdm05"
+sys.path.insert(0, str(ROOT / "src"))
+from physaug.io.datasets import shared_data_dir  # noqa: E402
+
+DATA = shared_data_dir() / "hdm05"
 KICKS = DATA / "cut" / "kickLFront1Reps"
 
 

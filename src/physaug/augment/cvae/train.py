@@ -144,16 +144,11 @@ def load_config(preset_or_path: str | os.PathLike = "fast", **overrides: Any) ->
             avail = sorted(x.stem for x in d.glob("*.toml")) if d else []
             raise ValidationError(f"cvae preset {str(preset_or_path)!r} not found (available: {avail})")
         p = d / f"{p.name}.toml"
-    raw = read_toml(p, "cvae config")
-    known = {f.name for f in dataclasses.fields(CVAEConfig)}
-    unknown = sorted(set(raw) - known)
-    if unknown:
-        raise ValidationError(f"{p}: unknown cvae config keys {unknown}")
+    from physaug.fields import parse_fields
+
+    raw = parse_fields(CVAEConfig, read_toml(p, "cvae config"), str(p))  # unknown keys and wrong types refused
     raw.setdefault("preset", p.stem)
-    unknown = sorted(set(overrides) - known)
-    if unknown:
-        raise ValidationError(f"cvae config: unknown settings {unknown} (known: {sorted(known)})")
-    raw.update({k: v for k, v in overrides.items() if v is not None})
+    raw.update(parse_fields(CVAEConfig, {k: v for k, v in overrides.items() if v is not None}, "cvae config"))
     return CVAEConfig(**raw).validate()
 
 

@@ -15,13 +15,13 @@ episode: an episode of a 1.3 s kick lasts <= 40 control steps.
 """
 from __future__ import annotations
 
-import zlib
 from typing import Sequence
 
 import numpy as np
 
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory, Retargeter
+from physaug.io.batch import stream_of
 
 
 FEET = ("source", "contact")
@@ -92,7 +92,7 @@ class IKSource:
         self.rng = np.random.default_rng(seed)
         self.made = 0  # motion counter: motion k draws its IK target from (seed, k, stream)
         self._cache: dict = {}
-        self._streams = [zlib.crc32(str(m.source or i).encode()) for i, m in enumerate(self.motions)]
+        self._streams = [stream_of(str(m.source or i)) for i, m in enumerate(self.motions)]
 
     def sample(self, n: int) -> list[ReferenceTrajectory]:
         from physaug.augment.ik import augment
