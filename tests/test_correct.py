@@ -462,7 +462,7 @@ def test_cli_set_reaches_any_knob_and_rejects_unknown_ones(tmp_path):
     assert parse_key_values(["seed=1", 'name="a"', "on=false"], "x", bare_words=False) == {
         "seed": 1, "name": "a", "on": False}
     with pytest.raises(ValidationError, match="x: value of 'name' is not JSON"):
-        parse_key_values(["name=a"], "x", bare_words=False)  # benchmarks/cvae_variant.py: strings need quotes
+        parse_key_values(["name=a"], "x", bare_words=False)  # strings need quotes
     with pytest.raises(ValidationError, match="not KEY=VALUE"):
         parse_key_values(["=1"], "x")
     f = tmp_path / "in" / "short.npz"
