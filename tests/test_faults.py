@@ -322,6 +322,36 @@ def test_os_errors_are_one_line(two_trees, tmp_path):
     assert not list(out.rglob(".*.tmp*"))
 
 
+def test_a_full_disk_is_one_line_and_resumes(two_trees, tmp_path):
+    """ENOSPC for real: a small tmpfs, nearly filled; the run fails with one line naming the path, writes no row
+    for the clip, and once there is room again a rerun corrects it."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "size=256k", "tmpfs", str(disk)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        out = disk / "out"
+        filler = disk / "filler"
+        with open(filler, "wb") as f:  # leave about 24 KiB: run.json and the lock fit, the clip's files do not
+            f.write(b"\0" * (256 - 24) * 1024)
+        src = str(two_trees / "A" / "clip.npz")
+        r = subprocess.run([sys.executable, "-m", "physaug.cli", "correct", src, "--out", str(out), *FAST_ARGS],
+                           env=ENV, capture_output=True, text=True)
+        line = _one_line(r)
+        assert "no space left on device" in line.lower() and str(out) in line
+        assert not [row for row in read_manifest(out / "manifest.jsonl") if row.get("success")]
+        assert not list(out.rglob(".*.tmp*"))
+        filler.unlink()
+        r = subprocess.run([sys.executable, "-m", "physaug.cli", "correct", src, "--out", str(out), *FAST_ARGS],
+                           env=ENV, capture_output=True, text=True)
+        assert r.returncode in (EXIT_OK, EXIT_SOME, EXIT_NONE) and "Traceback" not in r.stderr, r.stderr
+        rows = read_manifest(out / "manifest.jsonl")
+        assert len(rows) == 1 and rows[0]["output"] and (out / rows[0]["output"]).is_file()
+    finally:
+        subprocess.run(["umount", str(disk)], capture_output=True)
+
+
 def test_absurd_headers_are_refused(tmp_path):
     m = _clip()
     bvh = tmp_path / "slow.bvh"

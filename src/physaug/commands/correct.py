@@ -39,6 +39,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--drop-failed", action="store_true",
                    help="write no file for a clip that is not a success (default: NAME.failed.EXT)")
     p.add_argument("--format", choices=["same", "amc", "bvh", "npz"], default="same", help="output format")
+    p.add_argument("--checkpoint-every", type=float, default=60.0, metavar="S",
+                   help="seconds between the checkpoints of a clip being corrected (OUT/.partial/), from which a "
+                        "killed run resumes it; 0: at every replanning (default: 60)")
+    p.add_argument("--no-checkpoint", action="store_true", help="save no checkpoints inside clips")
     p.add_argument("--skeleton", help="ASF file for AMC input (default: found beside each AMC)")
     p.add_argument("--drop-first", choices=["auto", "yes", "no"], default="auto",
                    help="drop frame 1 (auto: BVH files whose frame 1 is the rest T-pose)")
@@ -98,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
     res = correct_files(args.files, args.out, config=cfg, seed=args.seed, method=args.method, fmt=args.format,
                         workers=args.workers, ray_address=args.ray_address, skeleton=args.skeleton, drop_first=drop,
                         progress=not args.quiet, policy=args.policy, input_floor=args.input_floor,
-                        limits=input_limits(args), drop_failed=args.drop_failed, wait=args.wait)
+                        limits=input_limits(args), drop_failed=args.drop_failed, wait=args.wait,
+                        checkpoint_every=None if args.no_checkpoint else args.checkpoint_every)
     tally = res["tally"]
     print(f"correct: {res['written']} corrected here, {res['rejected']} rejected here (report.md)")
     print(tally.line("correct", args.out))

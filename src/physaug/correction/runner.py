@@ -17,6 +17,7 @@ worker count or the backend (local or Ray): bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import os
 import time
@@ -110,7 +111,7 @@ def _input_floor(value) -> float | None:
 
 
 def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
-                   humanoid=None, policy=None, input_floor: float | None = None) -> Correction:
+                   humanoid=None, policy=None, input_floor: float | None = None, checkpoint=None) -> Correction:
     """Correct one Motion by physics (see docs/correct.md): track it (:func:`track_motion`), map the simulated
     humanoid back onto its skeleton (:func:`map_back`) and score both (``physaug.evaluate.correction``).
 
@@ -118,13 +119,15 @@ def correct_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", p
     HDM05 and CMU: their lab floor is the capture volume's y = 0, checked against the C3D markers). With it the row
     also scores both motions against the floor each stands on: ``before_real_floor`` (the input against that
     floor) and ``after_real_floor`` (the corrected motion against the simulated plane, ``floor_plane_m``), so a
-    skeleton joint below either counts as penetration. ``before`` / ``after`` stay on the estimated floors."""
+    skeleton joint below either counts as penetration. ``before`` / ``after`` stay on the estimated floors.
+    ``checkpoint``: a :class:`physaug.physics.tracking.Checkpoint` the tracker saves its state to inside the
+    clip and resumes from (the sampling corrector; a policy's one rollout ignores it)."""
     from physaug.evaluate.correction import score_correction
 
     _check_method(method)
     input_floor = _input_floor(input_floor)
     t = track_motion(motion, config=config, seed=seed, method=method, progress=progress, humanoid=humanoid,
-                     policy=policy)
+                     policy=policy, checkpoint=checkpoint)
     back = map_back(motion, t)
     xpos, _ = t.humanoid.fk_mat(t.track.qpos)
     contact = t.reference.meta.get("contact") if hasattr(t.reference.meta, "get") else None
@@ -168,7 +171,7 @@ class Tracked:
 
 
 def track_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", progress: Callable | None = None,
-                 humanoid=None, policy=None) -> Tracked:
+                 humanoid=None, policy=None, checkpoint=None) -> Tracked:
     """Retarget ``motion`` to the humanoid at the control rate and track it with ``method``'s tracker: the sampling
     corrector (:func:`physaug.physics.mpc.make_tracker`, its fallback attempt included) or a trained policy
     (:class:`physaug.physics.ppo.correct.PPOTracker`, on the policy's own humanoid and actuation)."""
@@ -203,7 +206,7 @@ def track_motion(motion, *, config=None, seed: int = 0, method: str = "mpc", pro
     else:
         tracker = make_tracker(hum, cfg)
     try:
-        tr = tracker.track(ref, seed=seed, progress=progress)
+        tr = tracker.track(ref, seed=seed, progress=progress, checkpoint=checkpoint)
     finally:
         tracker.close()
     return Tracked(track=tr, reference=ref, source_ctrl=src_ctrl, retargeter=rt, humanoid=hum, config=cfg,
@@ -324,10 +327,14 @@ def _rejected(path: str, why: str, error: str | None = None) -> dict:
     return {"status": "rejected", "path": path, "why": why, "error": error or why}
 
 
-def _compute(task: dict) -> dict:
-    """Worker: correct one file; returns arrays + row (the driver writes). Never raises for bad input."""
+def _compute(task: dict, frames=None) -> dict:
+    """Worker: correct one file; returns arrays + row (the driver writes). Never raises for bad input.
+
+    ``task["checkpoint"]``: the clip's checkpoint file (None: none) and ``task["checkpoint_every"]`` its interval
+    (s); ``frames``: a tqdm bar the clip's control steps are counted on (in-process runs)."""
     from physaug.io.batch import InputLimits, input_fault
     from physaug.physics.mpc import MPCConfig
+    from physaug.physics.tracking import Checkpoint
 
     path = task["path"]
     t0 = time.perf_counter()
@@ -337,8 +344,15 @@ def _compute(task: dict) -> dict:
         fault = input_fault(m, InputLimits(**task["limits"]))
         if fault is not None:
             return _rejected(path, fault)
+        ckpt = task.get("checkpoint")
+        ckpt = None if ckpt is None else Checkpoint(ckpt, task.get("checkpoint_every", 60.0))
+        progress = None
+        if frames is not None:
+            frames.reset(total=max(1, int(round((m.n_frames - 1) / m.fps * cfg.actuation.control_hz))))
+            frames.set_description(Path(path).name)
+            progress = frames.update
         c = correct_motion(m, config=cfg, seed=task["seed"], method=task["method"], policy=task.get("policy"),
-                           input_floor=task.get("input_floor"))
+                           input_floor=task.get("input_floor"), checkpoint=ckpt, progress=progress)
     except (PhysaugError, ValueError, OSError) as e:
         msg = f"{type(e).__name__}: {e}"
         return _rejected(path, "non-finite input" if "non-finite" in str(e) else f"unreadable input: {e}", msg)
@@ -364,6 +378,12 @@ def _policy_residual(policy) -> bool:
     from physaug.physics.ppo.correct import load_policy
 
     return bool(load_policy(policy).env.residual_force)
+
+
+def _checkpoint_path(out: Path, item) -> Path:
+    """The checkpoint file of one clip: under ``out/.partial/``, named by the clip's manifest key (content and
+    options), so a changed input or setting never resumes another's state."""
+    return out / ".partial" / f"{item.key}.npz"
 
 
 def output_name(path: str | Path, fmt: str) -> str:
@@ -468,17 +488,20 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
                   fmt: str = "same", workers: int = 1, ray_address: str | None = None, skeleton=None,
                   drop_first: bool | None = None, progress: bool = True, report: bool = True, policy=None,
                   input_floor: float | None = None, limits=None, drop_failed: bool = False,
-                  wait: bool = False) -> dict:
+                  wait: bool = False, checkpoint_every: float = 60.0) -> dict:
     """Correct ``files`` into ``out`` (resumable, one writer at a time). Returns counts, the rows of this run and
     the :class:`physaug.io.batch.Tally` of all the files (``tally.exit_code()``). ``input_floor``: see
     :func:`correct_motion` (the same for every file); ``limits``: an :class:`physaug.io.batch.InputLimits`
     (inputs beyond them are rejected before simulation); ``drop_failed``: write no file for a clip that is not a
-    success (else it is written as ``NAME.failed.EXT``); ``wait``: wait for another run writing to ``out``."""
+    success (else it is written as ``NAME.failed.EXT``); ``wait``: wait for another run writing to ``out``;
+    ``checkpoint_every``: seconds between the checkpoints a clip's tracker saves under ``out/.partial/`` (None:
+    none), so a killed run resumes a long clip where it was; a clip's checkpoints go once its row is written."""
     from tqdm import tqdm
 
     from physaug.io.batch import BatchError, InputLimits, file_digest, open_batch, os_error_line, run_tasks
     from physaug.io.manifest import write_run_info
     from physaug.physics.mpc import MPCConfig
+    from physaug.physics.tracking import Checkpoint
 
     cfg = config or MPCConfig()
     cfg.validate()
@@ -486,6 +509,8 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
     input_floor = _input_floor(input_floor)
     if workers < 1:
         raise ValidationError(f"correct: --workers must be >= 1, got {workers}")
+    if checkpoint_every is not None and not (np.isfinite(checkpoint_every) and checkpoint_every >= 0):
+        raise ValidationError(f"correct: --checkpoint-every must be a number of seconds >= 0, got {checkpoint_every}")
     out = Path(out)
     if workers > 1 and ray_address is None:
         cfg = dataclasses.replace(cfg, nthread=max(1, cfg.nthread // workers))
@@ -513,7 +538,9 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
             tasks.append({"item": it, "path": it.source, "config": cfg.to_dict(),
                           "seed": seed_for(seed, Path(it.source).stem), "method": method,
                           "policy": str(policy) if policy else None, "skeleton": str(skeleton) if skeleton else None,
-                          "drop_first": drop_first, "input_floor": info["input_floor"], "limits": limits.to_dict()})
+                          "drop_first": drop_first, "input_floor": info["input_floor"], "limits": limits.to_dict(),
+                          "checkpoint": None if checkpoint_every is None else str(_checkpoint_path(out, it)),
+                          "checkpoint_every": checkpoint_every})
         done_rows, rejected = [], 0
         bar = tqdm(total=len(tasks), desc="correct", unit="clip", disable=not progress)
 
@@ -528,13 +555,23 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
                     rejected += 1
                 else:
                     done_rows.append(_write(out, it, res, batch, drop_failed=drop_failed))
+                if task["checkpoint"] is not None:
+                    Checkpoint(task["checkpoint"]).clear()
             except OSError as e:
                 raise BatchError(os_error_line(e)) from None
             bar.update(1)
 
         t0 = time.perf_counter()
-        run_tasks(tasks, _compute_ray if ray_address is not None else _compute, handle, workers=workers,
-                  ray_address=ray_address, ray_cpus=max(1, cfg.nthread))
+        frames, compute = None, _compute
+        if workers == 1 and ray_address is None and progress:  # in-process: the clip's steps on a second bar
+            frames = tqdm(total=1, desc="frames", unit="step", position=1, leave=False)
+            compute = functools.partial(_compute, frames=frames)
+        try:
+            run_tasks(tasks, _compute_ray if ray_address is not None else compute, handle, workers=workers,
+                      ray_address=ray_address, ray_cpus=max(1, cfg.nthread))
+        finally:
+            if frames is not None:
+                frames.close()
         bar.close()
         wall = time.perf_counter() - t0
         if report:

@@ -44,7 +44,7 @@ from physaug.humanoid.mjcf import JOINT_BODIES, NQ, NU, NV, HumanoidModel
 from physaug.physics.actuation import CORRECTOR_ACTUATION, ActuationConfig, split_actuation
 from physaug.physics.rewards import humanoid_reward
 from physaug.physics.sim import RolloutPoolOwner
-from physaug.physics.tracking import FailureCriteria, FallbackTracker, TrackResult
+from physaug.physics.tracking import Checkpoint, FailureCriteria, FallbackTracker, TrackResult
 
 _GROUP = {"abdomen": "torso", "chest": "torso", "head": "head", "upper_arm": "arm", "forearm": "arm",
           "hand": "hand", "thigh": "leg", "shin": "leg", "foot": "foot"}
@@ -376,14 +376,23 @@ class MPCTracker(RolloutPoolOwner):
     #: a state whose joint or root speed exceeds this (rad/s or m/s) has blown up (with MuJoCo's warnings)
     UNSTABLE_SPEED = 1e3
 
-    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None) -> TrackResult:
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None,
+              checkpoint: Checkpoint | None = None) -> TrackResult:
         """:meth:`_track` with MuJoCo's warnings counted instead of printed (``info["mujoco_warnings"]``; the
         sampled rollouts that diverge raise them too). Where the executed motion itself blew up (a non-finite
-        state, or a speed above :attr:`UNSTABLE_SPEED`), the failure reads ``unstable: N MuJoCo warnings``."""
+        state, or a speed above :attr:`UNSTABLE_SPEED`), the failure reads ``unstable: N MuJoCo warnings``.
+
+        ``checkpoint``: the loop's whole state is saved there every ``checkpoint.every_s`` wall seconds (at a
+        replanning), and once more at the end when it was saved before; a track given a checkpoint of the same
+        reference, settings and seed resumes from it and returns what the uninterrupted track would."""
         from physaug.physics.sim import MujocoWarnings
 
+        if checkpoint is not None:
+            cfg = {k: v for k, v in self.cfg.to_dict().items() if k != "nthread"}
+            checkpoint = checkpoint.keyed(ref.qpos, ref.qvel, cfg, int(seed), max_steps)
         with MujocoWarnings() as w:
-            tr = self._track(ref, seed=seed, progress=progress, max_steps=max_steps)
+            tr = self._track(ref, seed=seed, progress=progress, max_steps=max_steps, checkpoint=checkpoint,
+                             warnings=w)
         tr.info["mujoco_warnings"] = int(w.count)
         blown = (not np.all(np.isfinite(tr.qpos_sim)) or not np.all(np.isfinite(tr.qvel))
                  or float(np.abs(tr.qvel).max(initial=0.0)) > self.UNSTABLE_SPEED)
@@ -392,7 +401,8 @@ class MPCTracker(RolloutPoolOwner):
             tr.info["failure"] = f"unstable: {w.count} MuJoCo warnings"
         return tr
 
-    def _track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None) -> TrackResult:
+    def _track(self, ref: ReferenceTrajectory, seed: int = 0, progress=None, max_steps: int | None = None,
+               checkpoint: Checkpoint | None = None, warnings=None) -> TrackResult:
         """Run the controller along ``ref`` (at ``control_hz``) from its first frame.
 
         ``max_steps``: stop after this many control steps (the rest of ``ref`` is still the horizon's
@@ -448,7 +458,49 @@ class MPCTracker(RolloutPoolOwner):
         back = max(1, int(round(c.backtrack_s * act.control_hz)))
         n_best = n_plans = 0  # replannings won by the nominal plan, in all
         t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
-        while t < t_stop:
+        keep_from = back + c.replan_every  # a retry backs up to a replanning at most this many steps before t
+        wall0 = 0.0  # wall seconds of the run a checkpoint resumed
+        finished = False  # a checkpoint saved at the end of the loop
+        snap = None if checkpoint is None else checkpoint.load()
+        if snap is not None:
+            a, v = snap
+            t, steps, retries, retry_until = int(v["t"]), int(v["steps"]), int(v["retries"]), int(v["retry_until"])
+            n_best, n_plans, failed, retry_log = int(v["n_best"]), int(v["n_plans"]), v["failed"], v["retry_log"]
+            rng.bit_generator.state = v["rng"]
+            state, plan = a["state"].copy(), a["plan"].copy()
+            last_ctrl = a["last_ctrl"].copy() if v["has_last_ctrl"] else None
+            qpos_out[:t + 1], qvel_out[:t + 1], ctrl_out[:t] = a["qpos"], a["qvel"], a["ctrl"]
+            fine[:t * nsub + 1] = a["fine"]
+            saved = {int(k): (a["saved_state"][i], a["saved_plan"][i],
+                              a["saved_last_ctrl"][i] if a["saved_has_last"][i] else None)
+                     for i, k in enumerate(a["saved_t"])}
+            wall0, finished = float(v["wall_s"]), bool(v["done"])
+            if warnings is not None:
+                warnings.count += int(v["warnings"])
+            if progress is not None:
+                progress(t)
+
+        def save_checkpoint(done: bool = False):
+            ks = list(saved)
+            checkpoint.save(
+                {"state": state, "plan": plan, "last_ctrl": np.zeros(NU) if last_ctrl is None else last_ctrl,
+                 "qpos": qpos_out[:t + 1], "qvel": qvel_out[:t + 1], "ctrl": ctrl_out[:t], "fine": fine[:t * nsub + 1],
+                 "saved_t": np.array(ks, dtype=np.int64),
+                 "saved_state": np.array([saved[k][0] for k in ks]).reshape(len(ks), self.nstate),
+                 "saved_plan": np.array([saved[k][1] for k in ks]).reshape(len(ks), H, NU),
+                 "saved_last_ctrl": np.array([np.zeros(NU) if saved[k][2] is None else saved[k][2]
+                                              for k in ks]).reshape(len(ks), NU),
+                 "saved_has_last": np.array([saved[k][2] is not None for k in ks], dtype=bool)},
+                {"t": t, "steps": steps, "retries": retries, "retry_until": retry_until, "n_best": n_best,
+                 "n_plans": n_plans, "failed": failed, "retry_log": retry_log, "rng": rng.bit_generator.state,
+                 "has_last_ctrl": last_ctrl is not None, "done": done, "wall_s": wall0 + time.perf_counter() - t0,
+                 "warnings": 0 if warnings is None else int(warnings.count)})
+
+        while t < t_stop and not finished:
+            while saved and next(iter(saved)) < t - keep_from:  # older replannings are never backed up to
+                del saved[next(iter(saved))]
+            if checkpoint is not None and checkpoint.due():
+                save_checkpoint()
             saved[t] = (state.copy(), plan.copy(), None if last_ctrl is None else last_ctrl.copy())
             n_plans += 1
             K = (c.retry_samples or c.samples) if t < retry_until else c.samples
@@ -512,6 +564,8 @@ class MPCTracker(RolloutPoolOwner):
                 continue
             if failed is not None and c.stop_on_failure:
                 break
+        if checkpoint is not None and checkpoint.saves and not finished:  # a long track: its end too (a fallback
+            save_checkpoint(done=True)  # attempt after it resumes past it)
         Tn = t + 1
         qpos_out, qvel_out = qpos_out[:Tn], qvel_out[:Tn]
         rew, err, fall_mask = self.evaluate(qpos_out, qvel_out, ref)
@@ -519,7 +573,7 @@ class MPCTracker(RolloutPoolOwner):
         failed, kind = c.criteria().first_failure(err, fall_mask)
         success = failed is None and Tn == T
         return TrackResult(qpos=qpos_out, qvel=qvel_out, reward=rew, body_error=err, fell=fell, failed_frame=failed,
-                           success=success, physics_steps=steps, wall_s=time.perf_counter() - t0,
+                           success=success, physics_steps=steps, wall_s=wall0 + time.perf_counter() - t0,
                            info={"frames": T, "simulated_frames": Tn, "failure": kind, "retries": retries,
                                  "retry_log": retry_log, "replannings": n_plans, "nominal_best": n_best},
                            ctrl=ctrl_out[:Tn - 1], qpos_sim=fine[:(Tn - 1) * nsub + 1],

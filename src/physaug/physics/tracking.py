@@ -5,7 +5,12 @@ tracker that tries a second one where the first fails.
 """
 from __future__ import annotations
 
+import hashlib
+import json
+import logging
+import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
@@ -13,6 +18,8 @@ import numpy as np
 from physaug import rotations as R
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.physics.rewards import humanoid_reward
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -42,8 +49,10 @@ class TrackResult:
 class Tracker(Protocol):
     """Runs the humanoid along a reference at its control rate, from its first frame."""
 
-    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None) -> TrackResult:
-        """``progress(n)``: called with the control steps done (negative: steps undone, to be done again)."""
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None,
+              checkpoint: "Checkpoint | None" = None) -> TrackResult:
+        """``progress(n)``: called with the control steps done (negative: steps undone, to be done again);
+        ``checkpoint``: where a long track saves its state and resumes from (a tracker may ignore it)."""
 
     def close(self) -> None:
         """Free the tracker's threads."""
@@ -81,6 +90,75 @@ class FailureCriteria:
         return k, ("fall" if fall[k] else "error")
 
 
+class Checkpoint:
+    """Where a tracker saves its state inside one clip, so that a killed run resumes the clip where it was.
+
+    ``path``: the checkpoint file (``.npz``, written atomically); ``every_s``: wall seconds between saves (0: at
+    every replanning); ``key``: what decides the result (the reference, the tracker's settings, the seed); a file
+    saved under another key is ignored. The tracker saves arrays and JSON-able scalars; a resumed track gives the
+    result of one that was never stopped, bit for bit (``tests/test_checkpoint.py``)."""
+
+    def __init__(self, path: str | Path, every_s: float = 60.0, key: str = ""):
+        if not np.isfinite(every_s) or every_s < 0:
+            raise ValueError(f"checkpoint interval must be >= 0 s, got {every_s!r}")
+        self.path, self.every_s, self.key = Path(path), float(every_s), str(key)
+        self._last = time.monotonic()
+        self.saves = 0  #: checkpoints written by this object
+
+    def child(self, name: str) -> "Checkpoint":
+        """The checkpoint of one part of the work (one attempt of a :class:`FallbackTracker`)."""
+        return Checkpoint(self.path.with_name(f"{self.path.stem}.{name}{self.path.suffix}"), self.every_s,
+                          self.key + "/" + name)
+
+    def keyed(self, *parts) -> "Checkpoint":
+        """This checkpoint under a key that also hashes ``parts`` (arrays by their bytes, the rest as JSON)."""
+        h = hashlib.sha256(self.key.encode())
+        for p in parts:
+            h.update(np.ascontiguousarray(p).tobytes() if isinstance(p, np.ndarray) else
+                     json.dumps(p, sort_keys=True, default=str).encode())
+        c = Checkpoint(self.path, self.every_s, h.hexdigest())
+        c._last, c.saves = self._last, self.saves
+        return c
+
+    def due(self) -> bool:
+        return time.monotonic() - self._last >= self.every_s
+
+    def save(self, arrays: dict[str, np.ndarray], scalars: dict) -> None:
+        """Write ``arrays`` and ``scalars`` (JSON) under this checkpoint's key."""
+        from physaug.io.atomic import atomic_write
+
+        meta = json.dumps({"key": self.key, **scalars})
+
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as f:
+                np.savez(f, __meta__=np.array(meta), **arrays)
+
+        atomic_write(self.path, write)
+        self._last = time.monotonic()
+        self.saves += 1
+
+    def load(self) -> tuple[dict[str, np.ndarray], dict] | None:
+        """The arrays and scalars saved under this key, or None (no file, another key, an unreadable file)."""
+        if not self.path.is_file():
+            return None
+        try:
+            with np.load(self.path, allow_pickle=False) as z:
+                meta = json.loads(str(z["__meta__"]))
+                arrays = {k: z[k] for k in z.files if k != "__meta__"}
+        except (OSError, ValueError, KeyError) as e:
+            log.warning("%s: checkpoint not read (%s); the clip starts again", self.path, e)
+            return None
+        if meta.pop("key", None) != self.key:
+            log.info("%s: checkpoint of other settings, ignored", self.path)
+            return None
+        return arrays, meta
+
+    def clear(self) -> None:
+        """Delete this checkpoint's files and those of its children."""
+        for p in self.path.parent.glob(f"{self.path.stem}*{self.path.suffix}"):
+            p.unlink(missing_ok=True)
+
+
 class FallbackTracker:
     """``first``, and where its result fails, a second tracker (made by ``make_second()`` when first needed) from
     the start of the clip once more: the attempt that got further is kept (the second on a tie), the physics steps
@@ -91,15 +169,17 @@ class FallbackTracker:
         self.first, self.make_second, self.knobs = first, make_second, dict(knobs or {})
         self.second: Tracker | None = None
 
-    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None) -> TrackResult:
-        first = self.first.track(ref, seed=seed, progress=progress)
+    def track(self, ref: ReferenceTrajectory, seed: int = 0, progress: Callable | None = None,
+              checkpoint: Checkpoint | None = None) -> TrackResult:
+        part = (lambda name: None) if checkpoint is None else checkpoint.child
+        first = self.first.track(ref, seed=seed, progress=progress, checkpoint=part("first"))
         if first.success:
             return first
         if progress is not None:  # the frames of the first attempt are done again
             progress(-(len(first.qpos) - 1))
         if self.second is None:
             self.second = self.make_second()
-        second = self.second.track(ref, seed=seed, progress=progress)
+        second = self.second.track(ref, seed=seed, progress=progress, checkpoint=part("fallback"))
         used = len(second.qpos) >= len(first.qpos)  # both failed: keep the attempt that got further
         tr, other = (second, first) if used else (first, second)
         tr.physics_steps += other.physics_steps  # the cost of both attempts

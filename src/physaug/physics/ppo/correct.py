@@ -260,7 +260,7 @@ class PPOTracker:
         self.criteria = criteria or FailureCriteria()
         self.nthread, self.threshold = int(nthread), float(threshold)
 
-    def track(self, ref, seed: int = 0, progress=None) -> TrackResult:
+    def track(self, ref, seed: int = 0, progress=None, checkpoint=None) -> TrackResult:
         import time
 
         t0 = time.perf_counter()
