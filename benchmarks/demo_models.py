@@ -8,6 +8,12 @@ Prints ``name: value`` lines:
   recogniser_train_accuracy             on its training clips
   recogniser_heldout_accuracy           on actor tr's clips of the two classes (never trained on)
   cvae_recognised_<class>               share of 20 CVAE motions of the class the recogniser assigns to it
+                                        (from the prior; ``_near``: sampled near the class's training takes)
+  kick_foot_peak_m_<set>                median over a set's kicks of the highest foot point's peak height
+                                        above the motion's own floor (m): the training kicks, 20 CVAE kicks
+                                        from the prior, 20 sampled near the training kicks
+  kick_lifting_<set>                    share of the set's kicks whose peak is at least half the training
+                                        kicks' median (a kick that kicks; a standing figure stays below)
 Usage: python benchmarks/demo_models.py [--data DIR] [--out DIR] [--score-only]
 (defaults: ``$PHYSAUG_SHARED/hdm05/cut``, ``models/``). Same data and seed, same models on one host.
 """
@@ -55,7 +61,7 @@ def main() -> None:
 def score(data: Path, folder: Path) -> None:
     import numpy as np
 
-    from physaug.augment.cvae.sample import generate, load_model
+    from physaug.augment.cvae.sample import generate, generate_near, load_model
     from physaug.evaluate.recognition import Recogniser
     from physaug.io import load_motion
     from physaug.io.datasets import scan
@@ -67,9 +73,29 @@ def score(data: Path, folder: Path) -> None:
     truth = np.array([rec.classes.index(c.label) for c in held])
     print(f"recogniser_heldout_accuracy: {float(np.mean(probs.argmax(1) == truth)):.3f} ({len(held)} clips)")
     bundle = load_model(folder / "demo_cvae.pt")
+    train = [c for c in scan(data, classes=CLASSES) if c.label and c.actor != HELDOUT]
+    sets = {}
     for label in CLASSES:
-        p, _ = rec.predict(generate(bundle, label, 20, seed=SEED))
-        print(f"cvae_recognised_{label}: {float(np.mean(p.argmax(1) == rec.classes.index(label))):.3f}")
+        takes = [load_motion(c.path) for c in train if c.label == label]
+        prior = generate(bundle, label, 20, seed=SEED)
+        near = generate_near(bundle, takes, [label] * len(takes), 20, seed=SEED)
+        for name, ms in (("", prior), ("_near", near)):
+            p, _ = rec.predict(ms)
+            print(f"cvae_recognised_{label}{name}: {float(np.mean(p.argmax(1) == rec.classes.index(label))):.3f}")
+        if label.startswith("kick"):
+            sets = {"training": takes, "prior": prior, "near": near}
+    peaks = {k: np.array([foot_peak(m) for m in ms]) for k, ms in sets.items()}
+    half = 0.5 * float(np.median(peaks["training"]))
+    for k, v in peaks.items():
+        print(f"kick_foot_peak_m_{k}: {float(np.median(v)):.3f}")
+        print(f"kick_lifting_{k}: {float(np.mean(v >= half)):.3f}")
+
+
+def foot_peak(m) -> float:
+    """The highest foot point's peak height above the motion's own floor (m)."""
+    from physaug.evaluate.plausibility import UP_AXIS, estimate_floor, foot_points
+
+    return float(m.positions()[:, foot_points(m.skeleton), UP_AXIS].max() - estimate_floor(m))
 
 
 if __name__ == "__main__":

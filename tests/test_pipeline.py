@@ -89,6 +89,28 @@ def test_pipeline_outputs(reference):
     assert not list(out.rglob("*.tmp*"))
 
 
+def test_cvae_motions_are_sampled_near_their_source_takes(reference):
+    """The default CVAE sampling is near the class's source takes: each row names its take, one of the sources
+    (``sources.tsv``), and the motion is decoded from that take's posterior (oracle: generate_near on it)."""
+    import numpy as np
+
+    from physaug.augment.cvae.sample import generate_near, load_model
+    from physaug.io import load_motion
+
+    out, ctx = reference
+    rows = [json.loads(l) for l in (out / "cvae/manifest.jsonl").read_text().splitlines() if l.strip()]
+    sources = {Path(c.path).stem: c for c in ctx.sources}
+    assert rows and all(r["sampling"] == "near" and r["source_take"] in sources for r in rows)
+    r = rows[0]
+    take = sources[r["source_take"]]
+    asf = Path(take.path).with_suffix(".asf")
+    bundle = load_model(ctx.stats["cvae"]["model"])
+    want = generate_near(bundle, [load_motion(take.path, skeleton=asf if asf.exists() else None)], [take.label],
+                         1, r["seed"], fps=120.0)[0]
+    got = load_motion(out / "cvae" / r["output"])
+    np.testing.assert_allclose(got.root_pos, want.root_pos, atol=1e-4)
+
+
 def test_same_seed_same_dataset(reference, tmp_path):
     out, _ = reference
     run(_cfg(tmp_path / "again"), progress=False)

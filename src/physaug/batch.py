@@ -47,24 +47,39 @@ def ik_jobs(sources, spec_of, names, *, seed: int, options: dict, skeleton=None,
 
 def cvae_job(bundle, label: str, names: Sequence[str], *, seed: int, model_path: str | Path, options: dict,
              fps: float | None = None, skeleton=None, skeleton_path: str | Path | None = None,
-             motion: Callable | None = None, row: dict | None = None):
+             motion: Callable | None = None, row: dict | None = None, near: Sequence | None = None,
+             near_scale: float = 1.0):
     """One :class:`physaug.io.batch.Job`: ``len(names)`` CVAE motions of ``label`` sampled with ``seed`` (all are
     sampled together, so motion ``k`` does not depend on which are already done). ``motion(m)`` may adjust each
-    motion before it is saved; ``row``: extra manifest fields. The context of each item is None."""
-    from physaug.augment.cvae.sample import generate
+    motion before it is saved; ``row``: extra manifest fields. The context of each item is None.
+
+    ``near``: ``(path, Motion)`` pairs of takes of ``label``: the motions are sampled near their encodings
+    (:func:`physaug.augment.cvae.sample.generate_near`, ``near_scale``), motion ``k`` near take ``k mod N``, and
+    each row names its ``source_take``; None: from the prior."""
+    from physaug.augment.cvae.sample import generate, generate_near
     from physaug.io.batch import Item, Job, content_key
 
     inputs = {"model": model_path, "skeleton": skeleton_path}
-    items = tuple(Item(name=nm, source=str(model_path),
-                       key=content_key(inputs, {**options, "label": label, "seed": seed, "index": k, "fps": fps}))
+    opts = {**options, "label": label, "seed": seed, "fps": fps}
+    near = list(near or [])
+    if near:
+        inputs.update({f"near{i}": p for i, (p, _) in enumerate(near)})
+        opts.update(sampling="near", near_scale=float(near_scale))
+    items = tuple(Item(name=nm, source=str(model_path), key=content_key(inputs, {**opts, "index": k}))
                   for k, nm in enumerate(names))
     extra = dict(row or {})
 
     def make(todo):
-        motions = generate(bundle, label, len(names), seed, skeleton=skeleton, fps=fps)
+        if near:
+            motions = generate_near(bundle, [m for _, m in near], [label] * len(near), len(names), seed,
+                                    scale=near_scale, names=[Path(p).stem for p, _ in near], skeleton=skeleton,
+                                    fps=fps)
+        else:
+            motions = generate(bundle, label, len(names), seed, skeleton=skeleton, fps=fps)
         for k in todo:
             m = motions[k] if motion is None else motion(motions[k])
-            yield k, m, {"label": label, "method": "cvae", "seed": seed, "index": k, **extra,
+            more = {"sampling": "near", "source_take": m.meta.get("source_take")} if near else {}
+            yield k, m, {"label": label, "method": "cvae", "seed": seed, "index": k, **more, **extra,
                          "frames": m.n_frames}, None
 
     return Job(items=items, make=make)

@@ -61,6 +61,10 @@ class CVAEStageConfig:
     preset: str = "fast"  #: training preset (configs/cvae/<preset>.toml) or a TOML path
     epochs: int = 0  #: override the preset's epochs (0 = keep)
     n_per_class: int = 20  #: CVAE motions per class
+    #: "near": latents drawn near the encodings of the class's source takes (MotionAug's "sampling near
+    #: samples"; each motion's row names its source take); "prior": from N(0, I)
+    sampling: str = "near"
+    near_scale: float = 1.0  #: "near": z = mu + near_scale * sigma * eps of the take's posterior
 
 
 @dataclass
@@ -166,6 +170,10 @@ def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | N
         raise ValidationError(f"correct.method must be 'mpc' or 'ppo', got {cfg.correct.method!r}")
     if cfg.export.format not in ("same", "amc", "bvh", "npz"):
         raise ValidationError(f"export.format must be same, amc, bvh or npz, got {cfg.export.format!r}")
+    if cfg.cvae.sampling not in ("near", "prior"):
+        raise ValidationError(f"cvae.sampling must be 'near' or 'prior', got {cfg.cvae.sampling!r}")
+    if not (np.isfinite(cfg.cvae.near_scale) and cfg.cvae.near_scale >= 0):
+        raise ValidationError(f"cvae.near_scale must be >= 0, got {cfg.cvae.near_scale!r}")
     return cfg
 
 
@@ -289,8 +297,14 @@ def stage_cvae(ctx: Context) -> None:
             log.warning("cvae: model %s has no class %r; skipped", model_path, label)
             continue
         names = [f"{label}/HDM_{ref_actor}_{label}_{k:03d}_{int(cfg.data.fps)}_cvae{suf}" for k in range(n)]
+        near = None
+        if cfg.cvae.sampling == "near":
+            near = [(str(c.path), _load(Path(c.path))) for c in ctx.sources if c.label == label]
+            if not near:
+                log.warning("cvae: no source take of class %r to sample near; skipped", label)
+                continue
         jobs.append(cvae_job(bundle, label, names, seed=seed_for(cfg.seed, label, bits=31), model_path=model_path,
-                             fps=cfg.data.fps, options={"format": suf},
+                             fps=cfg.data.fps, options={"format": suf}, near=near, near_scale=cfg.cvae.near_scale,
                              motion=lambda m: m.replace(actor=None, source=str(model_path))))
     with open_batch(root) as batch:
         tally, _ = run_jobs(batch, jobs, progress=ctx.progress, desc="cvae", log=log)

@@ -458,7 +458,7 @@ class MPCTracker(RolloutPoolOwner):
         back = max(1, int(round(c.backtrack_s * act.control_hz)))
         n_best = n_plans = 0  # replannings won by the nominal plan, in all
         t_stop = T - 1 if max_steps is None else min(T - 1, max(1, int(max_steps)))
-        keep_from = back + c.replan_every  # a retry backs up to a replanning at most this many steps before t
+        keep_from = back + c.replan_every  # a retry backs up to a replanning at most this many steps before its failure
         wall0 = 0.0  # wall seconds of the run a checkpoint resumed
         finished = False  # a checkpoint saved at the end of the loop
         snap = None if checkpoint is None else checkpoint.load()
@@ -497,8 +497,11 @@ class MPCTracker(RolloutPoolOwner):
                  "warnings": 0 if warnings is None else int(warnings.count)})
 
         while t < t_stop and not finished:
-            while saved and next(iter(saved)) < t - keep_from:  # older replannings are never backed up to
-                del saved[next(iter(saved))]
+            # the replannings the remaining retries can still back up to: each goes back at most keep_from steps
+            # from the failure, which is past where the previous one went (frame 0 always stays)
+            oldest = t - (c.retries - retries + 1) * keep_from
+            while len(saved) > 1 and list(saved)[1] < oldest:
+                del saved[list(saved)[1]]
             if checkpoint is not None and checkpoint.due():
                 save_checkpoint()
             saved[t] = (state.copy(), plan.copy(), None if last_ctrl is None else last_ctrl.copy())
