@@ -111,6 +111,35 @@ def test_cvae_motions_are_sampled_near_their_source_takes(reference):
     np.testing.assert_allclose(got.root_pos, want.root_pos, atol=1e-4)
 
 
+def test_debiased_motions_are_the_corrected_ones_offset_by_their_takes_bias(reference):
+    """correct.debias "linear" (the default): the source takes are corrected too, each corrected motion is offset by
+    its take's bias (oracle: debias_linear on the files), and the dataset exports the debiased motions."""
+    import numpy as np
+
+    from physaug.augment.debias import Bias, debias_linear
+    from physaug.io import load_motion
+    from physaug.io.manifest import read_manifest
+
+    out, ctx = reference
+    assert ctx.stats["debias"]["method"] == "linear" and ctx.stats["debias"]["takes"] == len(ctx.sources)
+    takes = {Path(str(r["source"])).stem: r for r in read_manifest(out / "corrected/sources/manifest.jsonl")}
+    rows = read_manifest(out / "debiased/ik/manifest.jsonl") + read_manifest(out / "debiased/cvae/manifest.jsonl")
+    assert len(rows) == ctx.stats["corrected"]["total"] and all(r["status"] == "ok" for r in rows)
+    for r in rows:
+        t = takes[r["source_take"]]
+        bias = Bias(load_motion(t["source"]), load_motion(out / "corrected/sources" / t["output"]), r["source_take"])
+        want = debias_linear(load_motion(r["corrected"]), bias)
+        got = load_motion(Path(r["corrected"]).parents[1].parent / "debiased" / Path(r["corrected"]).parent.name
+                          / r["output"])
+        np.testing.assert_allclose(got.root_pos, want.root_pos, atol=1e-4)
+        assert np.abs(got.root_pos - load_motion(r["corrected"]).root_pos).max() > 1e-3  # it did move
+    kept = [json.loads(l) for l in (out / "dataset/manifest.jsonl").read_text().splitlines()]
+    for k in kept:
+        stage = k["method"]
+        name = k["output"].split("/", 1)[1]
+        assert (out / "dataset" / k["output"]).read_bytes() == (out / "debiased" / stage / name).read_bytes()
+
+
 def test_same_seed_same_dataset(reference, tmp_path):
     out, _ = reference
     run(_cfg(tmp_path / "again"), progress=False)

@@ -16,6 +16,8 @@ Layout of ``out``::
     cvae/<class>/...         CVAE motions         + cvae/manifest.jsonl
     recogniser.pt            action recogniser on the real training clips
     corrected/{ik,cvae}/...  physics-corrected    + corrected/<stage>/manifest.jsonl (+ curves, report.md)
+    corrected/sources/...    the source takes corrected (their bias; with correct.debias)
+    debiased/{ik,cvae}/...   corrected motions offset by their source take's bias + debiased/<stage>/manifest.jsonl
     dataset/<class>/...      kept motions, the augmented dataset + dataset/manifest.jsonl
     report/index.html        tables, plots, animated comparisons
 """
@@ -75,6 +77,10 @@ class CorrectConfig:
     workers: int = 0  #: local worker processes (0 = automatic)
     ray_address: str = ""  #: spread clips over this Ray cluster ("auto" or host:port); empty: local cores
     options: dict[str, Any] = field(default_factory=dict)  #: extra corrector options (see docs/correct.md)
+    #: motion debiasing (MotionAug; physaug.augment.debias): the source takes are corrected too and each corrected
+    #: motion is offset by its source take's bias into debiased/<stage>/ ("linear", "nn"), which the dataset then
+    #: exports; "none": no debiasing, the dataset exports the corrected motions
+    debias: str = "linear"
 
 
 @dataclass
@@ -170,6 +176,10 @@ def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | N
         raise ValidationError(f"correct.method must be 'mpc' or 'ppo', got {cfg.correct.method!r}")
     if cfg.export.format not in ("same", "amc", "bvh", "npz"):
         raise ValidationError(f"export.format must be same, amc, bvh or npz, got {cfg.export.format!r}")
+    from physaug.augment.debias import DEBIASERS
+
+    if cfg.correct.debias not in DEBIASERS:
+        raise ValidationError(f"correct.debias must be one of {', '.join(DEBIASERS)}, got {cfg.correct.debias!r}")
     if cfg.cvae.sampling not in ("near", "prior"):
         raise ValidationError(f"cvae.sampling must be 'near' or 'prior', got {cfg.cvae.sampling!r}")
     if not (np.isfinite(cfg.cvae.near_scale) and cfg.cvae.near_scale >= 0):
@@ -366,6 +376,59 @@ def stage_correct(ctx: Context) -> None:
     ctx.stats["corrected"] = {"total": total, "success": ok}
 
 
+def _source_take(stage: str, row: Mapping[str, Any]) -> str | None:
+    """The stem of the real take a generated motion was made from: an IK motion's source file, the take a CVAE
+    motion was sampled near (None for a motion from the prior)."""
+    if stage == "ik":
+        return Path(str(row["source"])).stem if row.get("source") else None
+    return row.get("source_take")
+
+
+def stage_debias(ctx: Context) -> None:
+    """Motion debiasing: correct the source takes (``corrected/sources/``), then offset each corrected motion by
+    its source take's bias (``correct.debias``, :mod:`physaug.augment.debias`) into ``debiased/<stage>/``."""
+    from physaug.augment.debias import Bias, NNDebiasConfig, debias, fit_nn_debiaser
+    from physaug.io import save_motion
+    from physaug.io.manifest import Manifest, read_manifest
+
+    cfg = ctx.cfg
+    method = cfg.correct.debias
+    takes_out = ctx.out / "corrected" / "sources"
+    files = sorted({Path(c.path) for c in ctx.sources}, key=str)
+    _correct_files(cfg, files, takes_out, ctx.progress)
+    biases = {}
+    for r in read_manifest(takes_out / "manifest.jsonl"):
+        if r.get("output") and r.get("status", "ok") == "ok":
+            src = Path(str(r["source"]))
+            biases[src.stem] = Bias(_load(src), _load(takes_out / r["output"]), src.stem)
+    nn = fit_nn_debiaser(list(biases.values()), NNDebiasConfig(seed=cfg.seed)) if method == "nn" and biases else None
+    gen = {str(p): (stage, r) for stage, p, r in _generated(ctx)}
+    written = missing = 0
+    for stage in ("ik", "cvae"):
+        cdir, ddir = ctx.out / "corrected" / stage, ctx.out / "debiased" / stage
+        rows = read_manifest(cdir / "manifest.jsonl")
+        if not rows:
+            continue
+        ddir.mkdir(parents=True, exist_ok=True)
+        man = Manifest(ddir / "manifest.jsonl", key="output")
+        for r in rows:
+            if not r.get("output") or r.get("status", "ok") != "ok" or r["output"] in man:
+                continue
+            take = _source_take(stage, gen.get(str(r.get("source")), (stage, {}))[1])
+            bias = biases.get(take) if take else None
+            if (method == "linear" and bias is None) or (method == "nn" and nn is None):
+                log.warning("debias: %s has no bias of its source take (%s); not debiased", r["output"], take)
+                man.append({"output": r["output"], "status": "rejected", "why": f"no bias of source take {take}"})
+                missing += 1
+                continue
+            m = debias(_load(cdir / r["output"]), method, bias=bias, debiaser=nn)
+            save_motion(m, ddir / r["output"])
+            man.append({"output": r["output"], "status": "ok", "corrected": str(cdir / r["output"]),
+                        "source_take": take, "debias": method, "success": r.get("success")})
+            written += 1
+    ctx.stats["debias"] = {"method": method, "takes": len(biases), "written": written, "no_bias": missing}
+
+
 def _correct_files(cfg: PipelineConfig, files: list[Path], out: Path, progress: bool) -> None:
     from physaug.physics.mpc import MPCConfig
     from physaug.correction.runner import correct_files
@@ -391,7 +454,7 @@ def stage_filter_export(ctx: Context) -> None:
     cfg = ctx.cfg
     root = ctx.out / "dataset"
     # the filters decide what is in the dataset: if they changed since the last run, rebuild this stage
-    fsig = {"filter": dataclasses.asdict(cfg.filter), "format": cfg.export.format}
+    fsig = {"filter": dataclasses.asdict(cfg.filter), "format": cfg.export.format, "debias": cfg.correct.debias}
     sig_path = root / "filters.json"
     old = json.loads(sig_path.read_text()) if sig_path.exists() else None
     if (root / "manifest.jsonl").exists() and old != fsig:
@@ -405,8 +468,12 @@ def stage_filter_export(ctx: Context) -> None:
     use_rec = cfg.filter.recogniser and len(ctx.classes) > 1
     if cfg.filter.recogniser and not use_rec:
         log.info("filter: one class only, the recogniser filter is skipped")
+    debiased = cfg.correct.debias != "none"
     for stage in ("ik", "cvae"):
         cdir = ctx.out / "corrected" / stage
+        # what is exported: the debiased motion where debiasing is on, else the corrected one
+        ddir = ctx.out / "debiased" / stage if debiased else cdir
+        dmap = {d["output"]: d for d in read_manifest(ddir / "manifest.jsonl")} if debiased else {}
         for r in read_manifest(cdir / "manifest.jsonl"):
             _, g = gen.get(str(r.get("source")), (stage, {}))
             label = g.get("label")
@@ -421,11 +488,13 @@ def stage_filter_export(ctx: Context) -> None:
                     why.append("not success")
                 if float(r.get("reward_mean", 0.0)) < cfg.filter.min_reward:
                     why.append(f"reward < {cfg.filter.min_reward}")
+                if debiased and not why and dmap.get(r["output"], {}).get("status") != "ok":
+                    why.append("not debiased: " + str(dmap.get(r["output"], {}).get("why", "no row")))
             pred = None
             if not why and use_rec:
                 if rec is None:
                     rec = _recogniser(ctx)
-                p, _ = rec.predict([_load(cdir / r["output"])])
+                p, _ = rec.predict([_load(ddir / r["output"])])
                 pred = rec.classes[int(np.argmax(p[0]))]
                 if pred != label:
                     why.append(f"recognised as {pred}")
@@ -433,9 +502,10 @@ def stage_filter_export(ctx: Context) -> None:
                    "source": g.get("source"), "seed": g.get("seed"), "p_key": g.get("p_key"),
                    "reward_mean": r.get("reward_mean"), "success": r.get("success"), "recognised": pred,
                    "mpjpe_m": r.get("mpjpe_m"), "metrics_before": r.get("before"), "metrics_after": r.get("after"),
-                   "kept": not why, "rejected_because": why}
+                   "kept": not why, "rejected_because": why,
+                   "debias": cfg.correct.debias, "source_take": dmap.get(r.get("output"), {}).get("source_take")}
             if not why:
-                _copy_motion_file(cdir / r["output"], root / cid)
+                _copy_motion_file(ddir / r["output"], root / cid)
             man.append(row)
     reasons: dict[str, int] = {}
     for x in man.rows:
@@ -446,7 +516,7 @@ def stage_filter_export(ctx: Context) -> None:
                             "rejected": sum(not x.get("kept") for x in man.rows), "reasons": reasons}
 
 
-STAGES = ("sources", "ik", "cvae", "correct", "dataset", "report")
+STAGES = ("sources", "ik", "cvae", "correct", "debias", "dataset", "report")
 
 
 def run(cfg: PipelineConfig, *, progress: bool = True, stop_after: str | None = None) -> Context:
@@ -470,6 +540,8 @@ def _run_stages(cfg: PipelineConfig, out: Path, *, progress: bool, stop_after: s
         steps.append(("cvae", lambda: stage_cvae(ctx)))
     if cfg.correct.enabled:
         steps.append(("correct", lambda: stage_correct(ctx)))
+        if cfg.correct.debias != "none":
+            steps.append(("debias", lambda: stage_debias(ctx)))
         steps.append(("dataset", lambda: stage_filter_export(ctx)))
     if cfg.report.enabled:
         from physaug.report import write_report
