@@ -246,9 +246,7 @@ def map_back(motion, t: Tracked, method: str | None = None) -> MappedBack:
         fps, like = motion.fps, motion.slice(0, len(q))
     else:
         q, fps, like = tr.qpos, ref.fps, t.source_ctrl
-    feet = _reference_feet_at(rt, ref, len(q), fps)
-    back = rt.to_motion(q, fps, offset=ref.offset, label=motion.label, source=motion.source, like=like,
-                        like_feet=feet)
+    back = rt.to_motion(q, fps, offset=ref.offset, label=motion.label, source=motion.source, like=like)
     sk3 = full_dof_skeleton(motion.skeleton, sorted(rt.primary))
     meta = dict(back.meta)
     meta.update({"corrected_by": f"physaug correct --method {method}", "success": bool(tr.success)})
@@ -258,39 +256,9 @@ def map_back(motion, t: Tracked, method: str | None = None) -> MappedBack:
     floor_sim = simulated_floor(rt, ref)
     toe_frames = 0
     if t.config.toe_floor:  # the humanoid has no toes: bend the source's toes up where their tips would pass the floor
-        toe_floor = floor_sim if feet is None else _reference_toe_floor(rt, ref, like, len(q), fps)
-        out, toe_frames = floor_toes(out, toe_floor)
+        out, toe_frames = floor_toes(out, floor_sim)
     return MappedBack(motion=out, skeleton=sk3, floor_sim=floor_sim, floor_plane=simulated_plane(rt, ref),
                       toe_frames=int(toe_frames), qpos=q if simulated else None, simulated=simulated)
-
-
-def _reference_feet_at(rt, ref, n: int, fps: float):
-    """``[n, 2, 4]`` the reference's foot rotations (MuJoCo frame) at ``n`` frames of rate ``fps``: the reference's
-    states between its frames as :func:`physaug.physics.tracking.states_at` interpolates the physics steps; None
-    for a reference whose feet are the fitted ones (``feet="source"``)."""
-    from physaug.humanoid.mjcf import BODY_NAMES
-    from physaug.physics.tracking import states_at
-
-    if not (hasattr(ref.meta, "get") and ref.meta.get("feet") == "contact"):
-        return None
-    qr = states_at(ref.qpos, ref.fps, fps)
-    if len(qr) < n:
-        qr = np.concatenate([qr, np.repeat(qr[-1:], n - len(qr), axis=0)])
-    _, xquat = rt.model.fk(qr[:n])
-    return xquat[:, [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]]
-
-
-def _reference_toe_floor(rt, ref, like, n: int, fps: float) -> float:
-    """The height (source units) below which a written toe is bent up: the 2nd percentile of the lowest foot
-    point of the reference itself mapped back the same way (its states at the written frames, its feet), the
-    floor the source's own feet stand on in the simulated world."""
-    from physaug.evaluate.plausibility import estimate_floor
-    from physaug.physics.tracking import states_at
-
-    qr = states_at(ref.qpos, ref.fps, fps)[:n]
-    m = rt.to_motion(qr, fps, offset=ref.offset, like=like.slice(0, len(qr)),
-                     like_feet=_reference_feet_at(rt, ref, len(qr), fps))
-    return float(estimate_floor(m))
 
 
 def _row(t: Tracked, back: MappedBack, scores, method: str, seed: int) -> dict:

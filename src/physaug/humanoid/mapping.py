@@ -414,8 +414,7 @@ class Retargeter:
                                          "feet": "contact", "contact": w, "dz": dz})
 
     def to_motion(self, qpos: np.ndarray, fps: float, *, offset: np.ndarray | None = None,
-                  label: str | None = None, source: str | None = None, like: Motion | None = None,
-                  like_feet: np.ndarray | None = None) -> Motion:
+                  label: str | None = None, source: str | None = None, like: Motion | None = None) -> Motion:
         """A humanoid trajectory ``[T, 67]`` as a Motion on the source skeleton.
 
         ``offset`` (default: none) is the translation :meth:`to_reference` added; the
@@ -431,14 +430,6 @@ class Retargeter:
         :meth:`body_rotations` fits to ``like``. So a trajectory equal to ``like``'s
         reference maps back to ``like`` itself, and a corrected motion keeps the
         clavicle, toe and finger motion of its source.
-
-        ``like_feet`` (optional, with ``like``): ``[T, 2, 4]`` world rotations (MuJoCo frame) of the
-        left and right foot bodies that stand for ``like``'s feet, in place of the fitted ones: the
-        tracked reference's feet (``to_reference(feet="contact")`` turns them by heading and pitch
-        only and flattens them in stance). Each foot joint then turns by the foot body's change
-        against that reference foot, so a trajectory equal to the contact reference gives ``like``'s
-        own feet and toes back, and a simulated foot's deviation from its reference foot is applied
-        to the source's foot. The foot joint's position (the shin's end) does not depend on it.
         """
         qpos = np.asarray(qpos, dtype=float)
         if qpos.ndim != 2 or qpos.shape[1] != NQ:
@@ -459,11 +450,6 @@ class Retargeter:
             like = like.slice(0, T)
             pos_like, glob_like = fk(sk, like.rotations, like.root_pos)
             G_like = self.body_rotations(like, fk_result=(pos_like, glob_like))
-            if like_feet is not None:
-                lf = np.asarray(like_feet, dtype=float)
-                if lf.shape[0] < T or lf.shape[1:] != (2, 4):
-                    raise ValidationError(f"to_motion: 'like_feet' has shape {lf.shape}, expected ({T}, 2, 4)")
-                G_like[:, [BODY_NAMES.index("l_foot"), BODY_NAMES.index("r_foot")]] = from_mj_quat(lf[:T])
             delta = R.mul(G, R.conj(G_like))  # [T, 16, 4] each body's change against like
             for j in range(J):
                 if j in self.primary:
