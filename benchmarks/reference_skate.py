@@ -9,9 +9,10 @@ exactly. Both the input and that motion are written as AMC and scored by the ref
 
 Prints ``name: value`` lines per clip: ``skate_in`` / ``skate_ref`` (mm/frame), ``skate_x`` (their ratio),
 ``ratio_in`` / ``ratio_ref`` (skating ratio), ``float_in`` / ``float_ref`` (mm); then ``mean_skate_x`` over the
-walks and over the kicks. ``--detail`` adds, per foot point, its skate and the share of frame pairs it spends
-inside the 5-cm band, each on the motion's own floor, and the median height of the point above that floor in the
-reference's stance frames against the input's (``dh_stance_mm``).
+walks and over the kicks. ``--detail`` adds, per foot point, input -> reference, each on the motion's own floor
+(``physaug.evaluate.plausibility``, the judge's definitions): its skate, the share of frame pairs it spends inside
+the 5-cm band (``band``) and inside it while the reference labels its foot swinging (``band_swing``), and its median
+height above the floor in the reference's stance frames (``h_stance_mm``).
 """
 from __future__ import annotations
 
