@@ -14,7 +14,7 @@ Prints ``name: value`` lines:
                                         from the prior, 20 sampled near the training kicks
   kick_lifting_<set>                    share of the set's kicks whose peak is at least half the training
                                         kicks' median (a kick that kicks; a standing figure stays below)
-Usage: python benchmarks/demo_models.py [--data DIR] [--out DIR] [--score-only]
+Usage: python benchmarks/demo_models.py [--data DIR] [--out DIR] [--score-only] [--w-prior W]
 (defaults: ``$PHYSAUG_SHARED/hdm05/cut``, ``models/``). Same data and seed, same models on one host.
 """
 from __future__ import annotations
@@ -27,6 +27,9 @@ HERE = Path(__file__).resolve().parents[1] / "models"
 CLASSES = ["kickLFront1Reps", "grabHighR"]
 HELDOUT = "tr"
 SEED = 0
+#: the shipped CVAE's KL weight: the fast preset's 30 pulls the posteriors onto the prior so hard that most
+#: generated kicks barely lift a foot (models/README.md gives both scores)
+W_PRIOR = 3.0
 
 
 def main() -> None:
@@ -36,6 +39,8 @@ def main() -> None:
     ap.add_argument("--data", type=Path, help="HDM05 cut folder (default: $PHYSAUG_SHARED/hdm05/cut)")
     ap.add_argument("--out", type=Path, default=HERE)
     ap.add_argument("--score-only", action="store_true", help="score the models in --out, train nothing")
+    ap.add_argument("--w-prior", type=float, default=W_PRIOR,
+                    help=f"the CVAE's KL weight (default {W_PRIOR}, the shipped model's; the fast preset's is 30)")
     args = ap.parse_args()
     data = args.data or shared_data_dir() / "hdm05" / "cut"
 
@@ -48,7 +53,7 @@ def main() -> None:
     print(f"clips: {len(clips)}")
     if not args.score_only:
         work = args.out / "_cvae_training"
-        model = train(clips, CLASSES, load_config("fast", seed=SEED, threads=1), work, progress=False)
+        model = train(clips, CLASSES, load_config("fast", seed=SEED, threads=1, w_prior=args.w_prior), work, progress=False)
         shutil.copyfile(model, args.out / "demo_cvae.pt")
         shutil.rmtree(work)
         motions = [load_motion(c.path) for c in clips]

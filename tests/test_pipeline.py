@@ -134,10 +134,10 @@ def test_debiased_motions_are_the_corrected_ones_offset_by_their_takes_bias(refe
         np.testing.assert_allclose(got.root_pos, want.root_pos, atol=1e-4)
         assert np.abs(got.root_pos - load_motion(r["corrected"]).root_pos).max() > 1e-3  # it did move
     kept = [json.loads(l) for l in (out / "dataset/manifest.jsonl").read_text().splitlines()]
-    for k in kept:
-        stage = k["method"]
-        name = k["output"].split("/", 1)[1]
-        assert (out / "dataset" / k["output"]).read_bytes() == (out / "debiased" / stage / name).read_bytes()
+    for k in [k for k in kept if k["kept"]]:
+        assert k["file"].startswith(f"debiased/{k['method']}/")
+        assert k["output"] == f"{k['label']}/{Path(k['file']).name}"  # dataset/<class>/<name>, one class folder
+        assert (out / "dataset" / k["output"]).read_bytes() == (out / k["file"]).read_bytes()
 
 
 def test_same_seed_same_dataset(reference, tmp_path):

@@ -477,7 +477,9 @@ def stage_filter_export(ctx: Context) -> None:
         for r in read_manifest(cdir / "manifest.jsonl"):
             _, g = gen.get(str(r.get("source")), (stage, {}))
             label = g.get("label")
-            cid = f"{label}/{r['output']}" if r.get("output") else f"{label}/{Path(str(r.get('source'))).name}"
+            # dataset/<class>/<file name>: the corrected output's path already starts with its class folder when
+            # the stage made several classes; file names are unique within a class (_ikNNN, _cvae suffixes)
+            cid = f"{label}/{Path(str(r.get('output') or r.get('source'))).name}"
             if cid in man:
                 continue
             why = []
@@ -503,7 +505,8 @@ def stage_filter_export(ctx: Context) -> None:
                    "reward_mean": r.get("reward_mean"), "success": r.get("success"), "recognised": pred,
                    "mpjpe_m": r.get("mpjpe_m"), "metrics_before": r.get("before"), "metrics_after": r.get("after"),
                    "kept": not why, "rejected_because": why,
-                   "debias": cfg.correct.debias, "source_take": dmap.get(r.get("output"), {}).get("source_take")}
+                   "debias": cfg.correct.debias, "source_take": dmap.get(r.get("output"), {}).get("source_take"),
+                   "file": str((ddir / r["output"]).relative_to(ctx.out)) if r.get("output") else None}
             if not why:
                 _copy_motion_file(ddir / r["output"], root / cid)
             man.append(row)
