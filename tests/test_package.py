@@ -68,6 +68,19 @@ def test_augment_says_it_needs_the_learn_extra_before_writing_anything(tmp_path)
     assert not (tmp_path / "aug").exists()
 
 
+def test_train_policy_says_it_needs_the_learn_extra_before_writing_anything(tmp_path):
+    """stable-baselines3 (train-policy's PPO) is in the learn extra: without it, one line, nothing written."""
+    pytest.importorskip("torch")
+    code = ("import sys; sys.modules['stable_baselines3'] = None\n"
+            "from physaug.cli import main\nsys.exit(main(sys.argv[1:]))")
+    r = _run([sys.executable, "-c", code, "train-policy", "--source", "clips", f"data/sample/hdm05/{KICK}",
+              "--out", str(tmp_path / "run")], cwd=ROOT)
+    assert r.returncode == 1 and r.stderr.strip().splitlines() == [
+        "physaug train-policy: error: this needs stable_baselines3, which is not installed: "
+        "pip install 'physaug[learn]'"], r.stderr
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_command_whose_module_fails_to_import_keeps_its_name():
     code = ("import sys; sys.modules['physaug.commands.scan'] = None\n"
             "from physaug.cli import main\nsys.exit(main(sys.argv[1:]))")

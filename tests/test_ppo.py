@@ -1,5 +1,6 @@
-"""PPO imitation policies: GAE against a plain loop, the streaming env against the batched env,
-the residual root force, end-to-end training, determinism, resume, correction."""
+"""PPO imitation policies: the streaming env against the batched env, the residual root force, the VecEnv adapter,
+end-to-end training (stable-baselines3's PPO), determinism, resume, the exported policy against the model,
+correction."""
 from __future__ import annotations
 
 import dataclasses
@@ -15,53 +16,10 @@ torch = pytest.importorskip("torch")
 
 from physaug.humanoid import Retargeter, build_humanoid
 from physaug.physics.env import BatchedImitationEnv
-from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, gae, load_policy, train
+from physaug.physics.ppo import PPOConfig, TrainConfig, correct_with_policy, load_policy, train
 from physaug.physics.ppo.sources import ClipSource, IKSource, MotionPool
 from physaug.physics.actuation import ACTUATION_KEYS, PPO_ACTUATION
 from physaug.physics.ppo.stream import EnvSettings, StreamEnv
-
-
-# -- GAE -------------------------------------------------------------------------------------------
-def _gae_plain(r, v, nv, term, done, gamma, lam):
-    """Definition: A_t = sum_l (gamma lam)^l delta_{t+l}, summed until the episode's end."""
-    T, n = r.shape
-    adv = np.zeros((T, n))
-    for i in range(n):
-        for t in range(T):
-            s, k = 0.0, 0
-            while t + k < T:
-                u = t + k
-                delta = r[u, i] + gamma * nv[u, i] * (0.0 if term[u, i] else 1.0) - v[u, i]
-                s += (gamma * lam) ** k * delta
-                if done[u, i]:
-                    break
-                k += 1
-            adv[t, i] = s
-    return adv
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_gae_matches_plain_loop(seed):
-    rng = np.random.default_rng(seed)
-    T, n = 23, 5
-    r, v, nv = rng.random((T, n)), rng.normal(size=(T, n)), rng.normal(size=(T, n))
-    term = rng.random((T, n)) < 0.1
-    trunc = (rng.random((T, n)) < 0.1) & ~term
-    done = term | trunc
-    adv, ret = gae(r, v, nv, term, done, 0.95, 0.9)
-    np.testing.assert_allclose(adv, _gae_plain(r, v, nv, term, done, 0.95, 0.9), rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(ret, adv + v)
-
-
-def test_gae_lambda_one_is_discounted_return():
-    # lam = 1, V = 0, one episode ending by termination: the advantage is the discounted return
-    r = np.arange(1.0, 7.0)[:, None]
-    z = np.zeros_like(r)
-    term = np.zeros_like(r, dtype=bool)
-    term[-1] = True
-    adv, _ = gae(r, z, z, term, term, 0.9, 1.0)
-    want = [sum(0.9 ** k * r[t + k, 0] for k in range(len(r) - t)) for t in range(len(r))]
-    np.testing.assert_allclose(adv[:, 0], want)
 
 
 # -- environment -----------------------------------------------------------------------------------
@@ -250,16 +208,150 @@ def test_training_is_deterministic_with_a_seed(setup, tmp_path):
 
 
 def test_resume_after_a_kill(setup, tmp_path):
+    """A rerun with a larger budget carries on from the checkpoint (the run's own config otherwise): its counters,
+    weights, optimiser, observation statistics and generators. Its environments restart, so it is not bit-identical
+    to an uninterrupted run, but two resumptions of the same checkpoint are."""
+    import shutil
+
     hum, ref = setup
-    train(ClipSource([ref]), tmp_path, _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
-    p2 = _params(tmp_path / "ckpt.pt")
-    # a rerun with a larger budget carries on from the checkpoint (the run's own config otherwise)
-    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=4 * 128, seed=99), progress=False, tensorboard=False)
+    train(ClipSource([ref]), tmp_path / "a", _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
+    p2 = _params(tmp_path / "a" / "ckpt.pt")
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    s = train(ClipSource([ref]), tmp_path / "a", _tiny(total_steps=4 * 128, seed=99), progress=False,
+              tensorboard=False)
     assert s["iterations"] == 4 and s["env_steps"] == 512
-    p4 = _params(tmp_path / "ckpt.pt")
+    p4 = _params(tmp_path / "a" / "ckpt.pt")
     assert any(not torch.equal(p2[k], p4[k]) for k in p2 if k.startswith("mu."))
-    rows = (tmp_path / "progress.csv").read_text().splitlines()
+    rows = (tmp_path / "a" / "progress.csv").read_text().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3", "4"]
+    assert [r.split(",")[1] for r in rows[1:]] == ["128", "256", "384", "512"]
+    info = json.loads((tmp_path / "a" / "run.json").read_text())
+    assert info["config"]["resumed"] is True and info["config"]["train"]["seed"] == 0  # the run's own seed
+    train(ClipSource([ref]), tmp_path / "b", _tiny(total_steps=4 * 128), progress=False, tensorboard=False)
+    pb = _params(tmp_path / "b" / "ckpt.pt")
+    for k in p4:
+        assert torch.equal(p4[k], pb[k]), k
+    # the model itself, optimiser and all, resumed the same way
+    ca, cb = (torch.load(tmp_path / d / "ckpt.pt", weights_only=False)["sb3"] for d in "ab")
+    for k in ca["policy"]:
+        assert torch.equal(ca["policy"][k], cb["policy"][k]), k
+    assert ca["n_updates"] == cb["n_updates"] > 0
+
+
+def test_a_checkpoint_of_the_earlier_trainer_is_refused_by_name_and_its_policy_still_loads(setup, tmp_path):
+    """A ``ckpt.pt`` of the earlier trainer (its own PPO: optimiser and generator, no stable-baselines3 state) is one
+    error naming the file and what to do, before anything is trained; the policy it holds still loads."""
+    from physaug.errors import FormatError
+    from physaug.physics.ppo.correct import FORMAT
+    from physaug.physics.ppo.policy import ActorCritic
+
+    hum, ref = setup
+    ac = ActorCritic(237, 45, (32, 32))
+    torch.save({"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(),
+                "env": EnvSettings().to_dict(), "humanoid": {"height": 1.7, "mass": 70.0}, "meta": {},
+                "optim": {}, "torch_gen": torch.Generator().get_state(), "iteration": 3, "env_steps": 384,
+                "config": _tiny().to_dict()}, tmp_path / "ckpt.pt")
+    with pytest.raises(FormatError, match=r"ckpt\.pt.*earlier trainer.*--fresh"):
+        train(ClipSource([ref]), tmp_path, _tiny(), progress=False, tensorboard=False)
+    assert not (tmp_path / "progress.csv").exists()
+    pol = load_policy(tmp_path / "ckpt.pt")
+    for k, v in ac.state_dict().items():
+        assert torch.equal(pol.ac.state_dict()[k], v), k
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=128), resume=False, progress=False, tensorboard=False)
+    assert s["iterations"] == 1
+
+
+def test_vec_env_restarts_episodes_from_the_pool(setup):
+    """The adapter: a finished episode reports its last observation (``terminal_observation``; a fall is a
+    termination, the clip's end a truncation) and restarts in its slot at step 0 with a motion of the pool; the
+    rollout figures count what happened."""
+    from physaug.physics.ppo.vecenv import StreamVecEnv
+
+    hum, ref = setup
+    pool = MotionPool(ClipSource([ref], seed=1), 3, seed=2)
+    env = _stream(hum, ref, 6, nthread=1)
+    env.seed(0)
+    venv = StreamVecEnv(env, pool)
+    obs = venv.reset()
+    assert obs.shape == (6, 237) and obs.dtype == np.float32 and np.all(env.steps == 0)
+    assert set(env.slot_id.tolist()) <= set(pool.ids)
+    rng = np.random.default_rng(0)
+    dones = trunc = falls = 0
+    for _ in range(40):
+        before = env.obs()
+        steps_before = env.steps.copy()
+        obs, r, done, infos = venv.step(rng.normal(0.0, 0.8, size=(6, 45)).astype(np.float32))
+        for i in np.flatnonzero(done):
+            assert infos[i]["terminal_observation"].shape == (237,)
+            assert not np.array_equal(infos[i]["terminal_observation"], before[i])
+            assert env.steps[i] == 0
+            trunc += infos[i]["TimeLimit.truncated"]
+            falls += not infos[i]["TimeLimit.truncated"]
+        for i in np.flatnonzero(~done):
+            assert "terminal_observation" not in infos[i] and env.steps[i] == steps_before[i] + 1
+        np.testing.assert_array_equal(obs, env.obs().astype(np.float32))
+        dones += int(done.sum())
+    st = venv.take_stats()
+    assert dones > 0 and falls > 0
+    assert st["steps"] == 240 and st["episodes"] == dones and st["falls"] == falls
+    assert venv.take_stats()["steps"] == 0
+    venv.close()
+
+
+def test_exported_policy_acts_as_the_model(setup):
+    """Oracle: stable-baselines3's deterministic action and value on an observation (normalised by VecNormalize)
+    equal the exported ActorCritic's on the raw observation (its own normaliser), after a real update."""
+    from physaug.physics.ppo import sb3
+    from physaug.physics.ppo.vecenv import StreamVecEnv
+
+    hum, ref = setup
+    cfg = _tiny(ppo=PPOConfig(epochs=2, minibatch=64, vf_lr=1e-3))
+    pool = MotionPool(ClipSource([ref]), cfg.pool_size, seed=1)
+    env = StreamEnv(hum, ref, cfg.n_envs, settings=cfg.env_settings(), nthread=1)
+    env.seed(0)
+    venv = sb3.normalised(StreamVecEnv(env, pool), cfg.ppo.gamma)
+    model = sb3.build_model(venv, cfg)
+    lrs = [g["lr"] for g in model.policy.optimizer.param_groups]
+    model.learn(cfg.n_envs * cfg.n_steps, log_interval=None, reset_num_timesteps=False)
+    assert [g["lr"] for g in model.policy.optimizer.param_groups] == lrs == [pytest.approx(2e-4), pytest.approx(1e-3)]
+    assert venv.obs_rms.count > 100
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(50.0)  # actions of order 1, not the initial 0.01 gain's
+    ac = sb3.export_actor(model, venv, cfg.hidden)
+    raw = env.obs()
+    want, _ = model.predict(venv.normalize_obs(raw.astype(np.float32)), deterministic=True)
+    got = np.clip(ac.act(raw, deterministic=True)[0], -np.pi, np.pi)
+    assert np.abs(want).max() > 0.1
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+    with torch.no_grad():
+        v_want = model.policy.predict_values(torch.as_tensor(venv.normalize_obs(raw.astype(np.float32)))).numpy()
+        v_got = ac.value(ac.norm(torch.as_tensor(raw, dtype=torch.float32))).numpy()
+    np.testing.assert_allclose(v_got, v_want[:, 0], atol=1e-5, rtol=1e-5)
+    np.testing.assert_array_equal(ac.log_std.detach().numpy(), model.policy.log_std.detach().numpy())
+    venv.close()
+
+
+def test_cli_correct_with_a_trained_policy(setup, tmp_path, sample_dir):
+    """``physaug correct --method ppo --policy`` with a policy the trainer wrote: the corrected clip, its curves
+    and its manifest row (the policy named, its own mean reward) on a bundled sample clip."""
+    import json as _json
+
+    from physaug.cli import main
+    from physaug.io import load_motion
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path / "run", _tiny(total_steps=128), progress=False, tensorboard=False)
+    clip = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    out = tmp_path / "corr"
+    rc = main(["correct", str(clip), "--method", "ppo", "--policy", str(tmp_path / "run" / "policy.pt"),
+               "--out", str(out), "--quiet"])
+    (row,) = [_json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+    assert rc == (0 if row["success"] else 1)
+    assert row["method"] == "ppo" and row["policy"] == str(tmp_path / "run" / "policy.pt")
+    assert 0.0 <= row["ppo_mean_reward"] <= 1.0
+    m = load_motion(out / row["output"])
+    assert m.n_frames == row["output_frames"] > 1
+    assert (out / row["curves"]).is_file()
 
 
 def test_correct_with_policy(setup, tmp_path, hdm_kick):

@@ -18,7 +18,7 @@ from physaug import __version__
 
 
 #: the optional dependencies, by the top-level module a command imports, and the extra that brings each
-EXTRAS = {"torch": "learn", "tensorboard": "learn", "ray": "dist"}
+EXTRAS = {"torch": "learn", "tensorboard": "learn", "stable_baselines3": "learn", "ray": "dist"}
 
 
 def missing_dependency_line(e: ModuleNotFoundError) -> str | None:

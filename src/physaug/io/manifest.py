@@ -89,7 +89,10 @@ def _jsonable(o: Any) -> Any:
     return str(o)
 
 
-def versions(packages: Iterable[str] = ("physaug", "numpy", "scipy", "mujoco", "torch", "gymnasium", "ray")) -> dict:
+_PACKAGES = ("physaug", "numpy", "scipy", "mujoco", "torch", "gymnasium", "stable-baselines3", "ray")
+
+
+def versions(packages: Iterable[str] = _PACKAGES) -> dict:
     """Versions of Python, the platform and the given packages (None where not installed), and the CPU.
 
     The CPU matters: MKL and oneDNN pick their kernels by the host's instruction set, and kernels that round

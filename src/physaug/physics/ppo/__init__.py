@@ -1,9 +1,8 @@
 """PPO imitation policies (MotionAug's physics corrector): a policy per class, trained on a
-fresh stream of generated motions, and correction with a trained policy. See docs/ppo.md."""
+fresh stream of generated motions (stable-baselines3's PPO), and correction with a trained policy. See docs/ppo.md."""
 from physaug.physics.ppo.correct import (PolicyBundle, PolicyCorrection, PolicyTrack, PPOTracker, correct_with_policy,
                                           load_policy, save_policy, track)
-from physaug.physics.ppo.ppo import PPOConfig, gae
-from physaug.physics.ppo.train import TrainConfig, load_config, train
+from physaug.physics.ppo.train import PPOConfig, TrainConfig, load_config, train
 
 __all__ = ["PolicyBundle", "PPOTracker", "PolicyCorrection", "PolicyTrack", "correct_with_policy", "load_policy", "save_policy",
-           "track", "PPOConfig", "gae", "TrainConfig", "load_config", "train"]
+           "track", "PPOConfig", "TrainConfig", "load_config", "train"]

@@ -1,17 +1,18 @@
-"""Lean batched PPO for the imitation task: all environments in one :class:`StreamEnv`
-(``mujoco.rollout`` on ``nthread`` threads, the per-step maths in batched numpy), the policy
-in torch, no subprocesses.
+"""PPO for the imitation task: stable-baselines3's PPO on all environments of one :class:`StreamEnv`
+(``mujoco.rollout`` on ``nthread`` threads, the per-step maths in batched numpy, no subprocesses), seen through the
+``VecEnv`` adapter :class:`~physaug.physics.ppo.vecenv.StreamVecEnv` with ``VecNormalize`` observation statistics
+(:mod:`physaug.physics.ppo.sb3`).
 
-Per iteration: refresh ``refresh`` motions of the pool (new ones from the source), collect
-``n_steps`` steps in each of ``n_envs`` environments (every episode that ends is restarted
-with a motion drawn from the pool, from a random frame), GAE, ``epochs`` of minibatch PPO,
-and, every ``eval_every`` iterations, deterministic tracking of the held-out clips.
+Per iteration: refresh ``refresh`` motions of the pool (new ones from the source), collect ``n_steps`` steps in each
+of ``n_envs`` environments (every episode that ends is restarted with a motion drawn from the pool, from a random
+frame), stable-baselines3's GAE and ``epochs`` of minibatch PPO, and, every ``eval_every`` iterations,
+deterministic tracking of the held-out clips with the exported policy (:func:`physaug.physics.ppo.correct.track`).
 
-Outputs in ``out``: ``ckpt.pt`` (latest, atomic; resume point), ``policy.pt`` (the latest
-policy alone), ``best.pt`` (best held-out mean reward), ``reached_<thr>.pt`` (the first
-policy to reach the reward threshold on the held-out clips), ``progress.csv`` (one row per
-iteration), TensorBoard event files under ``tb/`` (when ``tensorboard`` is installed),
-``run.json`` (resolved config and versions).
+Outputs in ``out``: ``ckpt.pt`` (latest, atomic; resume point), ``policy.pt`` (the latest policy alone), ``best.pt``
+(best held-out mean reward), ``reached_<thr>.pt`` (the first policy to reach the reward threshold on the held-out
+clips), ``progress.csv`` (one row per iteration), TensorBoard event files under ``tb/`` (when ``tensorboard`` is
+installed), ``run.json`` (resolved config and versions), ``summary.json``. Policy files hold the exported
+:class:`~physaug.physics.ppo.policy.ActorCritic` (:func:`~physaug.physics.ppo.correct.save_policy`'s format).
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ import csv
 import dataclasses
 import json
 import logging
+import random
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +31,6 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.fields import check_field_types
 from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
-from physaug.physics.ppo.ppo import PPOConfig, gae, update
 from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.rewards import JOINT_READINGS
 
@@ -37,11 +38,28 @@ log = logging.getLogger(__name__)
 
 
 @dataclass
+class PPOConfig:
+    """The PPO update, in stable-baselines3's terms (``PPO(...)``'s argument in brackets)."""
+
+    gamma: float = 0.95  #: discount (gamma)
+    lam: float = 0.95  #: GAE lambda (gae_lambda)
+    clip: float = 0.2  #: surrogate clip (clip_range)
+    epochs: int = 4  #: passes over each rollout (n_epochs)
+    minibatch: int = 1024  #: samples per gradient step (batch_size)
+    lr: float = 2e-4  #: Adam's rate of the policy: mean network and log-std (learning_rate)
+    vf_lr: float | None = None  #: Adam's rate of the value network (default: lr)
+    vf_coef: float = 0.5  #: weight of the value loss, the mean squared error (vf_coef)
+    ent_coef: float = 0.0  #: weight of the entropy bonus (ent_coef)
+    max_grad_norm: float = 1.0  #: gradient clip (max_grad_norm)
+    target_kl: float | None = 0.05  #: an epoch loop stops once a minibatch's KL exceeds 1.5x this (target_kl)
+    norm_adv: bool = True  #: normalise advantages per minibatch (normalize_advantage)
+
+@dataclass
 class TrainConfig:
     n_envs: int = 64
     n_steps: int = 64
     nthread: int = 2
-    torch_threads: int = 1  #: threads of the update (the rollout uses one); 2 pays only on an idle machine
+    torch_threads: int = 1  #: torch threads of the update (the rollout's forwards use one); 2 pays only on an idle machine
     #: rates, feed-forward, servo damping cap, goal ramp, reference kind (a TOML config may give its fields flat,
     #: ``sim_hz = 240.0``, or as an ``[actuation]`` table)
     actuation: ActuationConfig = PPO_ACTUATION
@@ -58,7 +76,7 @@ class TrainConfig:
     refresh: int = 16  #: new motions per iteration
     total_steps: int = 10_000_000
     max_minutes: float | None = None
-    warmup_steps: int = 16  #: steps of observation statistics before training (not counted)
+    warmup_steps: int = 16  #: steps of observation statistics (the initial policy's mean action) before training, not counted
     eval_every: int = 5
     ckpt_every: int = 5
     threshold: float = 0.7
@@ -155,208 +173,218 @@ class _Logger:
             self.tb.close()
 
 
-def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True, progress: bool = True,
-          tensorboard: bool = True, describe: dict | None = None, stop_at_threshold: bool = False) -> dict:
-    """Train a policy on motions from ``source`` (see :mod:`physaug.physics.ppo.sources`); returns a summary.
-
-    ``eval_refs``: held-out references tracked every ``cfg.eval_every`` iterations (their mean
-    per-step reward is ``eval/mean_reward``). A ``ckpt.pt`` in ``out`` is resumed from.
-    """
-    import torch
-    from tqdm import tqdm
-
-    from physaug.humanoid import build_humanoid
-    from physaug.io.atomic import atomic_write
-    from physaug.physics.sim import MujocoWarnings
-    from physaug.io.manifest import write_run_info
-    from physaug.physics.ppo.correct import FORMAT, save_policy, track
-    from physaug.physics.ppo.policy import ActorCritic
-    from physaug.physics.ppo.sources import MotionPool
-    from physaug.physics.ppo.stream import StreamEnv
-
+def _check_feet(source, cfg: TrainConfig) -> None:
     want = cfg.actuation.reference_feet
     feet = getattr(source, "feet", want)
     if feet != want:
         raise ValidationError(f"train-policy: the motion source makes {feet!r} references but the config says "
                               f"reference_feet = {want!r} (the policy would be corrected with the other kind)")
 
+
+def _read_checkpoint(path: Path) -> dict:
+    """``ckpt.pt`` as a dict; one written by the earlier trainer (its own PPO) is refused by name."""
+    import torch
+
+    from physaug.errors import FormatError
+
+    try:
+        ck = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as e:
+        raise FormatError(str(path), f"not a torch file: {e}") from e
+    if not isinstance(ck, dict) or "sb3" not in ck:
+        raise FormatError(str(path), "not a checkpoint of this trainer (stable-baselines3's PPO): a checkpoint of "
+                                     "the earlier trainer cannot be resumed; train afresh (--fresh, or another --out). "
+                                     "Its policy files (policy.pt, best.pt) still correct")
+    return ck
+
+
+def _warm_up(model, venv, steps: int) -> None:
+    """``steps`` steps of the initial policy's mean action through ``venv`` (``VecNormalize`` gathering observation
+    statistics); the model's rollouts carry on from where they end."""
+    obs = venv.reset()
+    starts = np.ones(venv.num_envs, dtype=bool)
+    for _ in range(steps):
+        a, _ = model.predict(obs, deterministic=True)
+        obs, _, done, _ = venv.step(a)
+        starts = done.astype(bool)
+    model._last_obs, model._last_episode_starts = obs, starts
+
+
+def _rng_states() -> dict:
+    import torch
+
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def _set_rng_states(s: dict) -> None:
+    import torch
+
+    torch.set_rng_state(s["torch"])
+    np.random.set_state(s["numpy"])
+    random.setstate(s["python"])
+
+
+def _update_stats(values: dict) -> dict:
+    """stable-baselines3's update figures (its logger's ``train/`` values) under the progress.csv names."""
+    names = {"pi_loss": "train/policy_gradient_loss", "v_loss": "train/value_loss", "approx_kl": "train/approx_kl",
+             "clip_frac": "train/clip_fraction", "explained_variance": "train/explained_variance"}
+    out = {k: float(values.get(v, float("nan"))) for k, v in names.items()}
+    out["entropy"] = -float(values.get("train/entropy_loss", float("nan")))
+    return out
+
+
+def _eval_row(res) -> dict:
+    return {"eval/mean_reward": float(np.mean([r.mean_reward for r in res])),
+            "eval/success": float(np.mean([r.success for r in res])),
+            "eval/mpjpe_mm": float(np.mean([r.mpjpe_mm for r in res])),
+            "eval/no_fall": float(np.mean([r.fell_at is None for r in res])),
+            **{f"eval/mean_reward_{j}": float(np.mean([r.readings[j] for r in res])) for j in JOINT_READINGS}}
+
+
+_NO_EVAL = {"eval/mean_reward": float("nan"), "eval/success": float("nan"), "eval/mpjpe_mm": float("nan"),
+            "eval/no_fall": float("nan"), **{f"eval/mean_reward_{j}": float("nan") for j in JOINT_READINGS},
+            "eval_s": 0.0}
+
+
+def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True, progress: bool = True,
+          tensorboard: bool = True, describe: dict | None = None, stop_at_threshold: bool = False) -> dict:
+    """Train a policy on motions from ``source`` (see :mod:`physaug.physics.ppo.sources`); returns a summary.
+
+    ``eval_refs``: held-out references tracked every ``cfg.eval_every`` iterations (their mean per-step reward is
+    ``eval/mean_reward``). A ``ckpt.pt`` in ``out`` is resumed from: the run's own config (but for the budget,
+    ``total_steps`` and ``max_minutes``), weights, optimiser, observation statistics, generator states and counters;
+    its environments restart, so a resumed run is not bit-identical to an uninterrupted one (two resumptions of
+    the same checkpoint are). Same seed, same thread counts: the same policy.
+    """
+    import torch
+    from tqdm import tqdm
+
+    _check_feet(source, cfg)
+    from physaug.physics.ppo import sb3 as sb  # stable-baselines3 missing: one line naming the extra (cli)
+
+    from physaug.humanoid import build_humanoid
+    from physaug.io.atomic import atomic_write, atomic_write_json
+    from physaug.io.manifest import write_run_info
+    from physaug.physics.ppo.correct import FORMAT, save_policy, track
+    from physaug.physics.ppo.sources import MotionPool
+    from physaug.physics.ppo.stream import StreamEnv
+    from physaug.physics.ppo.vecenv import StreamVecEnv
+    from physaug.physics.sim import MujocoWarnings
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(max(1, cfg.torch_threads))
-    torch.manual_seed(cfg.seed)
-    hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
-    humanoid_desc = {"height": cfg.height, "mass": cfg.mass, "skeleton": None}
     ck_path = out / "ckpt.pt"
-    ck = torch.load(ck_path, map_location="cpu", weights_only=False) if (resume and ck_path.exists()) else None
+    ck = _read_checkpoint(ck_path) if (resume and ck_path.exists()) else None
     if ck is not None:
         budget = (cfg.total_steps, cfg.max_minutes)
         cfg = TrainConfig.from_dict(ck["config"])  # the run's own config wins over the caller's, but for
         cfg.total_steps, cfg.max_minutes = budget  # the budget (steps, minutes of training in total)
         if hasattr(source, "set_state") and ck.get("source_state"):
             source.set_state(ck["source_state"])
-    write_run_info(out, {"command": "train-policy", "train": cfg.to_dict(), "source": describe or {},
-                         "resumed": ck is not None})
-
-    pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
+    write_run_info(out, {"command": "train-policy", "trainer": "stable-baselines3 PPO", "train": cfg.to_dict(),
+                         "source": describe or {}, "resumed": ck is not None})
+    torch.set_num_threads(max(1, cfg.torch_threads))
+    hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)
+    humanoid_desc = {"height": cfg.height, "mass": cfg.mass, "skeleton": None}
     settings = cfg.env_settings()
+    pool = MotionPool(source, cfg.pool_size, seed=cfg.seed + 1)
     env = StreamEnv(hum, pool.refs[0], cfg.n_envs, settings=settings, nthread=cfg.nthread)
     env.seed(cfg.seed)
-    ac = ActorCritic(env.obs_dim, env.act_dim, cfg.hidden, init_log_std=cfg.init_log_std)
-    opt = torch.optim.Adam([{"params": [*ac.mu.parameters(), ac.log_std], "lr": cfg.ppo.lr},
-                            {"params": list(ac.v.parameters()), "lr": cfg.ppo.vf_lr or cfg.ppo.lr}], eps=1e-5)
-    gen = torch.Generator().manual_seed(cfg.seed)
+    venv = sb.normalised(StreamVecEnv(env, pool), cfg.ppo.gamma)
+    model = sb.build_model(venv, cfg)
     it, steps, elapsed = 0, 0, 0.0
     best = -np.inf
     reached = None
     if ck is not None:
-        ac.load_state_dict(ck["state_dict"])
-        opt.load_state_dict(ck["optim"])
-        gen.set_state(ck["torch_gen"])
+        s = ck["sb3"]
+        model.policy.load_state_dict(s["policy"])
+        model.policy.optimizer.load_state_dict(s["optim"])
+        rms = s["obs_rms"]
+        venv.obs_rms.mean, venv.obs_rms.var = np.array(rms["mean"]), np.array(rms["var"])
+        venv.obs_rms.count = float(rms["count"])
+        model._n_updates = int(s["n_updates"])
+        _set_rng_states(ck["rng"])
         env.rng.bit_generator.state = ck["env_rng"]
         pool.rng.bit_generator.state = ck["pool_rng"]
         it, steps, elapsed = ck["iteration"], ck["env_steps"], ck["elapsed_s"]
+        model.num_timesteps = steps
         best, reached = ck.get("best", -np.inf), ck.get("reached")
         log.info("resumed %s at iteration %d (%d env steps, %.1f min)", ck_path, it, steps, elapsed / 60)
+    clock = sb.IterationClock(cfg.torch_threads)
+    meta = {"source": describe or {}, "train": cfg.to_dict(), "trainer": "stable-baselines3 PPO"}
 
-    def start(idx):
-        refs, ids = pool.draw(len(idx))
-        env.load(idx, refs, ids)
-        env.reset_idx(idx)
+    def policy_file(path: Path, **extra) -> None:
+        ac = sb.export_actor(model, venv, cfg.hidden)
+        save_policy(path, ac, settings, humanoid_desc, {**meta, "iteration": it, "env_steps": steps, **extra})
+
+    def save_ckpt() -> None:
+        ac = sb.export_actor(model, venv, cfg.hidden)
+        rms = venv.obs_rms
+        obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": settings.to_dict(),
+               "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
+               "sb3": {"policy": model.policy.state_dict(), "optim": model.policy.optimizer.state_dict(),
+                       "obs_rms": {"mean": rms.mean.copy(), "var": rms.var.copy(), "count": float(rms.count)},
+                       "n_updates": int(model._n_updates)},
+               "rng": _rng_states(), "env_rng": env.rng.bit_generator.state,
+               "pool_rng": pool.rng.bit_generator.state,
+               "source_state": source.state() if hasattr(source, "state") else None,
+               "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
+               "reached": reached}
+        atomic_write(ck_path, lambda p: torch.save(obj, p))
+        policy_file(out / "policy.pt")
 
     # MuJoCo's unstable-simulation warnings (the warm-up's too) are counted, not printed; the bar, the logger
     # and the environments are closed however the run ends
     with contextlib.ExitStack() as stack:
         warns = stack.enter_context(MujocoWarnings())
-        stack.callback(env.close)
-        start(np.arange(cfg.n_envs))
-        obs = env.obs()
+        stack.callback(venv.close)
         if ck is None:  # observation statistics from a short warm-up with the initial policy (not trained on)
-            with torch.no_grad():
-                for _ in range(cfg.warmup_steps):
-                    ac.norm.update(obs)
-                    a = ac.mu(ac.norm(torch.as_tensor(obs, dtype=torch.float32))).numpy().astype(np.float64)
-                    _, term, trunc, _ = env.step(np.clip(a, -np.pi, np.pi))
-                    rows = np.flatnonzero(term | trunc)
-                    if len(rows):
-                        start(rows)
-                    obs = env.obs()
+            _warm_up(model, venv, cfg.warmup_steps)
+        venv.venv.take_stats()
         warmup_warnings = warns.count
-        T, n, A = cfg.n_steps, cfg.n_envs, env.act_dim
-        buf_obs = np.zeros((T, n, env.obs_dim), dtype=np.float32)
-        buf_next = np.zeros((T, n, env.obs_dim), dtype=np.float32)
-        buf_act = np.zeros((T, n, A), dtype=np.float32)
-        buf_logp = np.zeros((T, n), dtype=np.float32)
-        buf_val = np.zeros((T, n))
-        buf_rew = np.zeros((T, n))
-        buf_term = np.zeros((T, n), dtype=bool)
-        buf_done = np.zeros((T, n), dtype=bool)
-        ep_ret = np.zeros(n)
-        ep_len = np.zeros(n, dtype=int)
         logger = _Logger(out, tensorboard)
         stack.callback(logger.close)
         bar = tqdm(total=cfg.total_steps, initial=min(steps, cfg.total_steps), unit="step", desc="train-policy",
                    disable=not progress, smoothing=0.1)
         stack.callback(bar.close)
-        meta = {"source": describe or {}, "train": cfg.to_dict()}
-
-        def save_ckpt():
-            obj = {"format": FORMAT, "ac_config": ac.config(), "state_dict": ac.state_dict(), "env": settings.to_dict(),
-                   "humanoid": humanoid_desc, "meta": {**meta, "iteration": it, "env_steps": steps},
-                   "optim": opt.state_dict(), "torch_gen": gen.get_state(), "env_rng": env.rng.bit_generator.state,
-                   "pool_rng": pool.rng.bit_generator.state,
-                   "source_state": source.state() if hasattr(source, "state") else None,
-                   "iteration": it, "env_steps": steps, "elapsed_s": elapsed, "config": cfg.to_dict(), "best": best,
-                   "reached": reached}
-            atomic_write(ck_path, lambda p: torch.save(obj, p))
-            save_policy(out / "policy.pt", ac, settings, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
-
+        batch = cfg.n_steps * cfg.n_envs
         last_row: dict = {}
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
             t0 = time.perf_counter()
-            warn0 = warns.count
+            warn0, upd0 = warns.count, model._n_updates
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
-            ep_returns, ep_lens, ep_means = [], [], []
-            torch.set_num_threads(1)  # the rollout's small forwards: one thread (the physics has the cores)
-            for t in range(T):
-                x = torch.as_tensor(obs, dtype=torch.float32)
-                with torch.no_grad():
-                    xn = ac.norm(x)
-                    d = ac.dist(xn)
-                    a = d.mean + d.stddev * torch.randn(d.mean.shape, generator=gen)
-                    buf_logp[t] = d.log_prob(a).sum(-1).numpy()
-                    buf_val[t] = ac.value(xn).numpy()
-                buf_obs[t] = xn.numpy()
-                buf_act[t] = a.numpy()
-                r, term, trunc, info = env.step(np.clip(a.numpy().astype(np.float64), -np.pi, np.pi))
-                done = term | trunc
-                nxt = env.obs()
-                buf_next[t] = nxt
-                buf_rew[t], buf_term[t], buf_done[t] = r, term, done
-                ep_ret += r
-                ep_len += 1
-                if np.any(done):
-                    rows = np.flatnonzero(done)
-                    ep_returns.extend(ep_ret[rows].tolist())
-                    ep_lens.extend(ep_len[rows].tolist())
-                    ep_means.extend((ep_ret[rows] / ep_len[rows]).tolist())
-                    ep_ret[rows] = 0.0
-                    ep_len[rows] = 0
-                    start(rows)
-                    nxt = env.obs()
-                obs = nxt
-            t_roll = time.perf_counter() - t0 - t_gen
-            torch.set_num_threads(max(1, cfg.torch_threads))  # the update: the physics is idle now
-            with torch.no_grad():
-                raw_next = torch.as_tensor(buf_next.reshape(T * n, -1))
-                nv = ac.value(ac.norm(raw_next)).numpy().reshape(T, n)
-            adv, ret = gae(buf_rew, buf_val, nv, buf_term, buf_done, cfg.ppo.gamma, cfg.ppo.lam)
-            batch = {"obs_n": torch.as_tensor(buf_obs.reshape(T * n, -1)),
-                     "act": torch.as_tensor(buf_act.reshape(T * n, A)),
-                     "logp": torch.as_tensor(buf_logp.reshape(-1)),
-                     "adv": torch.as_tensor(adv.reshape(-1), dtype=torch.float32),
-                     "ret": torch.as_tensor(ret.reshape(-1), dtype=torch.float32)}
-            stats = update(ac, opt, batch, cfg.ppo, gen)
-            ac.norm.update(raw_next.numpy().astype(np.float64))  # observation statistics, frozen during a rollout
-            t_upd = time.perf_counter() - t0 - t_gen - t_roll
+            model.learn(batch, callback=clock, log_interval=None, reset_num_timesteps=False)
+            t_roll, t_upd = clock.rollout_s, time.perf_counter() - clock.rollout_end
+            roll = venv.venv.take_stats()
             it += 1
-            steps += T * n
+            steps = int(model.num_timesteps)
             dt = time.perf_counter() - t0
             elapsed += dt
-            row = {"iteration": it, "env_steps": steps, "wall_s": round(elapsed, 3), "steps_per_s": T * n / dt,
-                   "rollout_steps_per_s": T * n / t_roll, "gen_s": t_gen, "rollout_s": t_roll, "update_s": t_upd,
-                   "reward_per_step": float(buf_rew.mean()),
-                   "episode_mean_reward": float(np.mean(ep_means)) if ep_means else float("nan"),
-                   "episode_len": float(np.mean(ep_lens)) if ep_lens else float("nan"),
-                   "episodes": len(ep_lens), "falls": int(buf_term.sum()),
+            row = {"iteration": it, "env_steps": steps, "wall_s": round(elapsed, 3), "steps_per_s": batch / dt,
+                   "rollout_steps_per_s": batch / t_roll, "gen_s": t_gen, "rollout_s": t_roll, "update_s": t_upd,
+                   "reward_per_step": roll["reward_per_step"], "episode_mean_reward": roll["episode_mean_reward"],
+                   "episode_len": roll["episode_len"], "episodes": roll["episodes"], "falls": roll["falls"],
                    "motions_made": pool.made, "episodes_per_motion": pool.draws / max(pool.made, 1),
-                   "std": float(ac.log_std.detach().exp().mean()), **stats}
-            row.update({"eval/mean_reward": float("nan"), "eval/success": float("nan"), "eval/mpjpe_mm": float("nan"),
-                        "eval/no_fall": float("nan"), "eval/mean_reward_sum": float("nan"),
-                        "eval/mean_reward_mean": float("nan"), "eval_s": 0.0})
+                   "std": float(model.policy.log_std.detach().exp().mean()),
+                   **_update_stats(model.logger.name_to_value), "epochs": model._n_updates - upd0, **_NO_EVAL}
             if eval_refs and (it % cfg.eval_every == 0):
                 te = time.perf_counter()
-                res = track(ac, hum, eval_refs, settings, nthread=cfg.nthread, threshold=cfg.threshold)
-                mr = float(np.mean([r.mean_reward for r in res]))
-                row.update({"eval/mean_reward": mr, "eval/success": float(np.mean([r.success for r in res])),
-                            "eval/mpjpe_mm": float(np.mean([r.mpjpe_mm for r in res])),
-                            "eval/no_fall": float(np.mean([r.fell_at is None for r in res])),
-                            **{f"eval/mean_reward_{j}": float(np.mean([r.readings[j] for r in res]))
-                               for j in JOINT_READINGS},
-                            "eval_s": time.perf_counter() - te})
+                res = track(sb.export_actor(model, venv, cfg.hidden), hum, eval_refs, settings, nthread=cfg.nthread,
+                            threshold=cfg.threshold)
+                row.update({**_eval_row(res), "eval_s": time.perf_counter() - te})
+                mr = row["eval/mean_reward"]
                 if mr > best:
                     best = mr
-                    save_policy(out / "best.pt", ac, settings, humanoid_desc,
-                                {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
+                    policy_file(out / "best.pt", eval_mean_reward=mr)
                 if reached is None and mr >= cfg.threshold:
                     reached = {"iteration": it, "env_steps": steps, "wall_s": elapsed, "eval_mean_reward": mr}
-                    save_policy(out / f"reached_{cfg.threshold:g}.pt", ac, settings, humanoid_desc,
-                                {**meta, "iteration": it, "env_steps": steps, "eval_mean_reward": mr})
+                    policy_file(out / f"reached_{cfg.threshold:g}.pt", eval_mean_reward=mr)
             row["sim_warnings"] = warns.count - warn0  # MuJoCo's unstable-simulation resets in this iteration
             logger.write(row, steps)
             last_row = row
-            bar.update(T * n)
-            bar.set_postfix(r=f"{row['reward_per_step']:.3f}", ev=f"{row.get('eval/mean_reward', float('nan')):.3f}",
+            bar.update(batch)
+            bar.set_postfix(r=f"{row['reward_per_step']:.3f}", ev=f"{row['eval/mean_reward']:.3f}",
                             sps=f"{row['steps_per_s']:.0f}")
             if it % cfg.ckpt_every == 0:
                 save_ckpt()
@@ -369,7 +397,5 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     summary = {"iterations": it, "env_steps": steps, "wall_s": elapsed, "best_eval_mean_reward": best,
                "reached": reached, "last": last_row, "sim_warnings": warns.count,
                "sim_warnings_warmup": warmup_warnings}  # this run's total; the warm-up's share is in no iteration row
-    from physaug.io.atomic import atomic_write_json
-
     atomic_write_json(out / "summary.json", json.loads(json.dumps(summary, default=float)))
     return summary
