@@ -1,15 +1,17 @@
-"""Benchmark: PPO training throughput (this lean batched PPO vs stable-baselines3) and a kick policy.
+"""Benchmark: PPO training throughput (physaug's trainer: stable-baselines3's PPO on one batched StreamEnv) and a
+kick policy.
 
 Prints ``name: value`` lines:
   physics_only_env_steps_per_s the ceiling: the config's humanoids (n_envs), 4 substeps, mujoco.rollout on
                                2 threads, no numpy/policy (physics_only_sim_warnings: MuJoCo's
                                unstable-simulation resets in it; training runs log theirs per iteration
                                in progress.csv, sim_warnings)
-  train_env_steps_per_s        lean batched PPO (physaug.physics.ppo), whole training loop (motion
+  train_env_steps_per_s        the trainer (physaug.physics.ppo.train), whole training loop (motion
                                generation + rollout + update), 2 physics threads, the kick config's envs
   rollout_env_steps_per_s      the same run, the rollout phase alone
-  sb3_train_env_steps_per_s    stable-baselines3 PPO, SubprocVecEnv of 2 ImitationEnv (--sb3; needs
-                               `pip install stable-baselines3`, not a dependency of physaug)
+  sb3_train_env_steps_per_s    stable-baselines3's PPO (its defaults, [256, 256]) on a SubprocVecEnv of 2
+                               ImitationEnv (--sb3): one mj_step loop and pipe per environment against the
+                               trainer's one batched mujoco.rollout
   hours_to_reward_0_7          from a training run (--run DIR, made by `physaug train-policy`, or
                                trained here for --minutes): wall time until the held-out mean
                                per-step reward first reached 0.7 ("not reached" otherwise), in the
@@ -84,15 +86,9 @@ class _EnvFactory:
 
 
 def sb3_rate(hum, refs, steps: int) -> float:
-    import sys
-
     import torch
 
-    if "cv2" not in sys.modules:  # a stray namespace package named cv2 breaks sb3's optional OpenCV import
-        import importlib.util
-
-        if importlib.util.find_spec("cv2") is None or not hasattr(importlib.import_module("cv2"), "ocl"):
-            sys.modules["cv2"] = None
+    import physaug.physics.ppo.vecenv  # noqa: F401 - first: it guards stable-baselines3's optional OpenCV import
     from stable_baselines3 import PPO
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -211,7 +207,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="short throughput runs, no kick training")
     ap.add_argument("--torch-threads", type=int, help="torch threads of the update (default: the config's)")
-    ap.add_argument("--sb3", action="store_true", help="also measure stable-baselines3")
+    ap.add_argument("--sb3", action="store_true", help="also measure PPO on subprocess environments")
     ap.add_argument("--run", type=Path, help="report a finished train-policy run instead of training")
     ap.add_argument("--minutes", type=float, default=60.0, help="training budget for the kick policy")
     ap.add_argument("--config", type=Path, default=ROOT / "configs" / "ppo" / "hdm05_kick.toml",
@@ -264,7 +260,7 @@ def main() -> None:
 
 
 def throughput(args, hum, held, train_m, spec) -> None:
-    """The physics-only ceiling, the lean batched PPO's loop rate and (``--sb3``) stable-baselines3's."""
+    """The physics-only ceiling, the trainer's loop rate and (``--sb3``) PPO on subprocess environments."""
     from physaug.physics.ppo.sources import IKSource
     from physaug.physics.ppo.train import load_config, train
 
@@ -292,7 +288,7 @@ def throughput(args, hum, held, train_m, spec) -> None:
     print(f"n_envs: {ne}")
     env.close()
 
-    # throughput of the lean batched PPO (a fresh short run)
+    # throughput of the trainer (a fresh short run)
     cfg = load_config(args.config)  # the kick run's settings
     steps = (8 if args.quick else 32) * cfg.n_envs * cfg.n_steps  # iterations of the config's batch
     cfg.total_steps, cfg.eval_every, cfg.ckpt_every, cfg.nthread = steps, 10 ** 9, 10 ** 9, 2

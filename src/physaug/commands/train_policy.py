@@ -6,15 +6,18 @@ spec, the paper's setting) or ``cvae`` (new motions from a trained CVAE,
 ``--cvae MODEL --label LABEL``). ``--eval FILES`` are tracked every few
 iterations (held-out mean per-step reward, success, MPJPE). Writes
 ``DIR/ckpt.pt`` (resumes there when rerun), ``DIR/policy.pt``, ``DIR/best.pt``,
-``DIR/progress.csv``, TensorBoard logs in ``DIR/tb`` and ``DIR/run.json``.
-See docs/ppo.md.
+``DIR/progress.csv``, TensorBoard logs in ``DIR/tb`` and ``DIR/run.json``. The PPO is
+stable-baselines3's (the ``learn`` extra) on all environments of one batched
+``StreamEnv``; policy files hold the exported network that ``physaug correct
+--method ppo --policy FILE`` runs. See docs/ppo.md.
 """
 from __future__ import annotations
 
 import argparse
 
 NAME = "train-policy"
-HELP = "train a PPO imitation policy (the paper's physics corrector) on a stream of generated motions"
+HELP = ("train a PPO imitation policy (the paper's physics corrector) on a stream of generated motions, with "
+        "stable-baselines3's PPO on the batched environment")
 ORDER = 62
 
 

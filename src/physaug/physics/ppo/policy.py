@@ -1,4 +1,6 @@
-"""Gaussian MLP policy, value function and running observation normalisation (torch)."""
+"""The network a policy file holds: Gaussian MLP policy, value function and running observation normalisation
+(torch). The trainer exports stable-baselines3's model into it (:func:`physaug.physics.ppo.sb3.export_actor`); the
+corrector runs it (:func:`physaug.physics.ppo.correct.track`)."""
 from __future__ import annotations
 
 import math
