@@ -197,14 +197,18 @@ def _params(path):
 
 
 def test_training_is_deterministic_with_a_seed(setup, tmp_path):
+    """Same seed, same policy, bit for bit; another seed, another policy; held-out evaluations (the exported
+    policy tracking clips every iteration) do not change the training."""
     hum, ref = setup
-    for name, seed in (("a", 5), ("b", 5), ("c", 6)):
-        train(ClipSource([ref], seed=seed), tmp_path / name, _tiny(seed=seed, total_steps=2 * 128), progress=False,
-              tensorboard=False)
-    pa, pb, pc = (_params(tmp_path / k / "policy.pt") for k in "abc")
+    for name, seed, ev in (("a", 5, None), ("b", 5, None), ("c", 6, None), ("d", 5, [ref])):
+        train(ClipSource([ref], seed=seed), tmp_path / name, _tiny(seed=seed, total_steps=2 * 128), eval_refs=ev,
+              progress=False, tensorboard=False)
+    pa, pb, pc, pd = (_params(tmp_path / k / "policy.pt") for k in "abcd")
     for k in pa:
         assert torch.equal(pa[k], pb[k]), k
+        assert torch.equal(pa[k], pd[k]), k
     assert any(not torch.equal(pa[k], pc[k]) for k in pa if k.startswith("mu."))
+    assert (tmp_path / "d" / "best.pt").exists() and not (tmp_path / "a" / "best.pt").exists()
 
 
 def test_resume_after_a_kill(setup, tmp_path):

@@ -102,11 +102,13 @@ class IterationClock(BaseCallback):
 
 
 def export_actor(model: PPO, venv: VecNormalize, hidden):
-    """An :class:`ActorCritic` with ``model``'s networks and ``venv``'s observation statistics."""
+    """An :class:`ActorCritic` with ``model``'s networks and ``venv``'s observation statistics (torch's global
+    generator left as it was: exporting, to evaluate or save, does not change the training)."""
     from physaug.physics.ppo.policy import ActorCritic
 
     pol = model.policy
-    ac = ActorCritic(venv.observation_space.shape[0], venv.action_space.shape[0], hidden, obs_clip=venv.clip_obs)
+    with torch.random.fork_rng(devices=[]):  # its initialisation must not move the generator the training samples from
+        ac = ActorCritic(venv.observation_space.shape[0], venv.action_space.shape[0], hidden, obs_clip=venv.clip_obs)
     lin = [m for m in pol.mlp_extractor.policy_net if isinstance(m, torch.nn.Linear)] + [pol.action_net]
     vlin = [m for m in pol.mlp_extractor.value_net if isinstance(m, torch.nn.Linear)] + [pol.value_net]
     ours = [m for m in ac.mu if isinstance(m, torch.nn.Linear)]
