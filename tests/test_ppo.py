@@ -242,6 +242,24 @@ def test_resume_after_a_kill(setup, tmp_path):
     assert ca["n_updates"] == cb["n_updates"] > 0
 
 
+def test_a_run_killed_after_its_last_checkpoint_resumes_without_repeating_rows(setup, tmp_path):
+    """Killed after logging iteration 3 but before its checkpoint: the rerun resumes at iteration 2's checkpoint and
+    writes iteration 3 again, once."""
+    import csv
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=2 * 128), progress=False, tensorboard=False)
+    ck2 = (tmp_path / "ckpt.pt").read_bytes()
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=3 * 128), progress=False, tensorboard=False)
+    third = list(csv.DictReader(open(tmp_path / "progress.csv")))[2]
+    (tmp_path / "ckpt.pt").write_bytes(ck2)  # the kill: iteration 3's row written, its checkpoint not
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=4 * 128), progress=False, tensorboard=False)
+    assert s["iterations"] == 4
+    rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
+    assert [r["iteration"] for r in rows] == ["1", "2", "3", "4"]
+    assert rows[2]["env_steps"] == third["env_steps"] == "384"
+
+
 def test_a_checkpoint_of_the_earlier_trainer_is_refused_by_name_and_its_policy_still_loads(setup, tmp_path):
     """A ``ckpt.pt`` of the earlier trainer (its own PPO: optimiser and generator, no stable-baselines3 state) is one
     error naming the file and what to do, before anything is trained; the policy it holds still loads."""

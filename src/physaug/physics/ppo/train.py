@@ -173,6 +173,27 @@ class _Logger:
             self.tb.close()
 
 
+def _keep_rows_to(csv_path: Path, iteration: int) -> None:
+    """Drop the rows of ``progress.csv`` after ``iteration`` (those of a run killed after its last checkpoint: the
+    resumed run writes them again)."""
+    if not csv_path.exists():
+        return
+    with open(csv_path, newline="") as f:
+        rows = list(csv.reader(f))
+    if not rows or "iteration" not in rows[0]:
+        return
+    j = rows[0].index("iteration")
+    keep = [rows[0]] + [r for r in rows[1:] if r and int(float(r[j])) <= iteration]
+    if len(keep) < len(rows):
+        from physaug.io.atomic import atomic_write
+
+        def write(p):
+            with open(p, "w", newline="") as f:
+                csv.writer(f).writerows(keep)
+
+        atomic_write(csv_path, write)
+
+
 def _check_feet(source, cfg: TrainConfig) -> None:
     want = cfg.actuation.reference_feet
     feet = getattr(source, "feet", want)
@@ -310,6 +331,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         model.num_timesteps = steps
         best, reached = ck.get("best", -np.inf), ck.get("reached")
         log.info("resumed %s at iteration %d (%d env steps, %.1f min)", ck_path, it, steps, elapsed / 60)
+        _keep_rows_to(out / "progress.csv", it)
     clock = sb.IterationClock(cfg.torch_threads)
     meta = {"source": describe or {}, "train": cfg.to_dict(), "trainer": "stable-baselines3 PPO"}
 
