@@ -213,10 +213,25 @@ def _read_checkpoint(path: Path) -> dict:
     except Exception as e:
         raise FormatError(str(path), f"not a torch file: {e}") from e
     if not isinstance(ck, dict) or "sb3" not in ck:
-        raise FormatError(str(path), "not a checkpoint of this trainer (stable-baselines3's PPO): a checkpoint of "
-                                     "the earlier trainer cannot be resumed; train afresh (--fresh, or another --out). "
-                                     "Its policy files (policy.pt, best.pt) still correct")
+        raise FormatError(str(path), "a checkpoint of the earlier trainer (physaug's own PPO), which the "
+                                     "stable-baselines3 trainer cannot resume: train afresh (--fresh or resume=False, "
+                                     "or another --out); its policy files (policy.pt, best.pt) still correct")
     return ck
+
+
+def _restore(ck: dict, model, venv, env, pool) -> None:
+    """The checkpoint's model (weights, optimiser, counters), observation statistics and generator states."""
+    s = ck["sb3"]
+    model.policy.load_state_dict(s["policy"])
+    model.policy.optimizer.load_state_dict(s["optim"])
+    model._n_updates = int(s["n_updates"])
+    model.num_timesteps = int(ck["env_steps"])
+    rms = s["obs_rms"]
+    venv.obs_rms.mean, venv.obs_rms.var = np.array(rms["mean"]), np.array(rms["var"])
+    venv.obs_rms.count = float(rms["count"])
+    _set_rng_states(ck["rng"])
+    env.rng.bit_generator.state = ck["env_rng"]
+    pool.rng.bit_generator.state = ck["pool_rng"]
 
 
 def _warm_up(model, venv, steps: int) -> None:
@@ -317,18 +332,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     best = -np.inf
     reached = None
     if ck is not None:
-        s = ck["sb3"]
-        model.policy.load_state_dict(s["policy"])
-        model.policy.optimizer.load_state_dict(s["optim"])
-        rms = s["obs_rms"]
-        venv.obs_rms.mean, venv.obs_rms.var = np.array(rms["mean"]), np.array(rms["var"])
-        venv.obs_rms.count = float(rms["count"])
-        model._n_updates = int(s["n_updates"])
-        _set_rng_states(ck["rng"])
-        env.rng.bit_generator.state = ck["env_rng"]
-        pool.rng.bit_generator.state = ck["pool_rng"]
+        _restore(ck, model, venv, env, pool)
         it, steps, elapsed = ck["iteration"], ck["env_steps"], ck["elapsed_s"]
-        model.num_timesteps = steps
         best, reached = ck.get("best", -np.inf), ck.get("reached")
         log.info("resumed %s at iteration %d (%d env steps, %.1f min)", ck_path, it, steps, elapsed / 60)
         _keep_rows_to(out / "progress.csv", it)
