@@ -106,6 +106,9 @@ def test_short_clip_succeeds_and_is_deterministic():
     assert a.after["skate_contact_mm_per_frame"] == pytest.approx(
         contact_skating(got[:, fj], lab[:len(got)], [0, 0, 0, 1, 1, 1]))
     assert a.row["residual_forces"] is False
+    for k in ("residual_force_bw_mean", "residual_force_bw_max", "residual_torque_bwh_mean",
+              "residual_torque_bwh_max"):  # the sampling corrector has no root assist: exactly 0
+        assert a.row[k] == 0.0, k
     # the reward with DeepMimic's normalised joint weights: each joint's squared errors averaged over the 16
     # joints (root and 15 ball joints), from the tracked states joint by joint
     from physaug.physics.rewards import quat_angle_sq

@@ -111,7 +111,7 @@ def test_residual_force_zero_is_identical_and_nonzero_acts(setup):
     hum, ref = setup
     a = np.zeros((2, 45))
     plain = _stream(hum, ref, 2, nthread=1, random_start=False)
-    resid = _stream(hum, ref, 2, nthread=1, random_start=False, residual_force=True,
+    resid = _stream(hum, ref, 2, nthread=1, random_start=False, residual="learned",
                       residual_scale=100.0)
     assert resid.act_dim == 51
     for e in (plain, resid):
@@ -191,11 +191,11 @@ def _tiny(**kw):
     return c
 
 
-def _stream(hum, ref, n, *, nthread=1, random_start=True, backend="auto", residual_force=False,
-            residual_scale=100.0, **act):
-    """A StreamEnv with PPO's actuation but for ``act``."""
-    settings = EnvSettings(actuation=dataclasses.replace(PPO_ACTUATION, **act), residual_force=residual_force,
-                           residual_scale=residual_scale)
+def _stream(hum, ref, n, *, nthread=1, random_start=True, backend="auto", residual="none",
+            residual_scale=100.0, assist=None, **act):
+    """A StreamEnv with PPO's actuation but for ``act``; ``assist``: more EnvSettings fields."""
+    settings = EnvSettings(actuation=dataclasses.replace(PPO_ACTUATION, **act), residual=residual,
+                           residual_scale=residual_scale, **(assist or {}))
     return StreamEnv(hum, ref, n, settings=settings, nthread=nthread, random_start=random_start, backend=backend)
 
 
@@ -226,7 +226,7 @@ def test_training_counts_the_warm_ups_sim_warnings(setup, tmp_path):
 
     hum, ref = setup
     before = mujoco.get_mju_user_warning()
-    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, warmup_steps=4, residual_force=True,
+    s = train(ClipSource([ref]), tmp_path, _tiny(total_steps=128, warmup_steps=4, residual="learned",
                                                  residual_scale=1e9), progress=False)
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert s["sim_warnings_warmup"] >= 8  # each of the 8 humanoids, at least once

@@ -287,7 +287,8 @@ def _row(t: Tracked, back: MappedBack, scores, method: str, seed: int) -> dict:
         "mpjpe_m": s.pop("mpjpe_m"), "wall_s": float(tr.wall_s), "physics_steps": int(tr.physics_steps),
         "realtime_factor": ((nf - 1) / ref.fps) / max(tr.wall_s, 1e-9), "seed": int(seed),
         "mujoco_warnings": int(tr.info.get("mujoco_warnings", 0)),
-        "residual_forces": bool(tr.info.get("residual_force", False)), "floor_m": s.pop("floor_m"),
+        "residual_forces": bool(tr.info.get("residual_force", False)), **tr.assist_row(),
+        "floor_m": s.pop("floor_m"),
         "floor_sim_m": back.floor_sim, "before": s.pop("before"), "after": s.pop("after"),
         "full_dof_joints": list(back.skeleton.meta.get("physics_full_dofs", [])),
         "toe_floor_frames": back.toe_frames,  # (frame, toe) pairs whose toe was bent up onto the floor

@@ -35,8 +35,9 @@ from physaug import rotations as R
 from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NQ, NU, NV, HumanoidModel
+from physaug.physics.assist import EXTRA_DIMS, RootPD, check_mode, reward_weight, scaled_coefficient
 from physaug.physics.rewards import humanoid_reward
-from physaug.physics.sim import Simulator
+from physaug.physics.sim import ResidualSimulator, Simulator
 
 OBS_DIM = 2 * 116 + 4 + 1
 _HEAD = BODY_NAMES.index("head")
@@ -114,10 +115,15 @@ class _Core:
     def __init__(self, model: HumanoidModel, references: Sequence[ReferenceTrajectory], n: int, *,
                  control_hz: float = 30.0, sim_hz: float = 240.0, nthread: int = 1, backend: str = "auto",
                  random_start: bool = True, fall_tol: float = 0.5, drift_tol: float = 0.5,
-                 max_episode_steps: int | None = None, reward_joints: str = "sum"):
+                 max_episode_steps: int | None = None, reward_joints: str = "sum", residual: str = "none",
+                 residual_scale: float = 100.0, residual_coef_max: float = 1.0,
+                 residual_reward_weight: float | None = None, assist_scale: float = 1.0):
         from physaug.physics.rewards import check_joints
 
         self.reward_joints = check_joints(reward_joints)
+        self.residual = check_mode(residual, "imitation env")
+        self.residual_scale, self.residual_coef_max = float(residual_scale), float(residual_coef_max)
+        self.residual_reward_weight = reward_weight(self.residual, residual_reward_weight)
         if isinstance(references, ReferenceTrajectory):
             references = [references]
         if not references:
@@ -134,8 +140,13 @@ class _Core:
         self.model = model
         self.nsub = int(round(nsub))
         self.control_hz = float(control_hz)
-        self.sim = Simulator(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
+        sim_cls = Simulator if self.residual == "none" else ResidualSimulator
+        self.sim = sim_cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / sim_hz)
         self.n = n
+        self.root_pd = RootPD.for_humanoid(model, gravity=float(abs(self.sim.mjmodel.opt.gravity[2])))
+        self.last_assist = np.zeros((n, 2))  #: [n, 2] |F| / (m g) and |tau| / (m g h) of each env's last step
+        self.assist_scale = 1.0
+        self.set_assist_scale(assist_scale)
         Tmax = max(r.n_frames for r in references)
         C = len(references)
         self.lengths = np.array([r.n_frames for r in references])
@@ -163,6 +174,35 @@ class _Core:
     def seed(self, seed):
         self.rng = np.random.default_rng(seed)
 
+    @property
+    def act_dim(self) -> int:
+        """The action's size: 45 joint components, then the assist's (:data:`physaug.physics.assist.EXTRA_DIMS`)."""
+        return NU + EXTRA_DIMS[self.residual]
+
+    def set_assist_scale(self, scale: float) -> None:
+        """Multiply the root assist's wrench by ``scale`` (>= 0) from the next step on (0: the physics of no
+        assist)."""
+        s = float(scale)
+        if not (np.isfinite(s) and s >= 0):
+            raise ValidationError(f"imitation env: the assist scale must be a finite number >= 0, got {scale!r}")
+        self.assist_scale = s
+
+    def _assist(self, action: np.ndarray) -> np.ndarray:
+        """``[n, 6]`` the root's generalised force for the step about to be taken (the state now, the reference at
+        the current frame, the action's assist components)."""
+        mode, c = self.residual, self.clip
+        if mode == "learned":
+            q = self.residual_scale * action[:, NU:]
+        else:
+            qpos, qvel = self.sim.qpos, self.sim.qvel
+            F, tau = self.root_pd.wrench(qpos, qvel, self.ref_qpos[c, self.frame], self.ref_qvel[c, self.frame])
+            q = self.root_pd.qfrc(qpos, F, tau)
+            if mode == "pd_scaled":
+                q = q * scaled_coefficient(action[:, NU], self.residual_coef_max)[:, None]
+            elif mode == "pd_refine":
+                q = q + self.residual_scale * action[:, NU:]
+        return q if self.assist_scale == 1.0 else self.assist_scale * q
+
     def reset_idx(self, idx: np.ndarray) -> None:
         k = len(idx)
         if k == 0:
@@ -180,10 +220,16 @@ class _Core:
 
     def step(self, action: np.ndarray):
         action = np.asarray(action, dtype=np.float64)
-        if action.shape != (self.n, NU):
-            raise ValidationError(f"imitation env: action shape {action.shape}, expected {(self.n, NU)}")
+        if action.shape != (self.n, self.act_dim):
+            raise ValidationError(f"imitation env: action shape {action.shape}, expected {(self.n, self.act_dim)}")
         if not np.all(np.isfinite(action)):
             raise ValidationError("imitation env: non-finite action")
+        qfrc = None
+        if self.residual != "none":
+            qfrc = self._assist(action)
+            self.sim.qfrc_root[:] = qfrc
+            self.last_assist[:] = self.root_pd.sizes(qfrc)
+            action = action[:, :NU]
         c = self.clip
         nxt = np.minimum(self.frame + 1, self.lengths[c] - 1)
         self.sim.step(pd_targets(self.ref_qpos[c, nxt], action), self.nsub)
@@ -194,6 +240,9 @@ class _Core:
         com = self.model.com(qpos, xpos, xmat)
         reward, terms = humanoid_reward(qpos, qvel, com, self.ref_qpos[c, nxt], self.ref_qvel[c, nxt],
                                         self.ref_com[c, nxt], joints=self.reward_joints)
+        w = self.residual_reward_weight
+        if w > 0:  # the assist's reward term beside the imitation reward, the weights summing to 1
+            reward = (1.0 - w) * reward + w * self.root_pd.reward(qfrc if qfrc is not None else np.zeros((self.n, 6)))
         fell = np.abs(xpos[:, _HEAD, 2] - self.ref_head[c, nxt, 2]) > self.fall_tol
         drift = np.linalg.norm(qpos[:, :2] - self.ref_qpos[c, nxt, :2], axis=-1) > self.drift_tol
         bad = ~np.all(np.isfinite(qpos), axis=-1)
@@ -203,15 +252,16 @@ class _Core:
             truncated |= (self.steps >= self.max_episode_steps) & ~terminated
         reward = np.where(bad, 0.0, reward)
         info = {k: v for k, v in terms.items()}
-        info.update(fell=fell, drifted=drift, frame=nxt.copy(), clip=c.copy())
+        info.update(fell=fell, drifted=drift, frame=nxt.copy(), clip=c.copy(),
+                    assist_force_bw=self.last_assist[:, 0].copy(), assist_torque_bwh=self.last_assist[:, 1].copy())
         return reward, terminated, truncated, info
 
 
-def _spaces():
+def _spaces(act_dim: int = NU):
     import gymnasium as gym
 
     obs = gym.spaces.Box(-np.inf, np.inf, shape=(OBS_DIM,), dtype=np.float64)
-    act = gym.spaces.Box(-np.pi, np.pi, shape=(NU,), dtype=np.float64)
+    act = gym.spaces.Box(-np.pi, np.pi, shape=(act_dim,), dtype=np.float64)
     return obs, act
 
 
@@ -254,7 +304,7 @@ class ImitationEnv(_EnvBase):
         if render_mode not in (None, "rgb_array"):
             raise ValidationError(f"imitation env: render_mode {render_mode!r} (supported: 'rgb_array')")
         self._core = _Core(model, references, 1, nthread=1, backend="serial", **kw)
-        self.observation_space, self.action_space = _spaces()
+        self.observation_space, self.action_space = _spaces(self._core.act_dim)
         self.render_mode = render_mode
         self.metadata = dict(self.metadata, render_fps=int(round(self._core.control_hz)))
         self._render_size = (int(render_size[0]), int(render_size[1]))
@@ -314,7 +364,7 @@ class BatchedImitationEnv(_VectorEnv):
     def __init__(self, model: HumanoidModel, references, num_envs: int, *, nthread: int = 2, **kw):
         self._core = _Core(model, references, int(num_envs), nthread=nthread, **kw)
         self.num_envs = int(num_envs)
-        self.single_observation_space, self.single_action_space = _spaces()
+        self.single_observation_space, self.single_action_space = _spaces(self._core.act_dim)
         import gymnasium as gym
 
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)

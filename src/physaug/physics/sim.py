@@ -188,3 +188,51 @@ class Simulator(RolloutPoolOwner):
             self._out = np.empty((self.n, nsub, self.nstate))
         self._pool.rollout([m] * self.n, self._datas, self.state, sub, nstep=nsub, state=self._out)
         self.state[:] = self._out[:, -1]
+
+
+RESIDUAL_DIM = 6  #: the free root joint's generalised force components (qfrc_applied[:6])
+
+
+class OffsetSimulator(Simulator):
+    """:class:`Simulator` that adds ``ctrl_offset [n, nu]`` (feed-forward servo-goal offsets) to every
+    control it is given."""
+
+    def __init__(self, model, n: int = 1, **kw):
+        super().__init__(model, n, **kw)
+        self.ctrl_offset = np.zeros((self.n, self.nu))
+
+    def step(self, ctrl: np.ndarray, nsub: int) -> None:
+        super().step(np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset, nsub)
+
+
+class ResidualSimulator(OffsetSimulator):
+    """:class:`OffsetSimulator` that also applies generalised forces on the free root (``qfrc_applied[:6]``)."""
+
+    def __init__(self, model, n: int = 1, **kw):
+        super().__init__(model, n, **kw)
+        import mujoco
+
+        self.qfrc_root = np.zeros((self.n, RESIDUAL_DIM))
+        self._cspec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+        self._ctrl2 = np.zeros((self.n, 1, self.nu + self.nv))
+
+    def step(self, ctrl: np.ndarray, nsub: int) -> None:
+        m = self.mjmodel
+        ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
+        sub = self.substep_controls(ctrl, nsub)  # [n, 1 or nsub, nu]
+        if self.backend == "serial":
+            def root_force(i, d):
+                d.qfrc_applied[:] = 0.0
+                d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
+
+            self._step_serial(sub, nsub, root_force)
+            return
+        if self._ctrl2.shape[1] != sub.shape[1]:
+            self._ctrl2 = np.zeros((self.n, sub.shape[1], self.nu + self.nv))
+        self._ctrl2[:, :, :self.nu] = sub
+        self._ctrl2[:, :, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root[:, None]
+        if self._out is None or self._out.shape[1] != nsub:
+            self._out = np.empty((self.n, nsub, self.nstate))
+        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl2, control_spec=self._cspec, nstep=nsub,
+                           state=self._out)
+        self.state[:] = self._out[:, -1]

@@ -37,6 +37,15 @@ class TrackResult:
     #: (the written motion is sampled from it: :func:`states_at`); None where the tracker does not record them
     qpos_sim: np.ndarray | None = None
     sim_hz: float = float("nan")  #: the rate of ``qpos_sim`` (Hz)
+    #: [T-1, 2] the root assist of each transition, |F| / (m g) and |tau| / (m g h) (physaug.physics.assist);
+    #: None for a tracker without residual forces (the sampling corrector)
+    assist: np.ndarray | None = None
+
+    def assist_row(self) -> dict:
+        """The manifest row's assist figures: mean and max of both sizes (0 without residual forces)."""
+        from physaug.physics.assist import assist_stats
+
+        return assist_stats(self.assist)
 
 
 class Tracker(Protocol):

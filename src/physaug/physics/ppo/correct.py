@@ -22,6 +22,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from physaug.errors import FormatError, ValidationError
+from physaug.physics.assist import assist_stats
 from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.tracking import FailureCriteria, TrackResult
 
@@ -33,7 +34,7 @@ class PolicyBundle:
     """A trained policy and what it was trained on."""
 
     ac: Any  #: :class:`~physaug.physics.ppo.policy.ActorCritic`
-    env: EnvSettings  #: the environment it was trained in (actuation, thresholds, residual force, reward reading)
+    env: EnvSettings  #: the environment it was trained in (actuation, thresholds, root assist, reward reading)
     humanoid: dict  #: build_humanoid arguments (height, mass, skeleton)
     meta: dict = field(default_factory=dict)
     path: str | None = None
@@ -97,12 +98,16 @@ class PolicyTrack:
     #: mean per-step reward in each joint reading (physaug.physics.rewards: "sum", "mean"), from the same run;
     #: ``mean_reward`` is the one of the environment's ``reward_joints``
     readings: dict = field(default_factory=dict)
+    #: [T' - 1, 2] the root assist of each step: |F| / (m g) and |tau| / (m g h) (physaug.physics.assist; zeros
+    #: without one)
+    assist: np.ndarray | None = None
 
     def row(self) -> dict:
         return {"mean_reward": round(self.mean_reward, 6), "success": bool(self.success), "fell_at": self.fell_at,
                 "mpjpe_mm": round(self.mpjpe_mm, 4), "frames": int(self.qpos.shape[0]),
                 **{k: round(v, 6) for k, v in self.terms.items()},
-                **{f"mean_reward_{k}": round(v, 6) for k, v in self.readings.items()}}
+                **{f"mean_reward_{k}": round(v, 6) for k, v in self.readings.items()},
+                **assist_stats(self.assist)}
 
 
 def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int = 2, threshold: float = 0.7,
@@ -123,7 +128,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
         raise ValidationError(f"policy observes {ac.obs_dim} numbers, the environment gives {env.obs_dim}")
     if ac.act_dim != env.act_dim:
         raise ValidationError(f"policy has {ac.act_dim} actions, the environment {env.act_dim} "
-                              f"(residual_force={env.residual_force})")
+                              f"(residual={env.residual!r})")
     gen = torch.Generator().manual_seed(seed)
     try:
         env.load(np.arange(n), refs)
@@ -135,6 +140,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
         qvel = np.zeros((n, Tm, env.sim.nv))
         qvel[:, 0] = env.sim.qvel
         rew = np.zeros((n, Tm - 1))
+        assist = np.zeros((n, Tm - 1, 2))
         tsum = {"pose": np.zeros(n), "vel": np.zeros(n), "com": np.zeros(n)}
         rsum = {j: np.zeros(n) for j in JOINT_READINGS}  # the same steps' reward in each joint reading
         alive = np.ones(n, dtype=bool)
@@ -150,6 +156,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
             r, term, trunc, info = env.step(a)
             live = alive & (t < lengths - 1)
             rew[live, t] = r[live]
+            assist[live, t] = env.last_assist[live]
             for k in tsum:
                 tsum[k][live] += info[k][live]
             for j in rsum:
@@ -181,7 +188,8 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
                                    fell_at=None if fell[i] < 0 else int(fell[i]),
                                    mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
                                    terms={k: float(v[i] / steps) for k, v in tsum.items()},
-                                   readings={j: float(v[i] / steps) for j, v in rsum.items()}))
+                                   readings={j: float(v[i] / steps) for j, v in rsum.items()},
+                                   assist=assist[i, :nfr - 1].copy()))
         return out
     finally:
         env.close()
@@ -210,7 +218,8 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
 
     Each motion is retargeted to the policy's humanoid at its control rate, tracked from its
     first frame (deterministic actions, all motions in one batch) and mapped back onto its own
-    skeleton. ``meta`` records the method, the checkpoint and ``residual_force``.
+    skeleton. ``meta`` records the method, the checkpoint, ``residual_force``, the assist mode (``residual``) and
+    its ``assist_scale`` (the one the policy file records: the schedule's last).
     """
     from physaug.humanoid.mapping import Retargeter
     from physaug.kinematics.fk import resample
@@ -233,6 +242,7 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):
         mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source, like=like)
         meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.residual_force),
+                "residual": policy.env.residual, "assist_scale": float(policy.env.assist_scale),
                 "feedforward": bool(act.feedforward), "control_hz": fps, "sim_hz": float(act.sim_hz),
                 "threshold": threshold}
         out.append(PolicyCorrection(motion=mo, track=tr, reference=ref, meta=meta))
@@ -244,7 +254,8 @@ class PPOTracker:
     TrackResult``, ``close()``), the sampling corrector's interface, so that the correction runner uses either: the
     same output files, manifest row and metrics (reward, body error, fall and success by the same
     :class:`~physaug.physics.tracking.FailureCriteria`). ``info`` adds the policy's own scores (mean per-step
-    reward over the clip, success at ``threshold``) and ``residual_force``.
+    reward over the clip, success at ``threshold``), ``residual_force`` and the assist mode; the result's ``assist``
+    holds its size per step, at the assist scale the policy file records (the training schedule's last).
 
     Args:
         policy: a :class:`PolicyBundle` or a path to one.
@@ -277,8 +288,10 @@ class PPOTracker:
                            info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
                                  "failure": kind, "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
                                  "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
-                                 "residual_force": bool(env.residual_force),
-                                 "feedforward": bool(env.actuation.feedforward)})
+                                 "residual_force": bool(env.residual_force), "residual": env.residual,
+                                 "assist_scale": float(env.assist_scale),
+                                 "feedforward": bool(env.actuation.feedforward)},
+                           assist=tr.assist)
 
     def close(self) -> None:
         pass

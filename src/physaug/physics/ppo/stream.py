@@ -7,11 +7,11 @@ reference, swapped at reset without rebuilding the MuJoCo model
 (:meth:`StreamEnv.load`). The observation keeps its fixed size (237) whatever the
 clip length; the phase is ``frame / (T - 1)`` of the clip in the slot.
 
-Residual root force (MotionAug's option, off by default): with
-``residual_force=True`` the action has 6 more components, a force (N) and torque
-(Nm) on the free root joint, ``scale * a``, applied through ``qfrc_applied`` in
-``mujoco.rollout`` (control spec ``CTRL | QFRC_APPLIED``). It makes motions less
-physical; the correction's metadata records it.
+Root assist (off by default; :mod:`physaug.physics.assist`): ``residual`` picks MotionAug's PD-residual root wrench
+(``"pd"``, ``"pd_scaled"``, ``"pd_refine"``) or a learned one (``"learned"``: 6 more action components, ``residual_scale``
+N or Nm each), applied through ``qfrc_applied`` in ``mujoco.rollout`` (control spec ``CTRL | QFRC_APPLIED``), held over
+the control step's substeps. It makes motions less physical; ``last_assist`` and each step's ``info`` give its size and
+the correction's rows record it.
 """
 from __future__ import annotations
 
@@ -25,12 +25,12 @@ from physaug.errors import ValidationError
 from physaug.humanoid.mapping import ReferenceTrajectory
 from physaug.humanoid.mjcf import BODY_NAMES, NU, HumanoidModel
 from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
+from physaug.physics.assist import check_mode, map_residual_force
 from physaug.physics.env import OBS_DIM, _Core
-from physaug.physics.sim import Simulator
+from physaug.physics.sim import RESIDUAL_DIM, OffsetSimulator, ResidualSimulator  # noqa: F401 (importable here)
 
 _HEAD = BODY_NAMES.index("head")
 _FF_CACHE: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-RESIDUAL_DIM = 6
 
 
 @dataclass(frozen=True)
@@ -40,9 +40,19 @@ class EnvSettings:
     actuation: ActuationConfig = PPO_ACTUATION  #: rates, feed-forward, servo damping cap, goal ramp, reference kind
     fall_tol: float = 0.5  #: m, head-height deviation from the reference that ends an episode
     drift_tol: float = 0.5  #: m, horizontal root deviation that ends an episode
-    residual_force: bool = False  #: 6 more action components: a root force and torque (see the module doc)
-    residual_scale: float = 100.0  #: N (and Nm) per unit of those components
+    #: the root assist: "none", "learned", "pd", "pd_scaled" or "pd_refine" (physaug.physics.assist)
+    residual: str = "none"
+    residual_scale: float = 100.0  #: N (and Nm) per unit of the learned assist's 6 action components
     reward_joints: str = "sum"  #: the reward's joint reading, "sum" or "mean" (physaug.physics.rewards)
+    residual_coef_max: float = 1.0  #: "pd_scaled": the bound of the coefficient coef_max * (1 + tanh(a)) / 2
+    #: the assist's reward term's weight beside the imitation reward (None: 0.1 in the PD modes, else 0)
+    residual_reward_weight: float | None = None
+    assist_scale: float = 1.0  #: the assist's wrench times this (training: the schedule's value when saved)
+
+    @property
+    def residual_force(self) -> bool:
+        """Whether any root assist acts (``residual != "none"``)."""
+        return self.residual != "none"
 
     def validate(self, where: str = "EnvSettings") -> None:
         from physaug.physics.rewards import JOINT_READINGS
@@ -50,6 +60,14 @@ class EnvSettings:
         if not isinstance(self.actuation, ActuationConfig):
             raise ValidationError(f"{where}: actuation must be an ActuationConfig, got {self.actuation!r}")
         self.actuation.validate(where)
+        check_mode(self.residual, where)
+        if not (np.isfinite(self.residual_coef_max) and self.residual_coef_max > 0):
+            raise ValidationError(f"{where}: residual_coef_max must be > 0, got {self.residual_coef_max!r}")
+        w = self.residual_reward_weight
+        if w is not None and not (0.0 <= w < 1.0):
+            raise ValidationError(f"{where}: residual_reward_weight must be in [0, 1), got {w!r}")
+        if not (np.isfinite(self.assist_scale) and self.assist_scale >= 0):
+            raise ValidationError(f"{where}: assist_scale must be a finite number >= 0, got {self.assist_scale!r}")
         if self.reward_joints not in JOINT_READINGS:
             raise ValidationError(f"{where}: reward_joints must be one of {JOINT_READINGS}, got {self.reward_joints!r}")
 
@@ -60,14 +78,14 @@ class EnvSettings:
     @classmethod
     def from_dict(cls, d: dict, where: str = "policy environment") -> "EnvSettings":
         """The settings ``d`` records: :meth:`to_dict`'s form, or the flat form of older policy files (the
-        actuation's fields beside the others, missing ones at :data:`PPO_ACTUATION`'s values); unknown keys and
-        values of the wrong type are refused."""
+        actuation's fields beside the others, missing ones at :data:`PPO_ACTUATION`'s values; a ``residual_force``
+        switch as its ``residual`` mode); unknown keys and values of the wrong type are refused."""
         from physaug.fields import check_field_types
         from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
 
         if not isinstance(d, dict):
             raise ValidationError(f"{where}: expected a table of settings, got {type(d).__name__}")
-        d = drop_removed(d, REMOVED_TRAIN, where)
+        d = map_residual_force(drop_removed(d, REMOVED_TRAIN, where), where)
         act, rest = split_actuation(d, PPO_ACTUATION, where)
         names = {f.name for f in fields(cls)} - {"actuation"}
         bad = sorted(set(rest) - names)
@@ -80,51 +98,6 @@ class EnvSettings:
 
 
 
-class OffsetSimulator(Simulator):
-    """:class:`Simulator` that adds ``ctrl_offset [n, nu]`` (feed-forward servo-goal offsets) to every
-    control it is given."""
-
-    def __init__(self, model, n: int = 1, **kw):
-        super().__init__(model, n, **kw)
-        self.ctrl_offset = np.zeros((self.n, self.nu))
-
-    def step(self, ctrl: np.ndarray, nsub: int) -> None:
-        super().step(np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset, nsub)
-
-
-class ResidualSimulator(OffsetSimulator):
-    """:class:`OffsetSimulator` that also applies generalised forces on the free root (``qfrc_applied[:6]``)."""
-
-    def __init__(self, model, n: int = 1, **kw):
-        super().__init__(model, n, **kw)
-        import mujoco
-
-        self.qfrc_root = np.zeros((self.n, RESIDUAL_DIM))
-        self._cspec = int(mujoco.mjtState.mjSTATE_CTRL) | int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
-        self._ctrl2 = np.zeros((self.n, 1, self.nu + self.nv))
-
-    def step(self, ctrl: np.ndarray, nsub: int) -> None:
-        m = self.mjmodel
-        ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
-        sub = self.substep_controls(ctrl, nsub)  # [n, 1 or nsub, nu]
-        if self.backend == "serial":
-            def root_force(i, d):
-                d.qfrc_applied[:] = 0.0
-                d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
-
-            self._step_serial(sub, nsub, root_force)
-            return
-        if self._ctrl2.shape[1] != sub.shape[1]:
-            self._ctrl2 = np.zeros((self.n, sub.shape[1], self.nu + self.nv))
-        self._ctrl2[:, :, :self.nu] = sub
-        self._ctrl2[:, :, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root[:, None]
-        if self._out is None or self._out.shape[1] != nsub:
-            self._out = np.empty((self.n, nsub, self.nstate))
-        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl2, control_spec=self._cspec, nstep=nsub,
-                           state=self._out)
-        self.state[:] = self._out[:, -1]
-
-
 class StreamEnv(_Core):
     """``n`` humanoids, each imitating the reference in its own slot.
 
@@ -132,8 +105,8 @@ class StreamEnv(_Core):
         model: the humanoid.
         first: a reference to fill every slot with at the start.
         n: number of environments.
-        settings: the environment (:class:`EnvSettings`: the actuation, the termination thresholds, the residual
-            force, the reward's joint reading), as a policy file records it.
+        settings: the environment (:class:`EnvSettings`: the actuation, the termination thresholds, the root
+            assist, the reward's joint reading), as a policy file records it.
         nthread: physics threads (``mujoco.rollout``).
         random_start: start episodes at a random frame (reference state initialisation).
 
@@ -153,14 +126,15 @@ class StreamEnv(_Core):
         act = self.actuation = settings.actuation
         super().__init__(model, [first], n, control_hz=act.control_hz, sim_hz=act.sim_hz, nthread=nthread,
                          backend=backend, random_start=random_start, fall_tol=settings.fall_tol,
-                         drift_tol=settings.drift_tol, reward_joints=settings.reward_joints)
-        self.residual_force = bool(settings.residual_force)
-        self.residual_scale = float(settings.residual_scale)
+                         drift_tol=settings.drift_tol, reward_joints=settings.reward_joints,
+                         residual=settings.residual, residual_scale=settings.residual_scale,
+                         residual_coef_max=settings.residual_coef_max,
+                         residual_reward_weight=settings.residual_reward_weight, assist_scale=settings.assist_scale)
+        self.residual_force = settings.residual_force
         self.feedforward = bool(act.feedforward)
-        if self.residual_force or self.feedforward:
+        if self.feedforward and not self.residual_force:  # a ResidualSimulator adds the offsets too
             self.sim.close()
-            cls = ResidualSimulator if self.residual_force else OffsetSimulator
-            self.sim = cls(model, n, nthread=nthread, backend=backend, timestep=1.0 / act.sim_hz)
+            self.sim = OffsetSimulator(model, n, nthread=nthread, backend=backend, timestep=1.0 / act.sim_hz)
         self.kd = np.array(model.kd, dtype=float)  #: the servos' kv in this environment's model (capped)
         act.cap_damping(self.sim.mjmodel, self.kd)
         self.sim.ctrl_ramp = bool(act.ctrl_ramp)  # the servo goals ramp over each control step (set_state: hold)
@@ -173,10 +147,6 @@ class StreamEnv(_Core):
         self.lengths = np.full(n, L)
         self.clip = np.arange(n)  # slot i reads reference row i
         self.slot_id = np.full(n, -1, dtype=np.int64)  # which motion (caller's id) each slot holds
-
-    @property
-    def act_dim(self) -> int:
-        return NU + (RESIDUAL_DIM if self.residual_force else 0)
 
     @property
     def obs_dim(self) -> int:
@@ -246,11 +216,6 @@ class StreamEnv(_Core):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.n, self.act_dim):
             raise ValidationError(f"StreamEnv: action shape {action.shape}, expected {(self.n, self.act_dim)}")
-        if self.residual_force:
-            if not np.all(np.isfinite(action)):
-                raise ValidationError("StreamEnv: non-finite action")
-            self.sim.qfrc_root[:] = self.residual_scale * action[:, NU:]
-            action = action[:, :NU]
         if self.feedforward:
             nxt = np.minimum(self.frame + 1, self.lengths - 1)
             self.sim.ctrl_offset[:] = self.ref_ff[np.arange(self.n), nxt]

@@ -29,6 +29,7 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.fields import check_field_types
 from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
+from physaug.physics.assist import AssistMeter, AssistSchedule, check_mode, map_residual_force
 from physaug.physics.ppo.ppo import PPOConfig, gae, update
 from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.rewards import JOINT_READINGS
@@ -47,8 +48,14 @@ class TrainConfig:
     actuation: ActuationConfig = PPO_ACTUATION
     fall_tol: float = 0.5
     drift_tol: float = 0.5
-    residual_force: bool = False
+    #: the root assist (EnvSettings.residual): "none", "learned", "pd", "pd_scaled", "pd_refine"; a config's
+    #: residual_force = true is "learned"
+    residual: str = "none"
     residual_scale: float = 100.0
+    residual_coef_max: float = 1.0
+    residual_reward_weight: float | None = None  #: None: 0.1 in the PD modes, else 0
+    #: the assist's scale over training: "constant", "constant:<s>" or "linear:<start>:<end>" (AssistSchedule)
+    assist_schedule: str = "constant"
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
@@ -70,8 +77,10 @@ class TrainConfig:
     def env_settings(self) -> EnvSettings:
         """The policy's environment (saved in its file)."""
         return EnvSettings(actuation=self.actuation, fall_tol=self.fall_tol, drift_tol=self.drift_tol,
-                           residual_force=self.residual_force, residual_scale=self.residual_scale,
-                           reward_joints=self.reward_joints)
+                           residual=self.residual, residual_scale=self.residual_scale,
+                           reward_joints=self.reward_joints, residual_coef_max=self.residual_coef_max,
+                           residual_reward_weight=self.residual_reward_weight,
+                           assist_scale=AssistSchedule.parse(self.assist_schedule, "PPO config").scale(0.0))
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -91,7 +100,7 @@ class TrainConfig:
         ppo = PPOConfig(**ppo_d)
         from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
 
-        d = drop_removed(d, REMOVED_TRAIN, "PPO config")
+        d = map_residual_force(drop_removed(d, REMOVED_TRAIN, "PPO config"), "PPO config")
         act, d = split_actuation(d, PPO_ACTUATION, "PPO config")
         names = {f.name for f in dataclasses.fields(cls)} - {"actuation"}
         bad = set(d) - names
@@ -101,10 +110,20 @@ class TrainConfig:
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
+        check_mode(d.get("residual", "none"), "PPO config")
+        AssistSchedule.parse(d.get("assist_schedule", "constant"), "PPO config: assist_schedule")
         for k in ("hidden",):
             if k in d:
                 d[k] = tuple(d[k])
         return cls(ppo=ppo, actuation=act, **d)
+
+
+def apply_assist_schedule(env, settings: EnvSettings, schedule: AssistSchedule, frac: float) -> EnvSettings:
+    """Set ``env``'s assist scale to the schedule's at ``frac`` of training; the settings with that scale (what a
+    policy saved now records: a correction runs with the assist it was trained under last)."""
+    s = schedule.scale(frac)
+    env.set_assist_scale(s)
+    return dataclasses.replace(settings, assist_scale=s)
 
 
 def load_config(path) -> TrainConfig:
@@ -271,7 +290,9 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
             save_policy(out / "policy.pt", ac, settings, humanoid_desc, {**meta, "iteration": it, "env_steps": steps})
 
         last_row: dict = {}
+        schedule, meter = AssistSchedule.parse(cfg.assist_schedule, "PPO config"), AssistMeter()
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
+            settings = apply_assist_schedule(env, settings, schedule, steps / max(cfg.total_steps, 1))
             t0 = time.perf_counter()
             warn0 = warns.count
             pool.refresh(cfg.refresh)
@@ -289,6 +310,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                 buf_obs[t] = xn.numpy()
                 buf_act[t] = a.numpy()
                 r, term, trunc, info = env.step(np.clip(a.numpy().astype(np.float64), -np.pi, np.pi))
+                meter.add(env.last_assist)
                 done = term | trunc
                 nxt = env.obs()
                 buf_next[t] = nxt
@@ -330,7 +352,8 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                    "episode_len": float(np.mean(ep_lens)) if ep_lens else float("nan"),
                    "episodes": len(ep_lens), "falls": int(buf_term.sum()),
                    "motions_made": pool.made, "episodes_per_motion": pool.draws / max(pool.made, 1),
-                   "std": float(ac.log_std.detach().exp().mean()), **stats}
+                   "std": float(ac.log_std.detach().exp().mean()), **stats,
+                   "assist_scale": settings.assist_scale, **meter.row()}
             row.update({"eval/mean_reward": float("nan"), "eval/success": float("nan"), "eval/mpjpe_mm": float("nan"),
                         "eval/no_fall": float("nan"), "eval/mean_reward_sum": float("nan"),
                         "eval/mean_reward_mean": float("nan"), "eval_s": 0.0})
