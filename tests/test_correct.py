@@ -209,6 +209,9 @@ def test_batch_resume_and_rejection(tmp_path, clips):
             assert back.fps == 120.0
             assert (out / r["curves"]).exists()
     assert (out / "report.md").exists() and (out / "run.json").exists()
+    text = (out / "report.md").read_text()  # the sampling corrector's assist: none, 0 in every clip's row
+    assert "residual root forces: none" in text and "| assist F/mg mean / max | assist tau/mgh mean / max |" in text
+    assert text.count("| 0.000 / 0.000 | 0.000 / 0.000 |") == 2
     assert (out / "curves" / "clip0.png").exists()
     before = (out / "clip0.npz").read_bytes()
     r2 = correct_files(files + [paths[2]], out, config=FAST, progress=False)
@@ -1097,3 +1100,16 @@ def test_ff_support_needs_contact_labels_and_changes_the_feed_forward_only():
         off.close()
     with pytest.raises(ValidationError, match="ff_support"):
         MPCConfig.from_dict({"ff_support": "yes"}).validate()
+
+
+def test_the_run_reports_assist_line():
+    """The report's summary of a run's root assist: "none" when every clip's is 0, else the means and maxima."""
+    from physaug.correction.report import assist_line
+
+    zero = {"residual_force_bw_mean": 0.0, "residual_force_bw_max": 0.0, "residual_torque_bwh_mean": 0.0,
+            "residual_torque_bwh_max": 0.0}
+    assert assist_line([zero, {}]) == "none"
+    some = {"residual_force_bw_mean": 0.1, "residual_force_bw_max": 0.4, "residual_torque_bwh_mean": 0.02,
+            "residual_torque_bwh_max": 0.05}
+    assert assist_line([zero, some]) == ("|F| 0.050 body weights mean (max 0.400), |tau| 0.010 body weight x pelvis "
+                                         "height mean (max 0.050)")

@@ -84,6 +84,10 @@ def test_pipeline_outputs(reference):
         assert r["method"] in ("ik", "cvae") and r["label"] == "kickLFront1Reps"
     html = (out / "report/index.html").read_text()
     assert "Motions per stage" in html and "kickLFront1Reps" in html
+    # the sampling corrector applies no root assist: 0 in every row and in the report's table
+    assert all(r[k] == 0.0 for r in kept for k in ("residual_force_bw_mean", "residual_force_bw_max",
+                                                   "residual_torque_bwh_mean", "residual_torque_bwh_max"))
+    assert "assist |F|/mg mean (max)" in html and "<td>0.000 (0.000)</td><td>0.000 (0.000)</td>" in html
     run_json = json.loads((out / "run.json").read_text())
     assert run_json["config"]["seed"] == 0 and run_json["versions"]["mujoco"]
     assert not list(out.rglob("*.tmp*"))

@@ -369,6 +369,7 @@ def _correct_files(cfg: PipelineConfig, files: list[Path], out: Path, progress: 
 def stage_filter_export(ctx: Context) -> None:
     """Keep corrected motions that pass the filters; export them with a manifest row each."""
     from physaug.io.manifest import Manifest, read_manifest
+    from physaug.physics.assist import ASSIST_KEYS
 
     import json
 
@@ -419,6 +420,7 @@ def stage_filter_export(ctx: Context) -> None:
                    "source": g.get("source"), "seed": g.get("seed"), "p_key": g.get("p_key"),
                    "reward_mean": r.get("reward_mean"), "success": r.get("success"), "recognised": pred,
                    "mpjpe_m": r.get("mpjpe_m"), "metrics_before": r.get("before"), "metrics_after": r.get("after"),
+                   **{k: r.get(k, 0.0) for k in ASSIST_KEYS},  # the correction's root assist (0: none)
                    "kept": not why, "rejected_because": why}
             if not why:
                 _copy_motion_file(cdir / r["output"], root / cid)

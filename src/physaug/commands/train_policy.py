@@ -38,8 +38,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     t.add_argument("--steps", type=int, help="total environment steps (overrides the config)")
     t.add_argument("--envs", type=int, help="environments (overrides the config)")
     t.add_argument("--threads", type=int, help="physics threads (overrides the config)")
-    t.add_argument("--residual-force", action="store_true",
-                   help="MotionAug's residual force on the root (off by default: it makes motions less physical)")
+    t.add_argument("--residual", choices=["none", "learned", "pd", "pd_scaled", "pd_refine"],
+                   help="root assist (default: the config's, none): MotionAug's PD-residual root wrench (pd, pd_scaled, "
+                        "pd_refine) or a learned one; it makes motions less physical (docs/ppo.md)")
+    t.add_argument("--residual-force", action="store_true", help="the learned root wrench (--residual learned)")
+    t.add_argument("--assist-schedule", metavar="SCHEDULE",
+                   help="the assist's scale over training: constant, constant:S or linear:START:END")
     t.add_argument("--feedforward", action=argparse.BooleanOptionalAction, default=None,
                    help="add the reference's inverse-dynamics feed-forward to the PD targets (default: the config's)")
 
@@ -64,8 +68,15 @@ def run(args: argparse.Namespace) -> int:
         cfg.nthread = args.threads
     if args.seed is not None:
         cfg.seed = args.seed
-    if args.residual_force:
-        cfg.residual_force = True
+    if args.residual_force and args.residual not in (None, "learned"):
+        raise ValidationError(f"train-policy: --residual-force is --residual learned, not --residual {args.residual}")
+    if args.residual or args.residual_force:
+        cfg.residual = args.residual or "learned"
+    if args.assist_schedule is not None:
+        from physaug.physics.assist import AssistSchedule
+
+        AssistSchedule.parse(args.assist_schedule, "train-policy --assist-schedule")
+        cfg.assist_schedule = args.assist_schedule
     if args.feedforward is not None:
         cfg.actuation = dataclasses.replace(cfg.actuation, feedforward=bool(args.feedforward))
     hum = build_humanoid(None, height=cfg.height, mass=cfg.mass)

@@ -1,4 +1,7 @@
-"""The run report of ``physaug correct``: ``report.md`` plus per-clip error-curve PNGs in ``DIR/curves/``."""
+"""The run report of ``physaug correct``: ``report.md`` plus per-clip error-curve PNGs in ``DIR/curves/``.
+
+Each clip's row reports its root assist (the residual root wrench of a policy trained with one, 0 for the sampling
+corrector): mean and max of ``|F| / (m g)`` and of ``|tau| / (m g h)``, ``h`` the humanoid's standing pelvis height."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -49,6 +52,26 @@ def _retries(row: dict) -> str:
     return n
 
 
+def _assist_cell(row: dict) -> str:
+    """A clip's root assist, mean / max of |F| / (m g) and of |tau| / (m g h) (0 / 0 without residual forces)."""
+    f = (row.get("residual_force_bw_mean", 0.0), row.get("residual_force_bw_max", 0.0))
+    t = (row.get("residual_torque_bwh_mean", 0.0), row.get("residual_torque_bwh_max", 0.0))
+    return f"{f[0]:.3f} / {f[1]:.3f} | {t[0]:.3f} / {t[1]:.3f}"
+
+
+def assist_line(rows: list[dict]) -> str:
+    """The run's root assist in words: "none" when no clip had one, else the means over the clips and the largest
+    per-clip max, in body weights (force) and body weight x standing pelvis height (torque)."""
+    fmax = max((float(r.get("residual_force_bw_max", 0.0)) for r in rows), default=0.0)
+    tmax = max((float(r.get("residual_torque_bwh_max", 0.0)) for r in rows), default=0.0)
+    if fmax == 0.0 and tmax == 0.0:
+        return "none"
+    fm = float(np.mean([r.get("residual_force_bw_mean", 0.0) for r in rows]))
+    tm = float(np.mean([r.get("residual_torque_bwh_mean", 0.0) for r in rows]))
+    return (f"|F| {fm:.3f} body weights mean (max {fmax:.3f}), |tau| {tm:.3f} body weight x pelvis height mean "
+            f"(max {tmax:.3f})")
+
+
 def _summary(rows: list[dict]) -> list[str]:
     """The mean of each plausibility figure over ``rows``, input against output, with the direction that is better
     and a plain verdict (:func:`physaug.evaluate.correction.verdicts`)."""
@@ -86,7 +109,7 @@ def write_report(out: str | Path) -> Path:
         wall = sum(r["wall_s"] for r in ok)
         lines += [f"clips: {len(ok)} corrected ({len(succ)} successes, {len(ok) - len(succ)} failures), "
                   f"{len(rej)} rejected; {dur:.1f} s of motion in {wall:.1f} s of tracking "
-                  f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: none", ""]
+                  f"(realtime factor {dur / max(wall, 1e-9):.2f}); residual root forces: {assist_line(ok)}", ""]
         real = any("before_real_floor" in r for r in ok)  # --input-floor: each motion on the floor it stands on
         lines += _summary(ok)
         lines += ["## Clips", "",
@@ -94,8 +117,9 @@ def write_report(out: str | Path) -> Path:
                   "own floor (the reference judge's definitions); lower is better for all of them.", "",
                   "| clip | success | failed at (s) | retries | reward | global MPJPE (cm) | MPJPE root-aligned (cm) | "
                   "skate mm/frame | skate ratio | jerk ratio | pen. mm | float mm | "
-                  + ("pen. mm, real floors | " if real else "") + "wall s |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "") + "---|"]
+                  + ("pen. mm, real floors | " if real else "") + "assist F/mg mean / max | assist tau/mgh mean / max | "
+                  "wall s |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|" if real else "") + "---|---|---|"]
         for r in ok:
             b, a = r["before"], r["after"]
             rf = ""
@@ -109,7 +133,8 @@ def write_report(out: str | Path) -> Path:
                          f"{b['skate_mm_per_frame']:.2f} -> {a['skate_mm_per_frame']:.2f} | "
                          f"{b['skate_ratio']:.2f} -> {a['skate_ratio']:.2f} | {r.get('jerk_ratio', float('nan')):.2f} | "
                          f"{b['penetration_mm']:.2f} -> {a['penetration_mm']:.2f} | "
-                         f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {rf}{r['wall_s']:.1f} |")
+                         f"{b['floating_mm']:.1f} -> {a['floating_mm']:.1f} | {rf}{_assist_cell(r)} | "
+                         f"{r['wall_s']:.1f} |")
         lines += ["", "## Error curves", ""]
         for r in ok:
             npz = out / r["curves"]

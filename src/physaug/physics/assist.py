@@ -217,6 +217,10 @@ class AssistMeter:
         return {"assist_force_bw": float(m[0]), "assist_torque_bwh": float(m[1])}
 
 
+#: the per-clip assist figures of a correction's manifest row (:func:`assist_stats`)
+ASSIST_KEYS = ("residual_force_bw_mean", "residual_force_bw_max", "residual_torque_bwh_mean", "residual_torque_bwh_max")
+
+
 def assist_stats(sizes: np.ndarray | None) -> dict:
     """Per clip: the mean and max of the assist's ``|F| / (m g)`` and ``|tau| / (m g h)`` over its steps
     (``sizes [T, 2]``; None or empty: 0, a corrector without residual forces)."""

@@ -4,7 +4,11 @@
   control step holds the PD targets for ``sim_hz / control_hz`` physics steps.
 * **Action** ``[45]``: one rotation vector per ball joint, the PD target
   *relative to the reference pose* of the next frame:
-  ``target_j = q^_j(t+1) * exp(a_j)``; the servo goal is ``log(target_j)``.
+  ``target_j = q^_j(t+1) * exp(a_j)``; the servo goal is ``log(target_j)``. With a root assist
+  (``residual``, :mod:`physaug.physics.assist`) 0, 1 or 6 more components follow; its wrench on the root is
+  computed from the state at the step's start and held over the substeps, its size is in ``last_assist``
+  (``[n, 2]``: ``|F| / (m g)``, ``|tau| / (m g h)``) and the step's ``info`` (``assist_force_bw``,
+  ``assist_torque_bwh``), and ``set_assist_scale`` scales it.
 * **Observation** ``[237]``: the humanoid's pose and velocity (116), the
   reference's at the next frame (116), the reference root's position and heading
   relative to the humanoid (4) and the phase in [0, 1] (1). Poses: root height,
@@ -288,6 +292,10 @@ class ImitationEnv(_EnvBase):
         fall_tol: m, head-height deviation from the reference that ends an episode.
         drift_tol: m, horizontal root deviation that ends an episode.
         max_episode_steps: optional cap on control steps.
+        residual: the root assist, "none" (default), "learned", "pd", "pd_scaled" or "pd_refine"
+            (:mod:`physaug.physics.assist`), with ``residual_scale`` (N or Nm per unit of a learned action),
+            ``residual_coef_max`` ("pd_scaled"'s bound), ``residual_reward_weight`` (the reward term's weight;
+            None: 0.1 in the PD modes, else 0) and ``assist_scale`` (the wrench's factor, 1).
         render_mode: ``"rgb_array"``: :meth:`render` returns the humanoid as MuJoCo draws it, ``[H, W, 3]``
             ``uint8`` (offscreen; :class:`physaug.humanoid.render.SimRenderer`), ``render_size = (W, H)``.
 

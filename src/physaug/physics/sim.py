@@ -8,6 +8,10 @@ to :class:`Simulator` only: ``set_state``, ``step(ctrl, nsub)`` and the ``qpos``
 * ``"rollout"``: one ``mujoco.rollout`` call on a persistent thread pool
   (``nthread`` threads, the GIL released) for the whole batch.
 
+:class:`OffsetSimulator` adds per-environment servo-goal offsets (the feed-forward); :class:`ResidualSimulator` also
+holds a generalised force on the free root over each step (``qfrc_applied[:6]``, the root assist of
+:mod:`physaug.physics.assist`).
+
 Each control interval starts from the physics state alone: the solver
 warm-start is cleared (``rollout`` does not return it), so a rollout from a
 stored state is reproducible bit for bit, whichever backend and batch size.

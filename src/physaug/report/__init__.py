@@ -45,6 +45,19 @@ def _mean(rows: list[dict], key: str, sub: str) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
+def _assist(rows: list[dict]) -> list[str]:
+    """The corrections' root assist: mean of the per-clip means and the largest per-clip max, of |F| / (m g) and of
+    |tau| / (m g h) (0 for the sampling corrector, which applies none)."""
+    if not rows:
+        return ["-", "-"]
+    out = []
+    for q in ("force_bw", "torque_bwh"):
+        mean = float(np.mean([float(r.get(f"residual_{q}_mean") or 0.0) for r in rows]))
+        mx = max(float(r.get(f"residual_{q}_max") or 0.0) for r in rows)
+        out.append(f"{mean:.3f} ({mx:.3f})")
+    return out
+
+
 def _plots(out: Path, corrected: list[dict], threshold: float) -> list[str]:
     import matplotlib
 
@@ -192,8 +205,9 @@ def write_report(ctx: Any) -> Path:
         kept = [r for r in f(ds) if r.get("kept")]
         rows.append([c, n_src, len(f(ik)), len(f(cv)), len(cc), sum(bool(r.get("success")) for r in cc),
                      float(np.mean([r.get("reward_mean", np.nan) for r in cc])) if cc else float("nan"), len(kept),
-                     f"{100.0 * len(kept) / max(1, len(cc)):.0f}%"])
-    counts = _table(["class", "sources", "IK", "CVAE", "corrected", "success", "reward mean", "kept", "kept %"], rows)
+                     f"{100.0 * len(kept) / max(1, len(cc)):.0f}%", *_assist(cc)])
+    counts = _table(["class", "sources", "IK", "CVAE", "corrected", "success", "reward mean", "kept", "kept %",
+                     "assist |F|/mg mean (max)", "assist |τ|/mgh mean (max)"], rows)
     metric_rows = []
     for method in ("ik", "cvae"):
         rs = [r for r in cor if r.get("method") == method]
@@ -234,7 +248,9 @@ def write_report(ctx: Any) -> Path:
         "<h2>Motions per stage</h2>", counts,
         "<p class=small>kept = corrected without a fall or drift (success), mean reward &ge; "
         f"{ctx.cfg.filter.min_reward}" + (", and recognised as its class" if ctx.cfg.filter.recogniser else "")
-        + ".</p>", reason_html,
+        + ". assist = the non-physical root wrench the corrector applied (a policy trained with a root assist; 0 for "
+        "the sampling corrector): the mean over the clips of each clip's mean, and the largest per-clip max, of "
+        "|F| / (m g) and |τ| / (m g h), h the humanoid's standing pelvis height.</p>", reason_html,
         "<h2>Physical plausibility before and after correction</h2>",
         "<p class=small>Each figure of the generated motions (before) and of their physics-corrected versions (after), "
         "at the source's frame rate, each motion on its own floor (the reference judge's definitions). Lower is "
