@@ -228,9 +228,10 @@ def test_assist_schedule_parses_and_interpolates():
     assert st["residual_force_bw_mean"] == pytest.approx(0.2) and st["residual_torque_bwh_max"] == 0.2
 
 
-def test_training_applies_the_schedule_and_logs_the_assist(hum, kick_ref, tmp_path):
+def test_training_applies_the_schedule_and_logs_the_assist(hum, kick_ref, hdm_kick, tmp_path):
     """A tiny run with the PD assist on a linear schedule 1 -> 0: each iteration's row has the scale the env ran
-    under and the mean assist sizes; the policy file records the last scale, and the tracker runs with it."""
+    under and the mean assist sizes; the policy file records the last scale, the tracker runs with it, and the
+    correction's manifest row reports it."""
     from physaug.physics.ppo import PPOConfig, PPOTracker, TrainConfig, load_policy, train
     from physaug.physics.ppo.sources import ClipSource
 
@@ -257,6 +258,13 @@ def test_training_applies_the_schedule_and_logs_the_assist(hum, kick_ref, tmp_pa
     a, b = t0.track(kick_ref), tn.track(kick_ref)
     np.testing.assert_array_equal(a.qpos, b.qpos)
     assert a.assist_row()["residual_force_bw_max"] == 0.0
+    # physaug correct --method ppo: the row reports the policy's assist
+    from physaug.correction.runner import correct_motion
+
+    c = correct_motion(hdm_kick, method="ppo", policy=tmp_path / "policy.pt")
+    assert c.row["residual_forces"] is True
+    assert 0 < c.row["residual_force_bw_mean"] <= c.row["residual_force_bw_max"]
+    assert 0 < c.row["residual_torque_bwh_mean"] <= c.row["residual_torque_bwh_max"]
 
 
 def test_older_residual_force_spelling_still_loads(tmp_path):
