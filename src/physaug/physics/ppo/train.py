@@ -3,16 +3,20 @@
 ``VecEnv`` adapter :class:`~physaug.physics.ppo.vecenv.StreamVecEnv` with ``VecNormalize`` observation statistics
 (:mod:`physaug.physics.ppo.sb3`).
 
-Per iteration: refresh ``refresh`` motions of the pool (new ones from the source), collect ``n_steps`` steps in each
-of ``n_envs`` environments (every episode that ends is restarted with a motion drawn from the pool, from a random
-frame), stable-baselines3's GAE and ``epochs`` of minibatch PPO, and, every ``eval_every`` iterations,
-deterministic tracking of the held-out clips with the exported policy (:func:`physaug.physics.ppo.correct.track`).
+Per iteration: set the root assist's scale to the schedule's at the fraction of ``total_steps`` done
+(``assist_schedule``, :func:`apply_assist_schedule`; :mod:`physaug.physics.assist`), refresh ``refresh`` motions of
+the pool (new ones from the source), collect ``n_steps`` steps in each of ``n_envs`` environments (every episode
+that ends is restarted with a motion drawn from the pool, from a random frame), stable-baselines3's GAE and
+``epochs`` of minibatch PPO, and, every ``eval_every`` iterations, deterministic tracking of the held-out clips with
+the exported policy (:func:`physaug.physics.ppo.correct.track`).
 
 Outputs in ``out``: ``ckpt.pt`` (latest, atomic; resume point), ``policy.pt`` (the latest policy alone), ``best.pt``
 (best held-out mean reward), ``reached_<thr>.pt`` (the first policy to reach the reward threshold on the held-out
-clips), ``progress.csv`` (one row per iteration), TensorBoard event files under ``tb/`` (when ``tensorboard`` is
+clips), ``progress.csv`` (one row per iteration; among its columns ``assist_scale`` and the rollout's mean assist
+sizes ``assist_force_bw``, ``assist_torque_bwh``), TensorBoard event files under ``tb/`` (when ``tensorboard`` is
 installed), ``run.json`` (resolved config and versions), ``summary.json``. Policy files hold the exported
-:class:`~physaug.physics.ppo.policy.ActorCritic` (:func:`~physaug.physics.ppo.correct.save_policy`'s format).
+:class:`~physaug.physics.ppo.policy.ActorCritic` (:func:`~physaug.physics.ppo.correct.save_policy`'s format) and
+the environment settings with the assist scale of the iteration they were saved in.
 """
 from __future__ import annotations
 
@@ -31,6 +35,7 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.fields import check_field_types
 from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
+from physaug.physics.assist import AssistSchedule, check_mode, map_residual_force
 from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.rewards import JOINT_READINGS
 
@@ -65,8 +70,14 @@ class TrainConfig:
     actuation: ActuationConfig = PPO_ACTUATION
     fall_tol: float = 0.5
     drift_tol: float = 0.5
-    residual_force: bool = False
+    #: the root assist (EnvSettings.residual): "none", "learned", "pd", "pd_scaled", "pd_refine"; a config's
+    #: residual_force = true is "learned"
+    residual: str = "none"
     residual_scale: float = 100.0
+    residual_coef_max: float = 1.0
+    residual_reward_weight: float | None = None  #: None: 0.1 in the PD modes, else 0
+    #: the assist's scale over training: "constant", "constant:<s>" or "linear:<start>:<end>" (AssistSchedule)
+    assist_schedule: str = "constant"
     #: the reward's joint reading: "sum" (the formula as printed) or "mean" (DeepMimic's normalised joint weights,
     #: the code MotionAug builds on; physaug.physics.rewards). Evaluations report both readings.
     reward_joints: str = "sum"
@@ -88,8 +99,10 @@ class TrainConfig:
     def env_settings(self) -> EnvSettings:
         """The policy's environment (saved in its file)."""
         return EnvSettings(actuation=self.actuation, fall_tol=self.fall_tol, drift_tol=self.drift_tol,
-                           residual_force=self.residual_force, residual_scale=self.residual_scale,
-                           reward_joints=self.reward_joints)
+                           residual=self.residual, residual_scale=self.residual_scale,
+                           reward_joints=self.reward_joints, residual_coef_max=self.residual_coef_max,
+                           residual_reward_weight=self.residual_reward_weight,
+                           assist_scale=AssistSchedule.parse(self.assist_schedule, "PPO config").scale(0.0))
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -109,7 +122,7 @@ class TrainConfig:
         ppo = PPOConfig(**ppo_d)
         from physaug.physics.knobs import REMOVED_TRAIN, drop_removed
 
-        d = drop_removed(d, REMOVED_TRAIN, "PPO config")
+        d = map_residual_force(drop_removed(d, REMOVED_TRAIN, "PPO config"), "PPO config")
         act, d = split_actuation(d, PPO_ACTUATION, "PPO config")
         names = {f.name for f in dataclasses.fields(cls)} - {"actuation"}
         bad = set(d) - names
@@ -119,10 +132,20 @@ class TrainConfig:
         if d.get("reward_joints", "sum") not in JOINT_READINGS:
             raise ValidationError(f"PPO config: reward_joints must be one of {JOINT_READINGS}, "
                                   f"got {d['reward_joints']!r}")
+        check_mode(d.get("residual", "none"), "PPO config")
+        AssistSchedule.parse(d.get("assist_schedule", "constant"), "PPO config: assist_schedule")
         for k in ("hidden",):
             if k in d:
                 d[k] = tuple(d[k])
         return cls(ppo=ppo, actuation=act, **d)
+
+
+def apply_assist_schedule(env, settings: EnvSettings, schedule: AssistSchedule, frac: float) -> EnvSettings:
+    """Set ``env``'s assist scale to the schedule's at ``frac`` of training; the settings with that scale (what a
+    policy saved now records: a correction runs with the assist it was trained under last)."""
+    s = schedule.scale(frac)
+    env.set_assist_scale(s)
+    return dataclasses.replace(settings, assist_scale=s)
 
 
 def load_config(path) -> TrainConfig:
@@ -376,12 +399,14 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
         stack.callback(bar.close)
         batch = cfg.n_steps * cfg.n_envs
         last_row: dict = {}
+        schedule = AssistSchedule.parse(cfg.assist_schedule, "PPO config")
         while steps < cfg.total_steps and (cfg.max_minutes is None or elapsed < 60 * cfg.max_minutes):
+            settings = apply_assist_schedule(env, settings, schedule, steps / max(cfg.total_steps, 1))
             t0 = time.perf_counter()
             warn0, upd0 = warns.count, model._n_updates
             pool.refresh(cfg.refresh)
             t_gen = time.perf_counter() - t0
-            model.learn(batch, callback=clock, log_interval=None, reset_num_timesteps=False)
+            model.learn(batch, callback=clock, log_interval=None, reset_num_timesteps=False)  # one rollout, one update
             t_roll, t_upd = clock.rollout_s, time.perf_counter() - clock.rollout_end
             roll = venv.venv.take_stats()
             it += 1
@@ -394,7 +419,9 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
                    "episode_len": roll["episode_len"], "episodes": roll["episodes"], "falls": roll["falls"],
                    "motions_made": pool.made, "episodes_per_motion": pool.draws / max(pool.made, 1),
                    "std": float(model.policy.log_std.detach().exp().mean()),
-                   **_update_stats(model.logger.name_to_value), "epochs": model._n_updates - upd0, **_NO_EVAL}
+                   **_update_stats(model.logger.name_to_value), "epochs": model._n_updates - upd0,
+                   "assist_scale": settings.assist_scale, "assist_force_bw": roll["assist_force_bw"],
+                   "assist_torque_bwh": roll["assist_torque_bwh"], **_NO_EVAL}
             if eval_refs and (it % cfg.eval_every == 0):
                 te = time.perf_counter()
                 res = track(sb.export_actor(model, venv, cfg.hidden), hum, eval_refs, settings, nthread=cfg.nthread,

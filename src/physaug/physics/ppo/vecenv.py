@@ -5,7 +5,9 @@
 drawn from a :class:`~physaug.physics.ppo.sources.MotionPool`, from a random frame (the environment's
 ``random_start``). Observations are the environment's 237 numbers (float32), actions are clipped to ``[-pi, pi]``.
 An episode that ends at its clip's last frame is a truncation (``TimeLimit.truncated``: stable-baselines3 bootstraps
-it from the value of its final observation), a fall or drift a termination.
+it from the value of its final observation), a fall or drift a termination. Each step's root assist sizes
+(``env.last_assist``, :mod:`physaug.physics.assist`) go into an :class:`~physaug.physics.assist.AssistMeter`, whose
+means :meth:`StreamVecEnv.take_stats` returns.
 
 Importing this module imports stable-baselines3 (the ``learn`` extra).
 """
@@ -15,6 +17,8 @@ import sys
 from typing import Any, Sequence
 
 import numpy as np
+
+from physaug.physics.assist import AssistMeter
 
 
 def _guard_cv2() -> None:
@@ -42,7 +46,8 @@ from stable_baselines3.common.vec_env import VecEnv  # noqa: E402
 class StreamVecEnv(VecEnv):
     """``env``'s ``n`` humanoids as a ``VecEnv``; episodes restart with motions drawn from ``pool``.
 
-    :meth:`take_stats` returns the rollout's figures since its last call (steps, reward, finished episodes, falls).
+    :meth:`take_stats` returns the rollout's figures since its last call (steps, reward, finished episodes, falls,
+    the mean root assist).
     """
 
     def __init__(self, env, pool):
@@ -54,18 +59,22 @@ class StreamVecEnv(VecEnv):
         self._actions: np.ndarray | None = None
         self._ep_ret = np.zeros(env.n)
         self._ep_len = np.zeros(env.n, dtype=int)
+        self._assist = AssistMeter()
         self._clear_stats()
 
     def _clear_stats(self) -> None:
         self._steps, self._reward, self._falls = 0, 0.0, 0
         self._returns: list[float] = []
         self._lens: list[int] = []
+        self._assist.row()  # its means and a reset
 
     def take_stats(self) -> dict:
         """Since the last call: ``steps`` (env steps), ``reward_per_step``, ``episodes`` finished, their mean
-        ``episode_len`` and ``episode_mean_reward`` (return / length), ``falls`` (terminations)."""
+        ``episode_len`` and ``episode_mean_reward`` (return / length), ``falls`` (terminations), the root assist's
+        mean sizes per step ``assist_force_bw`` (``|F| / (m g)``) and ``assist_torque_bwh`` (``|tau| / (m g h)``; 0
+        without an assist)."""
         lens, rets = np.asarray(self._lens, dtype=float), np.asarray(self._returns)
-        out = {"steps": self._steps, "reward_per_step": self._reward / max(self._steps, 1),
+        out = {**self._assist.row(), "steps": self._steps, "reward_per_step": self._reward / max(self._steps, 1),
                "episode_mean_reward": float(np.mean(rets / lens)) if len(lens) else float("nan"),
                "episode_len": float(lens.mean()) if len(lens) else float("nan"), "episodes": len(lens),
                "falls": self._falls}
@@ -89,6 +98,7 @@ class StreamVecEnv(VecEnv):
 
     def step_wait(self):
         r, term, trunc, _ = self.env.step(self._actions)
+        self._assist.add(self.env.last_assist)
         done = term | trunc
         obs = self.env.obs().astype(np.float32)
         self._ep_ret += r
