@@ -320,6 +320,42 @@ def test_vec_env_restarts_episodes_from_the_pool(setup):
     venv.close()
 
 
+def test_vec_env_reports_the_mean_root_assist_of_its_steps(setup):
+    """The adapter's rollout figures: ``assist_force_bw`` and ``assist_torque_bwh`` are the means over its steps and
+    environments of the PD wrench's sizes, recomputed here from each step's starting state and reference frame
+    (episodes restarted by the adapter included); 0 without an assist; a new count after each ``take_stats``."""
+    from physaug.physics.ppo.vecenv import StreamVecEnv
+
+    hum, ref = setup
+    pool = MotionPool(ClipSource([ref], seed=1), 3, seed=2)
+    env = _stream(hum, ref, 4, nthread=1, residual="pd", assist={"assist_scale": 0.5})
+    env.seed(0)
+    venv = StreamVecEnv(env, pool)
+    venv.reset()
+    rng = np.random.default_rng(0)
+    sizes = []
+    for _ in range(30):
+        qpos, qvel = env.sim.qpos.copy(), env.sim.qvel.copy()
+        c, f = env.clip, env.frame
+        F, tau = env.root_pd.wrench(qpos, qvel, env.ref_qpos[c, f], env.ref_qvel[c, f])
+        sizes.append(env.root_pd.sizes(0.5 * env.root_pd.qfrc(qpos, F, tau)))
+        venv.step(rng.normal(0.0, 0.5, size=(4, 45)).astype(np.float32))
+    want = np.concatenate(sizes).mean(axis=0)
+    st = venv.take_stats()
+    assert want[0] > 0 and want[1] > 0
+    assert st["assist_force_bw"] == pytest.approx(want[0], rel=1e-9)
+    assert st["assist_torque_bwh"] == pytest.approx(want[1], rel=1e-9)
+    venv.step(np.zeros((4, 45), dtype=np.float32))
+    assert venv.take_stats()["assist_force_bw"] == pytest.approx(float(env.last_assist[:, 0].mean()), rel=1e-12)
+    venv.close()
+    plain = StreamVecEnv(_stream(hum, ref, 2, nthread=1), pool)
+    plain.reset()
+    plain.step(np.zeros((2, 45), dtype=np.float32))
+    st = plain.take_stats()
+    assert st["assist_force_bw"] == 0.0 and st["assist_torque_bwh"] == 0.0
+    plain.close()
+
+
 def test_exported_policy_acts_as_the_model(setup):
     """Oracle: stable-baselines3's deterministic action and value on an observation (normalised by VecNormalize)
     equal the exported ActorCritic's on the raw observation (its own normaliser), after a real update."""
