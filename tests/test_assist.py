@@ -237,7 +237,8 @@ def test_training_applies_the_schedule_and_logs_the_assist(hum, kick_ref, hdm_ki
 
     cfg = TrainConfig(n_envs=8, n_steps=16, nthread=1, hidden=(32, 32), pool_size=4, refresh=1, total_steps=3 * 128,
                       eval_every=10, ckpt_every=10, warmup_steps=2, ppo=PPOConfig(epochs=1, minibatch=64),
-                      residual="pd", assist_schedule="linear:1:0")
+                      residual="pd", assist_schedule="linear:1:0",
+                      actuation=dataclasses.replace(PPO_ACTUATION, sim_hz=240.0))
     train(ClipSource([kick_ref]), tmp_path, cfg, progress=False, tensorboard=False)
     rows = list(csv.DictReader(open(tmp_path / "progress.csv")))
     assert [float(r["assist_scale"]) for r in rows] == pytest.approx([1.0, 2 / 3, 1 / 3])
@@ -279,7 +280,7 @@ def test_older_residual_force_spelling_still_loads(tmp_path):
 
     assert cfg("residual_force = true\nresidual_scale = 50.0").residual == "learned"
     assert cfg("residual_force = false").residual == "none"
-    assert cfg('residual = "pd_scaled"\nassist_schedule = "linear:1:0.2"').env_settings().assist_scale == 1.0
+    assert cfg('residual = "pd_scaled"\nsim_hz = 240.0\nassist_schedule = "linear:1:0.2"').env_settings().assist_scale == 1.0
     for text, key in (('residual_force = true\nresidual = "pd"', "disagree"), ('residual = "pid"', "residual"),
                       ('assist_schedule = "down"', "assist_schedule")):
         with pytest.raises(ValidationError, match=rf"c\.toml: .*{key}"):
@@ -290,3 +291,32 @@ def test_older_residual_force_spelling_still_loads(tmp_path):
     assert map_residual_force({"residual_force": False, "residual": "none"}, "x") == {"residual": "none"}
     with pytest.raises(ValidationError, match="residual_force must be bool"):
         EnvSettings.from_dict({"residual_force": 1})
+
+
+def test_the_pd_modes_are_refused_below_240_hz(tmp_path, kick_ref):
+    """The PD wrench is unstable at the 120-Hz physics of the default PPO config (benchmarks/assist_stability.py):
+    a config, the API and train-policy refuse it in one line naming the rate, before anything is written."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from physaug.physics.ppo import TrainConfig, train
+    from physaug.physics.ppo.sources import ClipSource
+    from physaug.physics.ppo.train import load_config
+
+    p = tmp_path / "c.toml"
+    p.write_text('residual = "pd"\n')
+    with pytest.raises(ValidationError, match=r"c\.toml: .*'pd' needs sim_hz >= 240 \(got 120"):
+        load_config(p)
+    p.write_text('residual = "pd"\nsim_hz = 240.0\n')
+    assert load_config(p).residual == "pd"
+    with pytest.raises(ValidationError, match="train-policy: residual 'pd_refine' needs sim_hz >= 240"):
+        train(ClipSource([kick_ref]), tmp_path / "run", TrainConfig(residual="pd_refine"), progress=False)
+    assert not (tmp_path / "run").exists()
+    root = Path(__file__).resolve().parents[1]
+    code = "import sys; from physaug.cli import main; sys.exit(main(sys.argv[1:]))"
+    r = subprocess.run([sys.executable, "-c", code, "train-policy", "--source", "clips",
+                        "data/sample/hdm05/HDM_bd_kickLFront1Reps_001_120.amc", "--residual", "pd",
+                        "--out", str(tmp_path / "cli")], capture_output=True, text=True, cwd=root)
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "needs sim_hz >= 240" in r.stderr and not (tmp_path / "cli").exists()

@@ -58,6 +58,10 @@ DM_REWARD_K = 0.01  #: MotionAug's r_res = exp(-0.01 |f|)
 DM_MASS = 45.0  #: kg, DeepMimic's humanoid as MotionAug builds it (the body masses of data/bvh/character.txt)
 DM_PELVIS_HEIGHT = 0.87  #: m, its standing hip height (estimated from the same file's offsets)
 DEFAULT_REWARD_WEIGHT = 0.1  #: the reward term's weight in the PD modes (MotionAug)
+#: Hz, the lowest physics rate the PD modes are trained at: the PD torque's damping, held over a 30-Hz control step,
+#: is far above what the pelvis alone can take (kd T / I about 12), and at 120 Hz the simulation blows up
+#: (``benchmarks/assist_stability.py``: 25 MuJoCo resets in 3,200 steps against 2 without the assist; none at 240)
+PD_MIN_SIM_HZ = 240.0
 
 
 def check_mode(mode, where: str) -> str:
@@ -65,6 +69,14 @@ def check_mode(mode, where: str) -> str:
     if mode not in RESIDUAL_MODES:
         raise ValidationError(f"{where}: residual must be one of {RESIDUAL_MODES}, got {mode!r}")
     return mode
+
+
+def check_pd_rate(mode: str, sim_hz: float, where: str) -> None:
+    """One ValidationError naming ``where`` if a PD mode is asked for below :data:`PD_MIN_SIM_HZ`."""
+    if mode in PD_MODES and sim_hz < PD_MIN_SIM_HZ:
+        raise ValidationError(f"{where}: residual {mode!r} needs sim_hz >= {PD_MIN_SIM_HZ:g} (got {sim_hz:g}: the PD "
+                              f"wrench makes the simulation unstable; e.g. the shipped config hdm05_kick_240hz, "
+                              f"or sim_hz = 240 in the config)")
 
 
 def reward_weight(mode: str, weight: float | None) -> float:

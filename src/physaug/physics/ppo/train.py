@@ -35,7 +35,7 @@ import numpy as np
 from physaug.errors import ValidationError
 from physaug.fields import check_field_types
 from physaug.physics.actuation import PPO_ACTUATION, ActuationConfig, split_actuation
-from physaug.physics.assist import AssistSchedule, check_mode, map_residual_force
+from physaug.physics.assist import AssistSchedule, check_mode, check_pd_rate, map_residual_force
 from physaug.physics.ppo.stream import EnvSettings
 from physaug.physics.rewards import JOINT_READINGS
 
@@ -137,7 +137,9 @@ class TrainConfig:
         for k in ("hidden",):
             if k in d:
                 d[k] = tuple(d[k])
-        return cls(ppo=ppo, actuation=act, **d)
+        cfg = cls(ppo=ppo, actuation=act, **d)
+        check_pd_rate(cfg.residual, cfg.actuation.sim_hz, "PPO config")
+        return cfg
 
 
 def apply_assist_schedule(env, settings: EnvSettings, schedule: AssistSchedule, frac: float) -> EnvSettings:
@@ -319,6 +321,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     from tqdm import tqdm
 
     _check_feet(source, cfg)
+    check_pd_rate(cfg.residual, cfg.actuation.sim_hz, "train-policy")
     from physaug.physics.ppo import sb3 as sb  # stable-baselines3 missing: one line naming the extra (cli)
 
     from physaug.humanoid import build_humanoid
