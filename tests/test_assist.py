@@ -310,7 +310,7 @@ def test_the_pd_modes_are_refused_below_240_hz(tmp_path, kick_ref):
         load_config(p)
     p.write_text('residual = "pd"\nsim_hz = 240.0\n')
     assert load_config(p).residual == "pd"
-    with pytest.raises(ValidationError, match="train-policy: residual 'pd_refine' needs sim_hz >= 240"):
+    with pytest.raises(ValidationError, match="PPO config: residual 'pd_refine' needs sim_hz >= 240"):
         train(ClipSource([kick_ref]), tmp_path / "run", TrainConfig(residual="pd_refine"), progress=False)
     assert not (tmp_path / "run").exists()
     root = Path(__file__).resolve().parents[1]
@@ -320,3 +320,4 @@ def test_the_pd_modes_are_refused_below_240_hz(tmp_path, kick_ref):
                         "--out", str(tmp_path / "cli")], capture_output=True, text=True, cwd=root)
     assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1, r.stderr
     assert "needs sim_hz >= 240" in r.stderr and not (tmp_path / "cli").exists()
+    assert load_config("hdm05_kick_240hz").actuation.sim_hz == 240.0  # the config the error names, by its name

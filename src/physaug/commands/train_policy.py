@@ -30,7 +30,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cvae", help="trained CVAE model (--source cvae)")
     p.add_argument("--label", help="class label for the CVAE (--source cvae)")
     p.add_argument("--eval", nargs="*", default=[], metavar="FILE", help="held-out motions tracked during training")
-    p.add_argument("--config", help="training config (TOML), e.g. configs/ppo/hdm05_kick.toml")
+    p.add_argument("--config", help="training config: a TOML file or a shipped name (hdm05_kick, hdm05_kick_240hz, ...)")
     p.add_argument("--out", required=True, help="output folder (resumed from when it holds ckpt.pt)")
     p.add_argument("--minutes", type=float, help="stop after this much training wall time")
     p.add_argument("--seed", type=int, help="seed (overrides the config)")

@@ -75,8 +75,8 @@ def check_pd_rate(mode: str, sim_hz: float, where: str) -> None:
     """One ValidationError naming ``where`` if a PD mode is asked for below :data:`PD_MIN_SIM_HZ`."""
     if mode in PD_MODES and sim_hz < PD_MIN_SIM_HZ:
         raise ValidationError(f"{where}: residual {mode!r} needs sim_hz >= {PD_MIN_SIM_HZ:g} (got {sim_hz:g}: the PD "
-                              f"wrench makes the simulation unstable; e.g. the shipped config hdm05_kick_240hz, "
-                              f"or sim_hz = 240 in the config)")
+                              f"wrench makes the simulation unstable): use a 240-Hz config, e.g. the shipped "
+                              f"hdm05_kick_240hz, or set sim_hz = 240 in yours")
 
 
 def reward_weight(mode: str, weight: float | None) -> float:

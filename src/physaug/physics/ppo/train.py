@@ -151,8 +151,11 @@ def apply_assist_schedule(env, settings: EnvSettings, schedule: AssistSchedule, 
 
 
 def load_config(path) -> TrainConfig:
+    """A PPO config: a TOML path, or the name of a shipped one (``hdm05_kick_240hz``: ``configs/ppo/``)."""
     from physaug.io.tomlfile import read_toml
+    from physaug.resources import find_config
 
+    path = find_config(path, "ppo", "PPO config")
     d = read_toml(path, "PPO config")
     try:
         return TrainConfig.from_dict(d)
@@ -321,7 +324,7 @@ def train(source, out, cfg: TrainConfig, *, eval_refs=None, resume: bool = True,
     from tqdm import tqdm
 
     _check_feet(source, cfg)
-    check_pd_rate(cfg.residual, cfg.actuation.sim_hz, "train-policy")
+    check_pd_rate(cfg.residual, cfg.actuation.sim_hz, "PPO config")
     from physaug.physics.ppo import sb3 as sb  # stable-baselines3 missing: one line naming the extra (cli)
 
     from physaug.humanoid import build_humanoid
