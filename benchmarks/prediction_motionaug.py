@@ -496,6 +496,22 @@ def _run_task(task: tuple) -> dict:
     return r
 
 
+def portable_settings(s) -> dict:
+    """The settings as JSON, their folders relative to the repository (or to the shared data folder, written
+    ``$PHYSAUG_SHARED/...``): results committed to the repository name no machine's paths."""
+    from physaug.io.datasets import shared_data_dir
+
+    d = json.loads(json.dumps(asdict(s), default=str))
+    roots = [(Path(__file__).resolve().parents[1], ""), (Path(shared_data_dir()).resolve(), "$PHYSAUG_SHARED/")]
+    for k in ("out", "cache", "data"):
+        p = Path(d[k]).resolve()
+        for root, prefix in roots:
+            if p == root or root in p.parents:
+                d[k] = prefix + (str(p.relative_to(root)) if p != root else ".")
+                break
+    return d
+
+
 def _map(fn, tasks: Sequence, jobs: int):
     """``fn`` over ``tasks`` in order of completion: ``jobs`` spawned processes (one thread each), or here."""
     if jobs > 1 and len(tasks) > 1:
@@ -661,7 +677,7 @@ def write_class(s: Settings, cls: str, runs: Sequence[dict], fold_info: dict, cd
         "class": cls, "label": CLASSES[cls], "horizons_ms": horizons_ms(), "folds": sorted(fold_info),
         "runs": [{k: r[k] for k in ("fold", "set", "predictor", "seed", "mpjpe_mm", "train_seconds")} for r in runs],
         "summary": summ, "fold_info": fold_info, "corrector": corrector, "git": _git(),
-        "settings": json.loads(json.dumps(asdict(s), default=str))})
+        "settings": portable_settings(s)})
     atomic_write_text(out / f"{cls}.md", markdown(cls, summ, len(fold_info)))
     plot(cls, summ, out / f"{cls}.png")
 
@@ -813,7 +829,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         train_s += sum(r["train_seconds"] for r in runs)
     from physaug.io.atomic import atomic_write_json
 
-    atomic_write_json(Path(s.out) / "config.json", {"settings": json.loads(json.dumps(asdict(s), default=str)),
+    atomic_write_json(Path(s.out) / "config.json", {"settings": portable_settings(s),
                                                     "mpc": mpc_config(s).to_dict(), "git": _git(),
                                                     "cpu_count": os.cpu_count()})
     print("\n".join(summary_lines(s.out)))
