@@ -355,6 +355,11 @@ def _generated(ctx: Context) -> list[tuple[str, Path, dict]]:
     return items
 
 
+def _generated_rows(ctx: Context) -> dict[str, dict]:
+    """The manifest row of every generated motion by its path (the ``source`` of its correction's row)."""
+    return {str(p): r for _, p, r in _generated(ctx)}
+
+
 def stage_correct(ctx: Context) -> None:
     """Correct every generated motion by physics (``corrected/<stage>/``, one file and manifest row each)."""
     from physaug.io.manifest import read_manifest
@@ -402,7 +407,7 @@ def stage_debias(ctx: Context) -> None:
             src = Path(str(r["source"]))
             biases[src.stem] = Bias(_load(src), _load(takes_out / r["output"]), src.stem)
     nn = fit_nn_debiaser(list(biases.values()), NNDebiasConfig(seed=cfg.seed)) if method == "nn" and biases else None
-    gen = {str(p): (stage, r) for stage, p, r in _generated(ctx)}
+    gen = _generated_rows(ctx)
     written = missing = 0
     for stage in ("ik", "cvae"):
         cdir, ddir = ctx.out / "corrected" / stage, ctx.out / "debiased" / stage
@@ -414,7 +419,7 @@ def stage_debias(ctx: Context) -> None:
         for r in rows:
             if not r.get("output") or r.get("status", "ok") != "ok" or r["output"] in man:
                 continue
-            take = _source_take(stage, gen.get(str(r.get("source")), (stage, {}))[1])
+            take = _source_take(stage, gen.get(str(r.get("source")), {}))
             bias = biases.get(take) if take else None
             if (method == "linear" and bias is None) or (method == "nn" and nn is None):
                 log.warning("debias: %s has no bias of its source take (%s); not debiased", r["output"], take)
@@ -464,7 +469,7 @@ def stage_filter_export(ctx: Context) -> None:
     root.mkdir(parents=True, exist_ok=True)
     atomic_write_json(sig_path, fsig)
     man = Manifest(root / "manifest.jsonl", key="output")
-    gen = {str(p): (stage, r) for stage, p, r in _generated(ctx)}
+    gen = _generated_rows(ctx)
     rec = None
     use_rec = cfg.filter.recogniser and len(ctx.classes) > 1
     if cfg.filter.recogniser and not use_rec:
@@ -476,7 +481,7 @@ def stage_filter_export(ctx: Context) -> None:
         ddir = ctx.out / "debiased" / stage if debiased else cdir
         dmap = {d["output"]: d for d in read_manifest(ddir / "manifest.jsonl")} if debiased else {}
         for r in read_manifest(cdir / "manifest.jsonl"):
-            _, g = gen.get(str(r.get("source")), (stage, {}))
+            g = gen.get(str(r.get("source")), {})
             label = g.get("label")
             # dataset/<class>/<file name>: the corrected output's path already starts with its class folder when
             # the stage made several classes; file names are unique within a class (_ikNNN, _cvae suffixes)
