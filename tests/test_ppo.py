@@ -409,6 +409,7 @@ def test_cli_correct_with_a_trained_policy(setup, tmp_path, sample_dir):
     assert 0.0 <= row["ppo_mean_reward"] <= 1.0
     m = load_motion(out / row["output"])
     assert m.n_frames == row["output_frames"] > 1
+    assert row["output_simulated"] is True and row["output_fps"] == 120.0
     assert (out / row["curves"]).is_file()
 
 
@@ -420,7 +421,19 @@ def test_correct_with_policy(setup, tmp_path, hdm_kick):
     assert len(res) == 2
     r = res[0]
     assert r.motion.skeleton is hdm_kick.skeleton
-    assert r.motion.n_frames == r.track.qpos.shape[0] <= r.reference.n_frames
+    assert r.motion.fps == hdm_kick.fps == 120.0
+    # every frame a simulated state: the physics steps (240 Hz) at the 120 Hz frame times, and the control-rate
+    # states among them
+    nsub = round(r.track.sim_hz / 30.0)
+    assert r.track.qpos_sim.shape == ((len(r.track.qpos) - 1) * nsub + 1, 67)
+    np.testing.assert_array_equal(r.track.qpos_sim[::nsub], r.track.qpos)
+    assert r.motion.n_frames == min(hdm_kick.n_frames, (len(r.track.qpos_sim) - 1) // (nsub // 4) + 1)
+    from physaug.humanoid import Retargeter
+
+    rt = Retargeter(hum, hdm_kick.skeleton)
+    sim = rt.to_motion(r.track.qpos_sim[::nsub // 4][:r.motion.n_frames], 120.0, offset=r.reference.offset,
+                       like=hdm_kick.slice(0, r.motion.n_frames))
+    np.testing.assert_allclose(r.motion.positions(), sim.positions(), atol=1e-9)
     assert r.meta["method"] == "ppo" and r.meta["residual_force"] is False
     assert 0.0 <= r.track.mean_reward <= 1.0 and np.isfinite(r.track.mpjpe_mm)
     np.testing.assert_array_equal(res[0].track.qpos, res[1].track.qpos)  # deterministic, batch rows agree
@@ -630,9 +643,14 @@ def test_ppo_tracker_gives_the_mpc_result_structure(setup, tmp_path):
     assert r.reward.shape == (n,) and r.body_error.shape == (n,) and r.qvel.shape == (n, 51)
     assert r.success == (r.failed_frame is None and n == ref.n_frames)
     assert r.info["method"] == "ppo" and r.info["residual_force"] is False and r.info["feedforward"] is True
+    # the states after every physics step, the control steps among them (the runner writes from these)
+    nsub = t.policy.env.actuation.nsub
+    assert r.qpos_sim.shape == ((n - 1) * nsub + 1, 67) and r.sim_hz == t.policy.env.actuation.sim_hz
+    np.testing.assert_array_equal(r.qpos_sim[::nsub], r.qpos)
 
 
-@pytest.mark.parametrize("name", ["hdm05_kick.toml", "hdm05_kick_240hz.toml", "hdm05_kick_ramp.toml"])
+@pytest.mark.parametrize("name", ["hdm05_kick.toml", "hdm05_kick_240hz.toml", "hdm05_kick_ramp.toml",
+                                  "hdm05_kick_pd.toml"])
 def test_shipped_configs_load(name):
     """The shipped PPO configs parse into TrainConfig, differ only where they say (the physics rate; the ramp
     config also the corrector's servo settings)."""
@@ -650,11 +668,16 @@ def test_shipped_configs_load(name):
 
     a, b = flat(c), flat(base)
     ramp = {"kv_cap": 1.0, "ctrl_ramp": True, "reference_feet": "contact", "ff_support": "feasible"}
-    if "ramp" in name:
+    pd = {"residual": "pd", "reward_joints": "mean", "torch_threads": 1,
+          "total_steps": 8_000_000}  # the shipped kick policy's run: the PD assist at full gain
+    if "pd" in name:
+        assert {k for k in a if a[k] != b[k]} == {"sim_hz"} | set(ramp) | set(pd)
+        assert all(a[k] == v for k, v in {**ramp, **pd}.items())
+    elif "ramp" in name:
         assert {k for k in a if a[k] != b[k]} == {"sim_hz"} | set(ramp) and all(a[k] == v for k, v in ramp.items())
     else:
         assert {k for k in a if a[k] != b[k]} <= {"sim_hz"}
-    assert c.actuation.sim_hz == (240.0 if ("240" in name or "ramp" in name) else 120.0)
+    assert c.actuation.sim_hz == (240.0 if ("240" in name or "ramp" in name or "pd" in name) else 120.0)
 
 
 def test_train_rejects_a_source_of_the_other_feet_mode(setup, tmp_path, hdm_kick):
@@ -759,3 +782,89 @@ def test_cli_train_policy_from_a_cvae(tmp_path, tiny_cvae, sample_dir):
     assert not (tmp_path / "bad3").exists()
     with pytest.raises(ValidationError, match="grabHighR.*not one the model was trained on"):
         CVAESource(build_humanoid(None), tiny_cvae, "grabHighR")
+
+
+def test_mixed_source_splits_each_call_among_its_sources(setup, tiny_cvae, sample_dir):
+    """``--source ik+cvae``: each call's motions split evenly (the first source takes the remainder), each part
+    what its source alone makes (oracle: fresh sources with the same seeds), the state a round trip."""
+    from physaug.augment.ik import load_spec
+    from physaug.errors import ValidationError
+    from physaug.io import load_motion
+    from physaug.physics.ppo.sources import CVAESource, IKSource, MixedSource
+    from physaug.resources import find_config
+
+    hum, _ = setup
+    kick = load_motion(sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc")
+    spec = load_spec(find_config("hdm05_kickLFront1Reps", "ik"))
+
+    def parts():
+        return [IKSource(hum, [kick], spec, seed=2), CVAESource(hum, tiny_cvae, "kickLFront1Reps", seed=2, batch=4)]
+
+    mix = MixedSource(parts())
+    got = mix.sample(5)
+    ik, cv = parts()
+    want = ik.sample(3) + cv.sample(2)
+    assert len(got) == 5
+    for a, b in zip(got, want):
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+    st = mix.state()
+    nxt = mix.sample(2)
+    again = MixedSource(parts())
+    again.set_state(st)
+    for a, b in zip(again.sample(2), nxt):
+        np.testing.assert_array_equal(a.qpos, b.qpos)
+    assert [d["kind"] for d in mix.describe()["sources"]] == ["ik", "cvae"]
+    with pytest.raises(ValidationError, match="different reference feet"):
+        MixedSource([IKSource(hum, [kick], spec, feet="contact"), CVAESource(hum, tiny_cvae, "kickLFront1Reps")])
+
+
+def test_cli_train_policy_from_ik_and_cvae(tmp_path, tiny_cvae, sample_dir):
+    import json
+
+    from physaug.cli import main
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(_TINY_TOML)
+    kick = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    base = ["train-policy", "--source", "ik+cvae", "--spec", "hdm05_kickLFront1Reps", "--config", str(cfg), "-q"]
+    assert main(base + ["--cvae", str(tiny_cvae), "--label", "kickLFront1Reps", "--out", str(tmp_path / "run"),
+                        str(kick)]) == 0
+    src = json.loads((tmp_path / "run" / "run.json").read_text())["config"]["source"]
+    assert src["kind"] == "mixed" and [s["kind"] for s in src["sources"]] == ["ik", "cvae"]
+    # either half missing is one error, nothing trained
+    assert main(base + ["--out", str(tmp_path / "bad"), str(kick)]) == 1
+    assert main(base + ["--cvae", str(tiny_cvae), "--label", "kickLFront1Reps", "--out", str(tmp_path / "bad2")]) == 1
+    assert not (tmp_path / "bad" / "policy.pt").exists() and not (tmp_path / "bad2" / "policy.pt").exists()
+
+
+def test_the_shipped_kick_policy_corrects_by_name(tmp_path, sample_dir):
+    """``physaug correct --method ppo --policy hdm05_kick``: the shipped policy found by name, its assist reported
+    per clip as the per-step sizes of its own tracking (oracle: the policy tracked directly), its training record
+    beside it; an unknown name is one error listing the shipped ones."""
+    import json as _json
+
+    from physaug.cli import main
+    from physaug.errors import ValidationError
+    from physaug.resources import find_policy, models_dir
+
+    path = find_policy("hdm05_kick")
+    assert path == models_dir() / "hdm05_kick.pt"
+    for f in ("hdm05_kick_run.json", "hdm05_kick_progress.csv"):  # how it was trained, beside it
+        assert (models_dir() / f).is_file(), f
+    assert path.stat().st_size < 8 * 2 ** 20
+    pol = load_policy("hdm05_kick")
+    assert pol.env.residual == "pd" and pol.env.actuation.sim_hz >= 240
+    clip = sample_dir / "hdm05" / "HDM_bd_kickLFront1Reps_001_120.amc"
+    out = tmp_path / "corr"
+    rc = main(["correct", str(clip), "--method", "ppo", "--policy", "hdm05_kick", "--out", str(out), "--quiet"])
+    (row,) = [_json.loads(x) for x in (out / "manifest.jsonl").read_text().splitlines()]
+    assert rc == (0 if row["success"] else 1)
+    assert row["policy"] == str(path) and row["output_simulated"] is True
+    assert row["residual_forces"] == (pol.env.assist_scale > 0)
+    from physaug.io import load_motion
+
+    (tr,) = correct_with_policy(pol, [load_motion(clip)])
+    assert row["residual_force_bw_mean"] == pytest.approx(float(tr.track.assist[:, 0].mean()), abs=1e-6)
+    assert row["residual_force_bw_max"] == pytest.approx(float(tr.track.assist[:, 0].max()), abs=1e-6)
+    with pytest.raises(ValidationError, match="shipped: hdm05_kick"):
+        find_policy("hdm05_punch")

@@ -233,8 +233,8 @@ def map_back(motion, t: Tracked, method: str | None = None) -> MappedBack:
     """The simulated humanoid of ``t`` on ``motion``'s skeleton at ``motion``'s frame rate: each frame the physics
     state at its time (:func:`physaug.physics.tracking.states_at`); joints the humanoid lacks (clavicles, second
     spine bone, toes, fingers) keep the source's motion; with ``toe_floor`` the toes are bent up where their tips
-    would pass the simulated floor. A tracker without physics-step states (a policy) is mapped at its control
-    rate and resampled to the source's (``simulated`` False)."""
+    would pass the simulated floor. A tracker without physics-step states is mapped at its control rate and
+    resampled to the source's (``simulated`` False)."""
     from physaug.humanoid.mapping import floor_toes
     from physaug.kinematics.fk import resample
     from physaug.physics.tracking import states_at
@@ -378,7 +378,7 @@ def _policy_residual(policy) -> bool:
         raise ValidationError("correct --method ppo needs --policy CKPT")
     from physaug.physics.ppo.correct import load_policy
 
-    return bool(load_policy(policy).env.residual_force)
+    return bool(load_policy(policy).env.assisted)
 
 
 def _checkpoint_path(out: Path, item) -> Path:
@@ -506,6 +506,10 @@ def correct_files(files: Sequence[str | Path], out: str | Path, *, config=None, 
 
     cfg = config or MPCConfig()
     cfg.validate()
+    if method == "ppo" and isinstance(policy, (str, os.PathLike)):  # a shipped policy's name: its file
+        from physaug.resources import find_policy
+
+        policy = find_policy(policy)
     limits = (limits or InputLimits()).validate()
     input_floor = _input_floor(input_floor)
     if workers < 1:

@@ -119,7 +119,7 @@ class Simulator(RolloutPoolOwner):
 
             self._datas = [mujoco.MjData(m) for _ in range(self.nthread)]
             self._pool = rollout.Rollout(nthread=self.nthread)
-            self._out = None
+        self._out: np.ndarray | None = None  #: [n, nsub, nstate] the last step's substep states
         self.ctrl_ramp = bool(ctrl_ramp)
         self._prev = np.zeros((self.n, self.nu))  # the last step's control (the ramp's start)
         self._hold = np.ones(self.n, dtype=bool)  # no previous control since the last set_state: hold
@@ -162,36 +162,46 @@ class Simulator(RolloutPoolOwner):
 
     def _step_serial(self, sub: np.ndarray, nsub: int, prepare=None) -> None:
         """The serial backend: each environment's ``nsub`` physics steps with the substep controls ``sub``
-        (:meth:`substep_controls`); ``prepare(i, d)`` sets anything else on environment ``i``'s data first."""
+        (:meth:`substep_controls`), each substep's state kept in ``_out``; ``prepare(i, d)`` sets anything else
+        on environment ``i``'s data first."""
         mj, m, spec = self._mj, self.mjmodel, self._spec
         for i, d in enumerate(self._datas):
             mj.mj_setState(m, d, self.state[i], spec)
             d.qacc_warmstart[:] = 0.0
             if prepare is not None:
                 prepare(i, d)
-            if sub.shape[1] == 1:
-                d.ctrl[:] = sub[i, 0]
-                mj.mj_step(m, d, nsub)
-            else:
-                for k in range(nsub):
-                    d.ctrl[:] = sub[i, k]
-                    mj.mj_step(m, d)
-            mj.mj_getState(m, d, self.state[i], spec)
+            for k in range(nsub):
+                d.ctrl[:] = sub[i, min(k, sub.shape[1] - 1)]
+                mj.mj_step(m, d)
+                mj.mj_getState(m, d, self._out[i, k], spec)
+
+    def _advance(self, sub: np.ndarray, nsub: int, *, control=None, control_spec=None, prepare=None) -> None:
+        """``nsub`` physics steps of every environment with the substep controls ``sub``; ``control``: the
+        rollout's control array instead of ``sub`` (read with ``control_spec``), ``prepare(i, d)`` its serial
+        counterpart. Every substep's state is kept (:meth:`substep_qpos`)."""
+        if self._out is None or self._out.shape[1] != nsub:
+            self._out = np.empty((self.n, nsub, self.nstate))
+        if self.backend == "serial":
+            self._step_serial(sub, nsub, prepare)
+        else:
+            kw = {} if control_spec is None else {"control_spec": control_spec}
+            self._pool.rollout([self.mjmodel] * self.n, self._datas, self.state, sub if control is None else control,
+                               nstep=nsub, state=self._out, **kw)
+        self.state[:] = self._out[:, -1]
+
+    def substep_qpos(self) -> np.ndarray:
+        """``[n, nsub, nq]``: the positions after each physics step of the last :meth:`step` (the last one is
+        :attr:`qpos`)."""
+        if self._out is None:
+            raise ValidationError("Simulator.substep_qpos: no step taken yet")
+        return self._out[:, :, self._q]
 
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
         """Hold ``ctrl [n, nu]`` (or ramp to it: ``ctrl_ramp``) for ``nsub`` physics steps in every environment."""
-        m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64)
         if ctrl.shape != (self.n, self.nu):
             raise ValidationError(f"Simulator.step: ctrl shape {ctrl.shape}, expected {(self.n, self.nu)}")
-        sub = self.substep_controls(ctrl, nsub)
-        if self.backend == "serial":
-            self._step_serial(sub, nsub)
-            return
-        if self._out is None or self._out.shape[1] != nsub:
-            self._out = np.empty((self.n, nsub, self.nstate))
-        self._pool.rollout([m] * self.n, self._datas, self.state, sub, nstep=nsub, state=self._out)
-        self.state[:] = self._out[:, -1]
+        self._advance(self.substep_controls(ctrl, nsub), nsub)
 
 
 RESIDUAL_DIM = 6  #: the free root joint's generalised force components (qfrc_applied[:6])
@@ -221,22 +231,15 @@ class ResidualSimulator(OffsetSimulator):
         self._ctrl2 = np.zeros((self.n, 1, self.nu + self.nv))
 
     def step(self, ctrl: np.ndarray, nsub: int) -> None:
-        m = self.mjmodel
         ctrl = np.asarray(ctrl, dtype=np.float64) + self.ctrl_offset
         sub = self.substep_controls(ctrl, nsub)  # [n, 1 or nsub, nu]
-        if self.backend == "serial":
-            def root_force(i, d):
-                d.qfrc_applied[:] = 0.0
-                d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
 
-            self._step_serial(sub, nsub, root_force)
-            return
+        def root_force(i, d):
+            d.qfrc_applied[:] = 0.0
+            d.qfrc_applied[:RESIDUAL_DIM] = self.qfrc_root[i]
+
         if self._ctrl2.shape[1] != sub.shape[1]:
             self._ctrl2 = np.zeros((self.n, sub.shape[1], self.nu + self.nv))
         self._ctrl2[:, :, :self.nu] = sub
         self._ctrl2[:, :, self.nu:self.nu + RESIDUAL_DIM] = self.qfrc_root[:, None]
-        if self._out is None or self._out.shape[1] != nsub:
-            self._out = np.empty((self.n, nsub, self.nstate))
-        self._pool.rollout([m] * self.n, self._datas, self.state, self._ctrl2, control_spec=self._cspec, nstep=nsub,
-                           state=self._out)
-        self.state[:] = self._out[:, -1]
+        self._advance(sub, nsub, control=self._ctrl2, control_spec=self._cspec, prepare=root_force)

@@ -57,13 +57,15 @@ def save_policy(path, ac, env: EnvSettings, humanoid: dict, meta: dict | None = 
 
 
 def load_policy(path) -> PolicyBundle:
-    """A policy saved by :func:`save_policy` or a training checkpoint (``ckpt.pt``). Its environment settings are
-    read strictly (:meth:`EnvSettings.from_dict`; the flat form of older files maps onto the actuation)."""
+    """A policy saved by :func:`save_policy`, a training checkpoint (``ckpt.pt``) or the name of a shipped policy
+    (``hdm05_kick``; :func:`physaug.resources.find_policy`). Its environment settings are read strictly
+    (:meth:`EnvSettings.from_dict`; the flat form of older files maps onto the actuation)."""
     import torch
 
     from physaug.physics.ppo.policy import ActorCritic
+    from physaug.resources import find_policy
 
-    p = Path(path)
+    p = find_policy(path)
     if not p.exists():
         raise FormatError(str(p), "no such policy file")
     try:
@@ -101,6 +103,10 @@ class PolicyTrack:
     #: [T' - 1, 2] the root assist of each step: |F| / (m g) and |tau| / (m g h) (physaug.physics.assist; zeros
     #: without one)
     assist: np.ndarray | None = None
+    #: [(T' - 1) nsub + 1, 67] the states after every physics step (frame 0 first), and their rate: the written
+    #: motion is sampled from them (``physaug.physics.tracking.states_at``), not from the control-rate states
+    qpos_sim: np.ndarray | None = None
+    sim_hz: float = float("nan")
 
     def row(self) -> dict:
         return {"mean_reward": round(self.mean_reward, 6), "success": bool(self.success), "fell_at": self.fell_at,
@@ -141,6 +147,9 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
         qvel[:, 0] = env.sim.qvel
         rew = np.zeros((n, Tm - 1))
         assist = np.zeros((n, Tm - 1, 2))
+        nsub = int(env.nsub)
+        fine = np.zeros((n, (Tm - 1) * nsub + 1, env.sim.nq))
+        fine[:, 0] = env.sim.qpos
         tsum = {"pose": np.zeros(n), "vel": np.zeros(n), "com": np.zeros(n)}
         rsum = {j: np.zeros(n) for j in JOINT_READINGS}  # the same steps' reward in each joint reading
         alive = np.ones(n, dtype=bool)
@@ -165,6 +174,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
                 rsum[j][live] += np.where(np.isfinite(env.sim.qpos).all(-1), rj, 0.0)[live]
             qpos[live, t + 1] = env.sim.qpos[live]
             qvel[live, t + 1] = env.sim.qvel[live]
+            fine[live, t * nsub + 1:(t + 1) * nsub + 1] = env.sim.substep_qpos()[live]
             xpos, _ = humanoid.fk_mat(env.sim.qpos)
             ar = np.arange(n)
             refx, _ = humanoid.fk_mat(env.ref_qpos[ar, env.frame])
@@ -189,7 +199,8 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
                                    mpjpe_mm=float(1e3 * err_sum[i] / max(err_cnt[i], 1)),
                                    terms={k: float(v[i] / steps) for k, v in tsum.items()},
                                    readings={j: float(v[i] / steps) for j, v in rsum.items()},
-                                   assist=assist[i, :nfr - 1].copy()))
+                                   assist=assist[i, :nfr - 1].copy(),
+                                   qpos_sim=fine[i, :(nfr - 1) * nsub + 1].copy(), sim_hz=float(env.control_hz * nsub)))
         return out
     finally:
         env.close()
@@ -199,7 +210,7 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
 class PolicyCorrection:
     """A motion corrected by a policy: the simulated motion on the source skeleton, and its scores."""
 
-    motion: Any  #: physaug Motion at the control rate, on the input motion's skeleton
+    motion: Any  #: physaug Motion on the input motion's skeleton at its frame rate, each frame a simulated state
     track: PolicyTrack
     reference: Any  #: the ReferenceTrajectory the humanoid tracked
     meta: dict
@@ -218,11 +229,12 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
 
     Each motion is retargeted to the policy's humanoid at its control rate, tracked from its
     first frame (deterministic actions, all motions in one batch) and mapped back onto its own
-    skeleton. ``meta`` records the method, the checkpoint, ``residual_force``, the assist mode (``residual``) and
+    skeleton at its own frame rate, each frame the physics state at its time (``states_at``). ``meta`` records the method, the checkpoint, ``residual_force``, the assist mode (``residual``) and
     its ``assist_scale`` (the one the policy file records: the schedule's last).
     """
     from physaug.humanoid.mapping import Retargeter
     from physaug.kinematics.fk import resample
+    from physaug.physics.tracking import states_at
 
     if not isinstance(policy, PolicyBundle):
         policy = load_policy(policy)
@@ -240,8 +252,9 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
     for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):
-        mo = rt.to_motion(tr.qpos, fps, offset=ref.offset, label=m.label, source=m.source, like=like)
-        meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.residual_force),
+        q = states_at(tr.qpos_sim, tr.sim_hz, m.fps)[:m.n_frames]
+        mo = rt.to_motion(q, m.fps, offset=ref.offset, label=m.label, source=m.source, like=m.slice(0, len(q)))
+        meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.assisted),
                 "residual": policy.env.residual, "assist_scale": float(policy.env.assist_scale),
                 "feedforward": bool(act.feedforward), "control_hz": fps, "sim_hz": float(act.sim_hz),
                 "threshold": threshold}
@@ -281,6 +294,8 @@ class PPOTracker:
             progress(len(tr.qpos) - 1)
         rew, err, fall_mask = self.criteria.evaluate(self.humanoid, tr.qpos, tr.qvel, ref)
         failed, kind = self.criteria.first_failure(err, fall_mask)
+        if failed is None and len(tr.qpos) < ref.n_frames:  # the policy's environment ended the episode first (its
+            failed, kind = len(tr.qpos) - 1, "episode_end"  # fall_tol / drift_tol): the clip is not tracked to its end
         env = self.policy.env
         return TrackResult(qpos=tr.qpos, qvel=tr.qvel, reward=rew, body_error=err, fell=bool(fall_mask.any()),
                            failed_frame=failed, success=failed is None and len(tr.qpos) == ref.n_frames,
@@ -288,10 +303,10 @@ class PPOTracker:
                            info={"frames": ref.n_frames, "simulated_frames": len(tr.qpos), "method": "ppo",
                                  "failure": kind, "policy": self.policy.path, "ppo_mean_reward": tr.mean_reward,
                                  "ppo_success": tr.success, "ppo_fell_at": tr.fell_at,
-                                 "residual_force": bool(env.residual_force), "residual": env.residual,
+                                 "residual_force": bool(env.assisted), "residual": env.residual,
                                  "assist_scale": float(env.assist_scale),
                                  "feedforward": bool(env.actuation.feedforward)},
-                           assist=tr.assist)
+                           assist=tr.assist, qpos_sim=tr.qpos_sim, sim_hz=tr.sim_hz)
 
     def close(self) -> None:
         pass

@@ -51,8 +51,14 @@ class EnvSettings:
 
     @property
     def residual_force(self) -> bool:
-        """Whether any root assist acts (``residual != "none"``)."""
+        """Whether the environment has a root assist mode (``residual != "none"``)."""
         return self.residual != "none"
+
+    @property
+    def assisted(self) -> bool:
+        """Whether a root assist acts on the humanoid: a mode, at a scale above 0 (at 0 the physics is that of
+        ``"none"``)."""
+        return self.residual != "none" and self.assist_scale > 0
 
     def validate(self, where: str = "EnvSettings") -> None:
         from physaug.physics.rewards import JOINT_READINGS
