@@ -64,3 +64,22 @@ def find_config(name_or_path: str | Path, kind: str = "", what: str = "config") 
         return q
     avail = ", ".join(shipped_configs(kind)) or "none"
     raise ValidationError(f"{what} {str(name_or_path)!r}: no such file, and not a shipped name (shipped: {avail})")
+
+
+#: the shipped PPO policies (``models/<name>.pt``; models/README.md says how each was trained)
+SHIPPED_POLICIES = ("hdm05_kick",)
+
+
+def find_policy(name_or_path: str | Path) -> Path:
+    """A policy file: a path as given (its reader reports a missing file), or the name of a shipped policy
+    (``hdm05_kick``: ``models/hdm05_kick.pt``). A bare name that is neither is one :class:`ValidationError` listing
+    the shipped names."""
+    p = Path(name_or_path)
+    if p.is_file() or p.suffix or len(p.parts) != 1:
+        return p
+    d = models_dir()
+    q = d / f"{p.name}.pt" if d is not None else None
+    if p.name in SHIPPED_POLICIES and q is not None and q.is_file():
+        return q
+    raise ValidationError(f"policy {str(name_or_path)!r}: no such file, and not a shipped policy "
+                          f"(shipped: {', '.join(SHIPPED_POLICIES)})")

@@ -25,7 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--method", choices=["mpc", "ppo"], default="mpc",
                    help="corrector: mpc (sampling, no training) or ppo (a policy from physaug train-policy)")
-    p.add_argument("--policy", metavar="CKPT", help="trained policy for --method ppo (DIR/policy.pt, best.pt, ...)")
+    p.add_argument("--policy", metavar="CKPT", help="trained policy for --method ppo: a file (DIR/policy.pt, best.pt, ...) "
+                   "or a shipped name (hdm05_kick)")
     p.add_argument("--ray-address", metavar="ADDR",
                    help="spread the clips over a Ray cluster (ADDR, 'auto', or 'local' for a local Ray)")
     p.add_argument("--workers", type=int, default=1,

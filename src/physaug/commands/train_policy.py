@@ -25,8 +25,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from physaug.commands import add_quiet, tuning_group
 
     p.add_argument("files", nargs="*", metavar="FILE", help="source motions (clips / IK sources)")
-    p.add_argument("--source", choices=["ik", "cvae", "clips"], default="ik", help="motion source")
-    p.add_argument("--spec", help="IK class spec (TOML), e.g. configs/ik/hdm05_kickLFront1Reps.toml (--source ik)")
+    p.add_argument("--source", choices=["ik", "cvae", "ik+cvae", "clips"], default="ik",
+                   help="motion source (ik+cvae: half IK motions of FILES, half CVAE samples)")
+    p.add_argument("--spec", help="IK class spec: a TOML file or a shipped name, e.g. hdm05_kickLFront1Reps (--source ik)")
     p.add_argument("--cvae", help="trained CVAE model (--source cvae)")
     p.add_argument("--label", help="class label for the CVAE (--source cvae)")
     p.add_argument("--eval", nargs="*", default=[], metavar="FILE", help="held-out motions tracked during training")
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from physaug.errors import ValidationError
     from physaug.humanoid import build_humanoid
     from physaug.io import load_motion
-    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource
+    from physaug.physics.ppo.sources import ClipSource, CVAESource, IKSource, MixedSource
     from physaug.physics.ppo.train import TrainConfig, load_config, train
 
     cfg = load_config(args.config) if args.config else TrainConfig()
@@ -88,19 +89,25 @@ def run(args: argparse.Namespace) -> int:
         if not motions:
             raise ValidationError("train-policy --source clips: give the clips as FILES")
         src = ClipSource.from_motions(hum, motions, fps=cfg.actuation.control_hz, seed=cfg.seed, feet=cfg.actuation.reference_feet)
-    elif args.source == "ik":
-        if not args.spec:
-            raise ValidationError("train-policy --source ik needs --spec")
-        if not motions:
-            raise ValidationError("train-policy --source ik: give the source motions as FILES")
-        from physaug.augment.ik import load_spec
-
-        src = IKSource(hum, motions, load_spec(args.spec), fps=cfg.actuation.control_hz, seed=cfg.seed, feet=cfg.actuation.reference_feet)
     else:
-        if not (args.cvae and args.label):
-            raise ValidationError("train-policy --source cvae needs --cvae MODEL and --label LABEL")
-        src = CVAESource(hum, args.cvae, args.label, fps=cfg.actuation.control_hz, seed=cfg.seed,
-                         skeleton=motions[0].skeleton if motions else None, feet=cfg.actuation.reference_feet)
+        parts = []
+        if "ik" in args.source.split("+"):
+            if not args.spec:
+                raise ValidationError(f"train-policy --source {args.source} needs --spec")
+            if not motions:
+                raise ValidationError(f"train-policy --source {args.source}: give the IK source motions as FILES")
+            from physaug.augment.ik import load_spec
+            from physaug.resources import find_config
+
+            parts.append(IKSource(hum, motions, load_spec(find_config(args.spec, "ik", "IK spec")), fps=cfg.actuation.control_hz, seed=cfg.seed,
+                                  feet=cfg.actuation.reference_feet))
+        if "cvae" in args.source.split("+"):
+            if not (args.cvae and args.label):
+                raise ValidationError(f"train-policy --source {args.source} needs --cvae MODEL and --label LABEL")
+            parts.append(CVAESource(hum, args.cvae, args.label, fps=cfg.actuation.control_hz, seed=cfg.seed,
+                                    skeleton=motions[0].skeleton if motions else None,
+                                    feet=cfg.actuation.reference_feet))
+        src = parts[0] if len(parts) == 1 else MixedSource(parts)
     ev = ClipSource.from_motions(hum, [load_motion(f, skeleton=args.skeleton) for f in args.eval],
                                  fps=cfg.actuation.control_hz, feet=cfg.actuation.reference_feet).refs if args.eval else None
     s = train(src, args.out, cfg, eval_refs=ev, resume=not args.fresh, progress=not args.quiet,

@@ -8,6 +8,7 @@ rate: ``source.sample(n) -> list[ReferenceTrajectory]``.
   every motion is new, from a random source clip and a target drawn from the
   class region; motion ``k`` of the source is seeded ``(seed, k, stream)``.
 * :class:`CVAESource`: the CVAE sampler (a trained model from ``physaug train-cvae``).
+* :class:`MixedSource`: several sources in turn (``--source ik+cvae``: IK and CVAE motions, half each).
 
 Retargeting costs ~20 ms per motion and IK ~4 ms (measured), so the trainer keeps a
 rolling pool of fresh motions (see :class:`MotionPool`) rather than making one per
@@ -160,6 +161,40 @@ class CVAESource:
     def describe(self) -> dict:
         return {"kind": self.kind, "model": self.model_path, "label": self.label, "seed": self.seed,
                 "feet": self.feet}
+
+
+class MixedSource:
+    """Several sources, each call's ``n`` motions split among them as evenly as they go (the first sources take
+    the remainder), in a fixed order: the same seeds give the same motions."""
+
+    kind = "mixed"
+
+    def __init__(self, sources: Sequence):
+        if not sources:
+            raise ValidationError("MixedSource: no sources")
+        feet = {getattr(s, "feet", "source") for s in sources}
+        if len(feet) > 1:
+            raise ValidationError(f"MixedSource: the sources make different reference feet {sorted(feet)}")
+        self.sources = list(sources)
+        self.feet = feet.pop()
+
+    def sample(self, n: int) -> list[ReferenceTrajectory]:
+        k, r = divmod(int(n), len(self.sources))
+        out: list[ReferenceTrajectory] = []
+        for i, s in enumerate(self.sources):
+            if k + (i < r):
+                out.extend(s.sample(k + (i < r)))
+        return out
+
+    def state(self) -> dict:
+        return {"sources": [s.state() for s in self.sources]}
+
+    def set_state(self, st: dict) -> None:
+        for s, x in zip(self.sources, st["sources"]):
+            s.set_state(x)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "sources": [s.describe() for s in self.sources]}
 
 
 class MotionPool:
