@@ -1,8 +1,10 @@
 """Benchmark of the physics corrector (sampling MPC): success, MPJPE, reward, realtime factor, plausibility.
 
 Sets (full): all HDM05 kickLFront1Reps takes, 10 CMU walks, the CMU cartwheels 49_06 and 49_07 (cgspeed
-BVH, T-pose frame dropped), 10 IK-augmented kicks (configs/ik/hdm05_kickLFront1Reps.toml, seed 0, from
-HDM_bd_kickLFront1Reps_001). --quick: 3 kicks, 2 walks, 3 IK kicks, the first 4 s of each clip.
+BVH, T-pose frame dropped), 10 IK-augmented kicks (:func:`heldout_ik_kicks`: configs/ik/hdm05_kickLFront1Reps.toml,
+seed 0, two from each of actor tr's five kickLFront1Reps takes, the actor the PPO kick policy holds out; the same
+set benchmarks/ppo.py compares on). --quick: 3 kicks, 2 walks, 3 IK kicks (one from each of tr's first three
+takes), the first 4 s of each clip.
 
 Prints ``name: value`` lines per set: success_rate, mpjpe_cm (root-aligned, on successes; ``nan`` when none),
 body_err_cm (world frame, all clips), reward_mean (and reward_mean_mean_reading: the same frames with DeepMimic's
@@ -62,7 +64,6 @@ def _clip(m, seconds):
 
 
 def sets(quick: bool, seconds):
-    from physaug.io import load_motion
     from physaug.correction.runner import load_input
 
     kicks = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/*.amc")))
@@ -72,12 +73,23 @@ def sets(quick: bool, seconds):
         kicks, walks, carts = kicks[::10][:3], walks[:2], []
     out = {"kicks": [load_input(f) for f in kicks], "walks": [load_input(f) for f in walks],
            "cartwheels": [load_input(f, drop_first=True) for f in carts]}
-    from physaug.augment.ik import augment, load_spec
-
-    src = load_motion(kicks[0])
-    res = augment(src, load_spec(ROOT / "configs/ik/hdm05_kickLFront1Reps.toml"), n=3 if quick else 10, seed=0)
-    out["ik_kicks"] = [r.motion.replace(source=f"ik{r.index}") for r in res]
+    out["ik_kicks"] = heldout_ik_kicks(quick)
     return {k: [_clip(m, seconds) for m in v] for k, v in out.items() if v}
+
+
+def heldout_ik_kicks(quick: bool = False) -> list:
+    """IK kicks (configs/ik/hdm05_kickLFront1Reps.toml, seed 0) of HDM05 actor tr, the held-out actor: two from each
+    of its five kickLFront1Reps takes (``quick``: one from each of the first three), named ``ik_<take>_<index>``."""
+    from physaug.augment.ik import augment, load_spec
+    from physaug.correction.runner import load_input
+
+    spec = load_spec(ROOT / "configs/ik/hdm05_kickLFront1Reps.toml")
+    takes = sorted(glob.glob(str(DATA / "hdm05/cut/kickLFront1Reps/HDM_tr_*.amc")))
+    out = []
+    for f in takes[:3] if quick else takes:
+        for r in augment(load_input(f), spec, n=1 if quick else 2, seed=0):
+            out.append(r.motion.replace(source=f"ik_{Path(f).stem}_{r.index}"))
+    return out
 
 
 def _corrected_s(r):
