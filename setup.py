@@ -12,6 +12,6 @@ setup(
     package_dir={"": "src", "physaug.configs": "configs", "physaug.data": "data", "physaug.models": "models"},
     package_data={"physaug": ["py.typed", "__init__.pyi"], "physaug.configs": ["*.toml", "*/*.toml"],
                   "physaug.data": ["sample/*.md", "sample/*/*.asf", "sample/*/*.amc", "sample/*/*.bvh"],
-                  "physaug.models": ["*.pt", "README.md"]},
+                  "physaug.models": ["*.pt", "*.csv", "*.json", "README.md"]},
     include_package_data=False,
 )

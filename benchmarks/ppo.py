@@ -29,8 +29,19 @@ Held out: HDM05 actor tr's kickLFront1Reps takes; training: IK kicks from the bd
 with configs/ik/hdm05_kickLFront1Reps.toml (``--source ik``, the paper's; ``--spec`` another spec), or kicks
 sampled from a CVAE trained on those actors (``--source cvae --cvae MODEL``, e.g. ``physaug train-cvae ...
 --heldout tr``).
+
+--compare [POLICY ...] corrects, clip by clip, the held-out actor tr's 5 kicks and the 10 IK kicks made from them
+(benchmarks/correct.py's IK set, heldout_ik_kicks) with each policy (a shipped name such as hdm05_kick, or a
+policy file; default hdm05_kick), at the assist its file records and no other, and with the sampling corrector
+(defaults, clip i seeded i), and prints per corrector (``ppo``, ``ppo2``, ... in the order given, and ``mpc``) and
+set (kicks, ik_kicks, all): kept_up (clips tracked to their end without failing: the corrector's success, the same
+criteria for both), g_mpjpe_cm, skate_mm_in / _out, skate_ratio_in / _out, jerk_ratio, the judge's figures
+(``../shared/tools/judge.py`` reading the written files, its own readers, the source's rate, world frame) of every
+clip with an output, residual_force_bw_mean / _max and residual_torque_bwh_mean (the assist: |F| / (m g),
+|tau| / (m g h)), realtime_factor and physics_steps_per_s (this process, 2 rollout threads); one line per clip.
 Usage: python benchmarks/ppo.py [--quick] [--sb3] [--no-throughput] [--run DIR | --minutes 60]
                                 [--source ik|cvae --cvae MODEL] [--spec SPEC]
+       python benchmarks/ppo.py --compare [POLICY ...] [--no-mpc]
 """
 from __future__ import annotations
 
@@ -203,8 +214,71 @@ def report_run(run: Path, held_refs_for, hum) -> None:
         print(f"heldout_zero_action_{k}_factor: {np.mean([r.terms[k] for r in z]):.4f}")
 
 
+def compare(policies, mpc: bool = True) -> None:
+    """The ``--compare`` figures (module doc): every policy and the sampling corrector on the held-out sets."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import correct as cb  # benchmarks/correct.py: the IK set and the judge's reading of the written files
+
+    from physaug.correction import correct_motion
+    from physaug.correction.runner import load_input
+    from physaug.physics.ppo.correct import load_policy
+
+    sets = {"kicks": [load_input(f) for f in _takes(KICKS.name) if "HDM_tr_" in f],
+            "ik_kicks": cb.heldout_ik_kicks()}
+    judge = cb._judge_module()
+    runs = [(f"ppo{k + 1 if k else ''}", load_policy(p)) for k, p in enumerate(policies)]
+    if mpc:
+        runs.append(("mpc", None))
+    for label, bundle in runs:
+        if bundle is not None:
+            env = bundle.env
+            print(f"{label}_policy: {bundle.path}")
+            print(f"{label}_assist: {env.residual} at scale {env.assist_scale:g}")
+        per = {}
+        for name, motions in sets.items():
+            rows, judged = [], []
+            for i, m in enumerate(motions):
+                c = (correct_motion(m, seed=i) if bundle is None else
+                     correct_motion(m, method="ppo", policy=bundle, seed=i))
+                r = c.row
+                rows.append(r)
+                if judge is not None:
+                    judged.append(cb._judged(judge, m, c.motion))
+                j = judged[-1] if judged else {}
+                print(f"  {label} {name}[{i}] {Path(str(m.source)).name}: kept_up={r['success']} "
+                      f"failed_s={None if r['failed_frame'] is None else round(r['failed_frame'] / r['fps'], 2)} "
+                      f"g_mpjpe_cm={100 * r['g_mpjpe_m']:.1f} skate={r['before']['skate_mm_per_frame']:.2f}->"
+                      f"{r['after']['skate_mm_per_frame']:.2f} jerk_ratio={r['jerk_ratio']:.2f} "
+                      f"judge_g_mpjpe_cm={j.get('g_mpjpe_cm', float('nan')):.1f} "
+                      f"assist_bw={r['residual_force_bw_mean']:.3f} rtf={r['realtime_factor']:.2f}", flush=True)
+            per[name] = (rows, judged)
+        per["all"] = tuple(sum((per[n][k] for n in sets), []) for k in (0, 1))
+        for name, (rows, judged) in per.items():
+            p = f"{label}_{name}"
+            print(f"{p}_kept_up: {sum(r['success'] for r in rows)} of {len(rows)}")
+            print(f"{p}_kept_up_rate: {np.mean([r['success'] for r in rows]):.3f}")
+            print(f"{p}_g_mpjpe_cm: {100 * np.mean([r['g_mpjpe_m'] for r in rows]):.2f}")
+            for k, side in (("skate_mm_per_frame", "skate_mm"), ("skate_ratio", "skate_ratio")):
+                print(f"{p}_{side}_in: {np.mean([r['before'][k] for r in rows]):.3f}")
+                print(f"{p}_{side}_out: {np.mean([r['after'][k] for r in rows]):.3f}")
+            print(f"{p}_jerk_ratio: {np.mean([r['jerk_ratio'] for r in rows]):.2f}")
+            for key in (judged[0] if judged else {}):
+                print(f"{p}_judge_{key}: {np.mean([d[key] for d in judged]):.3f}")
+            print(f"{p}_residual_force_bw_mean: {np.mean([r['residual_force_bw_mean'] for r in rows]):.4f}")
+            print(f"{p}_residual_force_bw_max: {max(r['residual_force_bw_max'] for r in rows):.4f}")
+            print(f"{p}_residual_torque_bwh_mean: {np.mean([r['residual_torque_bwh_mean'] for r in rows]):.4f}")
+            dur = sum(r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"] for r in rows)
+            wall = sum(r["wall_s"] for r in rows)
+            print(f"{p}_realtime_factor: {dur / max(wall, 1e-9):.2f}")
+            print(f"{p}_physics_steps_per_s: {sum(r['physics_steps'] for r in rows) / max(wall, 1e-9):.0f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--compare", nargs="*", metavar="POLICY",
+                    help="correct the held-out kicks and IK kicks with these policies (default hdm05_kick) and the "
+                         "sampling corrector, clip by clip (module doc)")
+    ap.add_argument("--no-mpc", action="store_true", help="--compare: leave the sampling corrector out")
     ap.add_argument("--quick", action="store_true", help="short throughput runs, no kick training")
     ap.add_argument("--torch-threads", type=int, help="torch threads of the update (default: the config's)")
     ap.add_argument("--sb3", action="store_true", help="also measure PPO on subprocess environments")
@@ -219,6 +293,9 @@ def main() -> None:
     ap.add_argument("--spec", type=Path, default=ROOT / "configs" / "ik" / "hdm05_kickLFront1Reps.toml",
                     help="IK spec of the kick source (default: the paper's, configs/ik/hdm05_kickLFront1Reps.toml)")
     args = ap.parse_args()
+    if args.compare is not None:
+        compare(args.compare or ["hdm05_kick"], mpc=not args.no_mpc)
+        return
     if args.source == "cvae" and args.run is None and args.cvae is None:
         ap.error("--source cvae needs --cvae MODEL")
 
