@@ -267,7 +267,7 @@ def compare(policies, mpc: bool = True) -> None:
             print(f"{p}_residual_force_bw_mean: {np.mean([r['residual_force_bw_mean'] for r in rows]):.4f}")
             print(f"{p}_residual_force_bw_max: {max(r['residual_force_bw_max'] for r in rows):.4f}")
             print(f"{p}_residual_torque_bwh_mean: {np.mean([r['residual_torque_bwh_mean'] for r in rows]):.4f}")
-            dur = sum(r["duration_s"] if r["success"] else (r["simulated_frames"] - 1) / r["fps"] for r in rows)
+            dur = sum(cb._corrected_s(r) for r in rows)
             wall = sum(r["wall_s"] for r in rows)
             print(f"{p}_realtime_factor: {dur / max(wall, 1e-9):.2f}")
             print(f"{p}_physics_steps_per_s: {sum(r['physics_steps'] for r in rows) / max(wall, 1e-9):.0f}")

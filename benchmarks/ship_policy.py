@@ -53,19 +53,26 @@ def main() -> int:
 
     from physaug.physics.ppo.correct import load_policy
 
+    from physaug.errors import PhysaugError
+    from physaug.io.atomic import atomic_write
+
     src = args.run / args.policy
-    load_policy(src)  # a policy file, or one clear error
+    try:
+        load_policy(src)  # a policy file, or one clear error
+    except PhysaugError as e:
+        ap.error(str(e))
     obj = torch.load(src, map_location="cpu", weights_only=False)
     obj["meta"] = portable(obj.get("meta", {}), args.run, args.describe)
     models = ROOT / "models"
     out = models / f"{args.name}.pt"
-    torch.save(obj, out)
     record = {"policy": args.policy, "run": portable(json.loads((args.run / "run.json").read_text()), args.run,
                                                    args.describe)}
     if (args.run / "summary.json").exists():
         record["summary"] = json.loads((args.run / "summary.json").read_text())
-    (models / f"{args.name}_run.json").write_text(json.dumps(record, indent=1) + "\n")
-    shutil.copyfile(args.run / "progress.csv", models / f"{args.name}_progress.csv")
+    # each file written whole or not at all: a failed copy leaves the shipped files as they were
+    atomic_write(out, lambda p: torch.save(obj, p))
+    atomic_write(models / f"{args.name}_run.json", lambda p: Path(p).write_text(json.dumps(record, indent=1) + "\n"))
+    atomic_write(models / f"{args.name}_progress.csv", lambda p: shutil.copyfile(args.run / "progress.csv", p))
     b = load_policy(out)
     for f in (out, models / f"{args.name}_run.json", models / f"{args.name}_progress.csv"):
         print(f"{f.name}_bytes: {f.stat().st_size}")

@@ -49,6 +49,11 @@ def shipped_configs(kind: str = "") -> list[str]:
     return sorted(p.stem for p in (d / kind).glob("*.toml"))
 
 
+def _bare_name(p: Path) -> bool:
+    """Whether ``p`` is a shipped file's name rather than a path: no such file, no suffix, no folder."""
+    return not (p.is_file() or p.suffix or len(p.parts) != 1)
+
+
 def find_config(name_or_path: str | Path, kind: str = "", what: str = "config") -> Path:
     """A config file: a path as given (``x.toml``, ``dir/x``: its reader reports a missing file), or a bare name
     (``demo``), the shipped ``configs/<kind>/<name>.toml``.
@@ -56,7 +61,7 @@ def find_config(name_or_path: str | Path, kind: str = "", what: str = "config") 
     ``kind`` is ``""`` (pipeline configs), ``"cvae"``, ``"ik"`` or ``"ppo"``. A bare name that is neither a file nor
     shipped is one :class:`ValidationError` listing the shipped names."""
     p = Path(name_or_path)
-    if p.is_file() or p.suffix or len(p.parts) != 1:
+    if not _bare_name(p):
         return p
     d = config_dir()
     q = d / kind / f"{p.name}.toml" if d is not None else None
@@ -75,7 +80,7 @@ def find_policy(name_or_path: str | Path) -> Path:
     (``hdm05_kick``: ``models/hdm05_kick.pt``). A bare name that is neither is one :class:`ValidationError` listing
     the shipped names."""
     p = Path(name_or_path)
-    if p.is_file() or p.suffix or len(p.parts) != 1:
+    if not _bare_name(p):
         return p
     d = models_dir()
     q = d / f"{p.name}.pt" if d is not None else None

@@ -90,8 +90,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValidationError("train-policy --source clips: give the clips as FILES")
         src = ClipSource.from_motions(hum, motions, fps=cfg.actuation.control_hz, seed=cfg.seed, feet=cfg.actuation.reference_feet)
     else:
-        parts = []
-        if "ik" in args.source.split("+"):
+        parts, kinds = [], args.source.split("+")
+        if "ik" in kinds:
             if not args.spec:
                 raise ValidationError(f"train-policy --source {args.source} needs --spec")
             if not motions:
@@ -99,9 +99,10 @@ def run(args: argparse.Namespace) -> int:
             from physaug.augment.ik import load_spec
             from physaug.resources import find_config
 
-            parts.append(IKSource(hum, motions, load_spec(find_config(args.spec, "ik", "IK spec")), fps=cfg.actuation.control_hz, seed=cfg.seed,
+            spec = load_spec(find_config(args.spec, "ik", "IK spec"))
+            parts.append(IKSource(hum, motions, spec, fps=cfg.actuation.control_hz, seed=cfg.seed,
                                   feet=cfg.actuation.reference_feet))
-        if "cvae" in args.source.split("+"):
+        if "cvae" in kinds:
             if not (args.cvae and args.label):
                 raise ValidationError(f"train-policy --source {args.source} needs --cvae MODEL and --label LABEL")
             parts.append(CVAESource(hum, args.cvae, args.label, fps=cfg.actuation.control_hz, seed=cfg.seed,

@@ -200,7 +200,8 @@ def track(ac, humanoid, refs: Sequence, settings: EnvSettings, *, nthread: int =
                                    terms={k: float(v[i] / steps) for k, v in tsum.items()},
                                    readings={j: float(v[i] / steps) for j, v in rsum.items()},
                                    assist=assist[i, :nfr - 1].copy(),
-                                   qpos_sim=fine[i, :(nfr - 1) * nsub + 1].copy(), sim_hz=float(env.control_hz * nsub)))
+                                   qpos_sim=fine[i, :(nfr - 1) * nsub + 1].copy(),
+                                   sim_hz=float(settings.actuation.sim_hz)))
         return out
     finally:
         env.close()
@@ -229,8 +230,9 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
 
     Each motion is retargeted to the policy's humanoid at its control rate, tracked from its
     first frame (deterministic actions, all motions in one batch) and mapped back onto its own
-    skeleton at its own frame rate, each frame the physics state at its time (``states_at``). ``meta`` records the method, the checkpoint, ``residual_force``, the assist mode (``residual``) and
-    its ``assist_scale`` (the one the policy file records: the schedule's last).
+    skeleton at its own frame rate, each frame the physics state at its time (``states_at``). ``meta``
+    records the method, the checkpoint, ``residual_force``, the assist mode (``residual``) and its
+    ``assist_scale`` (the one the policy file records: the schedule's last).
     """
     from physaug.humanoid.mapping import Retargeter
     from physaug.kinematics.fk import resample
@@ -243,15 +245,15 @@ def correct_with_policy(policy, motions, *, humanoid=None, nthread: int = 2, thr
     hum = humanoid if humanoid is not None else policy.build_humanoid()
     act = policy.env.actuation
     fps = float(act.control_hz)
-    rts, refs, likes = [], [], []
+    rts, refs = [], []
     for m in motions:
         rt = Retargeter(hum, m.skeleton)
         rts.append(rt)
-        likes.append(resample(m, fps) if abs(m.fps - fps) > 1e-9 else m)  # the frames the policy tracks
-        refs.append(rt.to_reference(likes[-1], feet=act.reference_feet))
+        ctrl = resample(m, fps) if abs(m.fps - fps) > 1e-9 else m  # the frames the policy tracks
+        refs.append(rt.to_reference(ctrl, feet=act.reference_feet))
     results = track(policy.ac, hum, refs, policy.env, nthread=nthread, threshold=threshold, seed=seed)
     out = []
-    for m, rt, ref, like, tr in zip(motions, rts, refs, likes, results):
+    for m, rt, ref, tr in zip(motions, rts, refs, results):
         q = states_at(tr.qpos_sim, tr.sim_hz, m.fps)[:m.n_frames]
         mo = rt.to_motion(q, m.fps, offset=ref.offset, label=m.label, source=m.source, like=m.slice(0, len(q)))
         meta = {"method": "ppo", "policy": policy.path, "residual_force": bool(policy.env.assisted),
