@@ -868,3 +868,31 @@ def test_the_shipped_kick_policy_corrects_by_name(tmp_path, sample_dir):
     assert row["residual_force_bw_max"] == pytest.approx(float(tr.track.assist[:, 0].max()), abs=1e-6)
     with pytest.raises(ValidationError, match="shipped: hdm05_kick"):
         find_policy("hdm05_punch")
+
+
+def test_a_policy_episode_that_ends_early_is_a_failure_named_so(setup, tmp_path):
+    """Where the policy's environment ends the episode (its fall_tol) before the runner's criteria fail, the clip
+    is not tracked to its end: ``failure`` "episode_end" at the last simulated frame, not a success."""
+    from physaug.physics.ppo import PPOTracker
+
+    hum, ref = setup
+    train(ClipSource([ref]), tmp_path, _tiny(total_steps=128), progress=False, tensorboard=False)
+    pol = load_policy(tmp_path / "policy.pt")
+    strict = dataclasses.replace(pol, env=dataclasses.replace(pol.env, fall_tol=1e-9))  # ends at the first step
+    r = PPOTracker(strict, hum, nthread=1).track(ref)
+    assert len(r.qpos) == 2 < ref.n_frames
+    assert r.failed_frame == 1 and r.info["failure"] == "episode_end" and not r.success
+    assert float(r.body_error.max()) < 0.5  # the runner's own criteria saw no failure
+    full = PPOTracker(pol, hum, nthread=1).track(ref)
+    assert full.info["failure"] != "episode_end" or len(full.qpos) < ref.n_frames
+
+
+def test_assisted_means_a_mode_at_a_scale_above_zero():
+    """``EnvSettings.assisted`` (what sets a correction's ``residual_forces``): an assist mode and a scale > 0."""
+    e = EnvSettings()
+    assert not e.assisted and not e.residual_force
+    for mode in ("learned", "pd", "pd_scaled", "pd_refine"):
+        on = dataclasses.replace(e, residual=mode)
+        assert on.assisted and on.residual_force
+        off = dataclasses.replace(on, assist_scale=0.0)
+        assert not off.assisted and off.residual_force  # the mode is there, its wrench is 0
